@@ -1,0 +1,155 @@
+"""The one description of a robot arm that every command takes by name.
+Robots are data (``models/robots.yaml``): a model file, the frame welded to the world, the
+end-effector frame and a nominal configuration. :class:`Robot` builds the MultibodyPlant,
+reads the limits from it, and offers fast batched forward kinematics of the end-effector point.
+"""
+
+
+
+import dataclasses
+from functools import cached_property, lru_cache
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_base.kinematics import SerialChainKinematics
+from drake_base.packages import MODELS_DIR, make_parser
+
+ROBOTS_FILE = MODELS_DIR / "robots.yaml"
+
+
+@dataclasses.dataclass
+class RobotConfig:
+    """One entry of ``models/robots.yaml``."""
+
+    name: str = ""
+    model_url: str = ""
+    base_frame: str = ""
+    end_effector_frame: str = ""
+    nominal_q: list[float] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class RobotsFile:
+    robots: list[RobotConfig] = dataclasses.field(default_factory=list)
+
+
+class Robot:
+    """A fixed-base arm: its plant, limits, nominal configuration and end-effector kinematics."""
+
+    def __init__(self, config: RobotConfig):
+        self.config = config
+        self.name = config.name
+        plant = MultibodyPlant(time_step=0.0)
+        self.add_to_plant(plant)
+        plant.Finalize()
+        self.plant = plant
+        if len(config.nominal_q) != plant.num_positions():
+            raise ValueError(f"robot {self.name!r}: nominal_q has {len(config.nominal_q)} "
+                             f"entries, the model has {plant.num_positions()} positions")
+        self.nominal_q = np.array(config.nominal_q, float)
+        self.kinematics = SerialChainKinematics(plant, self.end_effector_frame(plant))
+
+    # --- building -----------------------------------------------------------------------------
+    def add_to_plant(self, plant: MultibodyPlant, scene_graph=None):
+        """Adds the arm to ``plant`` (welded to the world) and returns its model instance."""
+        parser = make_parser(plant, scene_graph)
+        parser.SetAutoRenaming(True)
+        (instance,) = parser.AddModels(url=self.config.model_url) if self.config.model_url.startswith(
+            "package://") else parser.AddModels(file_name=str(Path(self.config.model_url)))
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(self.config.base_frame, instance))
+        return instance
+
+    def add_to_builder(self, builder: DiagramBuilder, time_step: float = 0.0):
+        """Adds plant + scene graph with this arm to ``builder``: (plant, scene_graph, instance).
+
+        The plant is left un-finalized so callers can add more (targets, a camera)."""
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=time_step)
+        instance = self.add_to_plant(plant, scene_graph)
+        return plant, scene_graph, instance
+
+    def end_effector_frame(self, plant: MultibodyPlant | None = None):
+        plant = self.plant if plant is None else plant
+        return plant.GetFrameByName(self.config.end_effector_frame)
+
+    # --- limits -------------------------------------------------------------------------------
+    @property
+    def num_positions(self) -> int:
+        return self.plant.num_positions()
+
+    @cached_property
+    def joint_names(self) -> list[str]:
+        names = []
+        for index in self.plant.GetJointIndices():
+            joint = self.plant.get_joint(index)
+            if joint.num_positions() == 1:
+                names.append(joint.name())
+        return names
+
+    @cached_property
+    def position_lower(self) -> np.ndarray:
+        return np.asarray(self.plant.GetPositionLowerLimits(), float)
+
+    @cached_property
+    def position_upper(self) -> np.ndarray:
+        return np.asarray(self.plant.GetPositionUpperLimits(), float)
+
+    @cached_property
+    def velocity_limit(self) -> np.ndarray:
+        """Symmetric joint speed limits (rad/s)."""
+        return np.asarray(self.plant.GetVelocityUpperLimits(), float)
+
+    @cached_property
+    def acceleration_limit(self) -> np.ndarray:
+        """Symmetric joint acceleration limits (rad/s^2), from the model's drake:acceleration."""
+        a = np.asarray(self.plant.GetAccelerationUpperLimits(), float)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"robot {self.name!r}: the model gives no acceleration limits")
+        return a
+
+    def random_configurations(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        """Uniform samples inside the joint position limits, (count, n)."""
+        return rng.uniform(self.position_lower, self.position_upper, (count, self.num_positions))
+
+    # --- kinematics ---------------------------------------------------------------------------
+    def fk(self, q) -> np.ndarray:
+        """End-effector point in world for one (n,) or many (B, n) configurations."""
+        return self.kinematics.position(q)
+
+    def fk_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """End-effector point and its translational Jacobian (3, n), batched like :meth:`fk`."""
+        return self.kinematics.position_and_jacobian(q)
+
+    def describe(self) -> str:
+        """A human-readable table of joints and limits."""
+        lines = [f"{self.name}: {self.num_positions} joints, end effector "
+                 f"{self.config.end_effector_frame!r}, model {self.config.model_url}"]
+        lines.append(f"  {'joint':<16}{'lower':>9}{'upper':>9}{'vel':>8}{'acc':>8}{'nominal':>9}")
+        for i, name in enumerate(self.joint_names):
+            lines.append(
+                f"  {name:<16}{self.position_lower[i]:>9.4f}{self.position_upper[i]:>9.4f}"
+                f"{self.velocity_limit[i]:>8.3f}{self.acceleration_limit[i]:>8.2f}"
+                f"{self.nominal_q[i]:>9.3f}"
+            )
+        return "\n".join(lines)
+
+
+def load_robot_configs(path: Path = ROBOTS_FILE) -> dict[str, RobotConfig]:
+    data = yaml_load_typed(schema=RobotsFile, filename=str(path))
+    return {config.name: config for config in data.robots}
+
+
+def known_robots() -> list[str]:
+    return sorted(load_robot_configs())
+
+
+@lru_cache(maxsize=None)
+def get_robot(name: str) -> Robot:
+    """The robot called ``name`` (cached); a clear error lists the known names otherwise."""
+    configs = load_robot_configs()
+    if name not in configs:
+        raise ValueError(f"unknown robot {name!r}; known robots: {', '.join(sorted(configs))}")
+    return Robot(configs[name])

@@ -1,0 +1,5 @@
+import sys
+
+from drake_pickplace.cli import main
+
+sys.exit(main())

@@ -1,0 +1,15 @@
+# The robots every command knows by name. Add an entry to support another fixed-base arm:
+# model_url (a URDF/SDFormat file, package:// URLs allowed), the frame welded to the world, the
+# end-effector (flange) frame whose origin is the controlled point, and a nominal configuration.
+# Position, velocity and acceleration limits are read from the model file.
+robots:
+  - name: panda
+    model_url: package://drake_models/franka_description/urdf/panda_arm.urdf
+    base_frame: panda_link0
+    end_effector_frame: panda_link8
+    nominal_q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+  - name: ur5e
+    model_url: package://drake_planning_models/ur5e.urdf
+    base_frame: base_link
+    end_effector_frame: tool0
+    nominal_q: [0.0, -1.571, 1.571, -1.571, -1.571, 0.0]
