@@ -64,6 +64,10 @@ def check_writable(path: str | os.PathLike, what: str = "--out") -> Path:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise ValueError(f"{what} {str(path)!r}: cannot create folder {str(parent)!r}: {e}")
-    if not os.access(parent, os.W_OK):
-        raise ValueError(f"{what} {str(path)!r}: folder {str(parent)!r} is not writable")
+    try:
+        with tempfile.NamedTemporaryFile(dir=parent, prefix=".write-test-"):
+            pass
+    except OSError as e:
+        raise ValueError(f"{what} {str(path)!r}: folder {str(parent)!r} is not writable: "
+                         f"{e.strerror}") from None
     return path

@@ -8,29 +8,8 @@ plots use it instead of a Context round trip per configuration.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from pydrake.multibody.tree import RevoluteJoint, WeldJoint
-
-
-def _skew_exp(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Batched rotation matrices about a unit ``axis`` by ``angle`` (B,) -> (B, 3, 3)."""
-    x, y, z = axis
-    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    s = np.sin(angle)[:, None, None]
-    c = np.cos(angle)[:, None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
-
-
-@dataclass(frozen=True)
-class _Link:
-    """One joint of the chain: X_PJ = fixed_before @ joint(q) @ fixed_after."""
-
-    fixed_before: np.ndarray  # 4x4, parent body -> joint's frame on parent (F)
-    fixed_after: np.ndarray  # 4x4, joint's frame on child (M) -> child body
-    axis: np.ndarray | None  # unit axis in F (=M) for revolute; None for weld
-    q_index: int  # position index in the plant's q, or -1 for weld
 
 
 class SerialChainKinematics:
@@ -40,55 +19,68 @@ class SerialChainKinematics:
         """Reads the chain world -> ``end_effector_frame`` from a finalized ``plant``.
 
         ``p_EP`` is the controlled point in the end-effector frame (the frame origin by default).
+        Consecutive fixed transforms (weld joints, joint frame offsets) are folded together, so
+        evaluation costs one fixed transform and one rotation per revolute joint.
         """
         body = end_effector_frame.body()
         X_BE = end_effector_frame.GetFixedPoseInBodyFrame().GetAsMatrix4()
         p = np.zeros(3) if p_EP is None else np.asarray(p_EP, float)
-        self._p_B = (X_BE @ np.r_[p, 1.0])[:3]
+        p_B = (X_BE @ np.r_[p, 1.0])[:3]
         child_of = {}
         for index in plant.GetJointIndices():
             joint = plant.get_joint(index)
             child_of[joint.child_body().index()] = joint
-        links: list[_Link] = []
+        # Walk from the end effector to the world, collecting (X_PF, axis, q_index, X_MC).
+        chain = []
         world = plant.world_body().index()
         while body.index() != world:
             joint = child_of.get(body.index())
             if joint is None:
                 raise ValueError(f"body {body.name()!r} is not connected to the world by joints")
             X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame().GetAsMatrix4()
-            X_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().GetAsMatrix4()
-            X_MC = np.linalg.inv(X_CM)
+            X_MC = np.linalg.inv(joint.frame_on_child().GetFixedPoseInBodyFrame().GetAsMatrix4())
             if isinstance(joint, RevoluteJoint):
-                links.append(_Link(X_PF, X_MC, np.asarray(joint.revolute_axis(), float),
-                                   joint.position_start()))
+                chain.append((X_PF, np.asarray(joint.revolute_axis(), float),
+                              joint.position_start(), X_MC))
             elif isinstance(joint, WeldJoint):
-                X_FM = joint.X_FM().GetAsMatrix4()
-                links.append(_Link(X_PF @ X_FM @ X_MC, np.eye(4), None, -1))
+                chain.append((X_PF @ joint.X_FM().GetAsMatrix4() @ X_MC, None, -1, np.eye(4)))
             else:
                 raise TypeError(f"joint {joint.name()!r} of type {joint.type_name()} is not "
                                 "supported (revolute or weld only)")
             body = joint.parent_body()
-        self._links = links[::-1]
+        # Fold into: fixed_0, rot(q_a), fixed_1, rot(q_b), ..., fixed_m, then the point p_B.
+        fixed = [np.eye(4)]
+        self._axes: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+        for X_PF, axis, q_index, X_MC in chain[::-1]:
+            fixed[-1] = fixed[-1] @ X_PF
+            if axis is not None:
+                K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                              [-axis[1], axis[0], 0.0]])
+                self._axes.append((q_index, axis, K, K @ K))
+                fixed.append(np.eye(4))
+            fixed[-1] = fixed[-1] @ X_MC
+        self._fixed_R = [X[:3, :3].copy() for X in fixed]
+        self._fixed_t = [X[:3, 3].copy() for X in fixed]
+        self._p_last = self._fixed_R[-1] @ p_B + self._fixed_t[-1]
         self.num_positions = plant.num_positions()
 
     def _frames(self, q: np.ndarray):
-        """World rotation/translation of each revolute joint frame and the end-effector point."""
+        """World axis and origin of each revolute joint, the end-effector point and rotation."""
         B = q.shape[0]
-        R = np.broadcast_to(np.eye(3), (B, 3, 3))
-        t = np.zeros((B, 3))
-        axes, origins = [], []
-        for link in self._links:
-            R_fixed, t_fixed = link.fixed_before[:3, :3], link.fixed_before[:3, 3]
-            t = t + R @ t_fixed
-            R = R @ R_fixed
-            if link.axis is not None:
-                axes.append((link.q_index, R @ link.axis, t))
-                R = R @ _skew_exp(link.axis, q[:, link.q_index])
-            R_after, t_after = link.fixed_after[:3, :3], link.fixed_after[:3, 3]
-            t = t + R @ t_after
-            R = R @ R_after
-        p = t + R @ self._p_B
-        return axes, p, R
+        R = np.broadcast_to(self._fixed_R[0], (B, 3, 3))
+        t = np.broadcast_to(self._fixed_t[0], (B, 3))
+        axes = []
+        for k, (index, axis, K, K2) in enumerate(self._axes):
+            axes.append((index, R @ axis, t))
+            s = np.sin(q[:, index])[:, None, None]
+            c = 1.0 - np.cos(q[:, index])[:, None, None]
+            R = R + s * (R @ K) + c * (R @ K2)
+            if k + 1 < len(self._axes):
+                t = t + R @ self._fixed_t[k + 1]
+                R = R @ self._fixed_R[k + 1]
+        p = t + R @ self._p_last
+        R_end = R @ self._fixed_R[-1]
+        return axes, p, R_end
 
     def _as_batch(self, q) -> tuple[np.ndarray, bool]:
         q = np.asarray(q, float)
@@ -116,5 +108,8 @@ class SerialChainKinematics:
         axes, p, _ = self._frames(q)
         J = np.zeros((q.shape[0], 3, self.num_positions))
         for index, w, o in axes:
-            J[:, :, index] = np.cross(w, p - o)
+            d = p - o  # w x d, written out: np.cross costs ~20 us a call on small arrays
+            J[:, 0, index] = w[:, 1] * d[:, 2] - w[:, 2] * d[:, 1]
+            J[:, 1, index] = w[:, 2] * d[:, 0] - w[:, 0] * d[:, 2]
+            J[:, 2, index] = w[:, 0] * d[:, 1] - w[:, 1] * d[:, 0]
         return (p[0], J[0]) if single else (p, J)
