@@ -63,7 +63,8 @@ def check_writable(path: str | os.PathLike, what: str = "--out") -> Path:
         try:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
-            raise ValueError(f"{what} {str(path)!r}: cannot create folder {str(parent)!r}: {e}")
+            raise ValueError(f"{what} {str(path)!r}: cannot create folder {str(parent)!r}: "
+                             f"{e}") from None
     try:
         with tempfile.NamedTemporaryFile(dir=parent, prefix=".write-test-"):
             pass

@@ -7,7 +7,7 @@ reads the limits from it, and offers fast batched forward kinematics of the end-
 
 
 import dataclasses
-from functools import cached_property, lru_cache
+from functools import cache, cached_property
 from pathlib import Path
 
 import numpy as np
@@ -58,9 +58,13 @@ class Robot:
         """Adds the arm to ``plant`` (welded to the world) and returns its model instance."""
         parser = make_parser(plant, scene_graph)
         parser.SetAutoRenaming(True)
-        (instance,) = parser.AddModels(url=self.config.model_url) if self.config.model_url.startswith(
-            "package://") else parser.AddModels(file_name=str(Path(self.config.model_url)))
-        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(self.config.base_frame, instance))
+        url = self.config.model_url
+        if url.startswith("package://"):
+            (instance,) = parser.AddModels(url=url)
+        else:
+            (instance,) = parser.AddModels(file_name=str(Path(url)))
+        base = plant.GetFrameByName(self.config.base_frame, instance)
+        plant.WeldFrames(plant.world_frame(), base)
         return instance
 
     def add_to_builder(self, builder: DiagramBuilder, time_step: float = 0.0):
@@ -146,7 +150,7 @@ def known_robots() -> list[str]:
     return sorted(load_robot_configs())
 
 
-@lru_cache(maxsize=None)
+@cache
 def get_robot(name: str) -> Robot:
     """The robot called ``name`` (cached); a clear error lists the known names otherwise."""
     configs = load_robot_configs()

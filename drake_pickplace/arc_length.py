@@ -128,7 +128,7 @@ class ArcLengthSolver:
 
     def _reaches(self, q: np.ndarray, x: np.ndarray) -> bool:
         robot = self.robot
-        inside = np.all(q >= robot.position_lower - 1e-9) and np.all(q <= robot.position_upper + 1e-9)
+        inside = np.all((q >= robot.position_lower - 1e-9) & (q <= robot.position_upper + 1e-9))
         return bool(inside and np.linalg.norm(robot.fk(q) - x) <= POSITION_TOLERANCE)
 
     def seed_pairs(self, x_i, x_j, neighbour: tuple[np.ndarray, np.ndarray] | None = None):
