@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
-from drake_base.cli_support import positive_int, run_main
+from drake_base.atomic_io import check_writable
+from drake_base.cli_support import positive_float, positive_int, run_main
+from drake_base.robots import get_robot
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
-    from drake_base.robots import get_robot, known_robots
+    from drake_base.robots import known_robots
 
     names = [args.robot] if args.robot else known_robots()
     for name in names:
@@ -35,6 +38,111 @@ def _cmd_dataset_benchmark(args: argparse.Namespace) -> int:
 
     run_dataset_benchmark(args.robots, args.pairs, args.out_dir, seed=args.seed,
                           starts_list=args.starts, trajectory_pairs=args.trajectory_pairs)
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from drake_pickplace.checkpoints import save_checkpoint
+    from drake_pickplace.dataset import load_dataset
+    from drake_pickplace.training import TrainConfig, train
+
+    get_robot(args.robot)
+    check_writable(args.out)
+    data, meta = load_dataset(args.data)
+    if meta.get("robot") != args.robot:
+        raise ValueError(f"dataset {args.data!r} is for robot {meta.get('robot')!r}, "
+                         f"not {args.robot!r}")
+    config = TrainConfig(model=args.model, max_epochs=args.epochs,
+                         patience=None if args.no_early_stopping else args.patience,
+                         seed=args.seed, diagonal=args.diagonal)
+    model, kwargs, metrics, _ = train(data, config)
+    training = {"data": str(args.data), "dataset_meta": meta,
+                "command": "drake-pickplace " + " ".join(sys.argv[1:])}
+    save_checkpoint(args.out, model, args.robot, kwargs, metrics, training)
+    for split in ("train", "validation", "test"):
+        m = metrics[split]
+        print(f"{split:>10}: mse {m['mse']:.5f} rad^2, median relative error "
+              f"{100 * m['median_relative']:.2f}%")
+    print(f"wrote {args.out} ({metrics['epochs']} epochs, {metrics['train_seconds']:.0f} s)")
+    return 0
+
+
+def _cmd_value(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from drake_base.atomic_io import save_npz
+    from drake_pickplace.value_functions import get_cost
+
+    get_robot(args.robot)
+    check_writable(args.out)
+    try:
+        with np.load(args.query) as f:
+            query = {name: f[name] for name in f.files}
+    except FileNotFoundError:
+        raise ValueError(f"--query {args.query!r} does not exist") from None
+    except Exception as e:  # noqa: BLE001
+        raise ValueError(f"--query {args.query!r} is not a readable npz: {e}") from None
+    for key in ("x_start", "x_goal"):
+        if key not in query:
+            raise ValueError(f"--query {args.query!r} lacks the array {key!r}")
+        if query[key].ndim != 2 or query[key].shape[1] != 3:
+            raise ValueError(f"--query {args.query!r}: {key} must be (N, 3), "
+                             f"got {query[key].shape}")
+        if not np.all(np.isfinite(query[key])):
+            raise ValueError(f"--query {args.query!r}: {key} holds non-finite numbers")
+    if len(query["x_start"]) != len(query["x_goal"]):
+        raise ValueError(f"--query {args.query!r}: x_start and x_goal differ in length")
+    cost = get_cost(args.robot, args.model, args.checkpoint)
+    query["value"] = cost.arc_length(query["x_start"], query["x_goal"])
+    save_npz(args.out, **query)
+    print(f"wrote {len(query['value'])} values ({cost.units}) to {args.out}")
+    return 0
+
+
+def _cmd_value_benchmark(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from drake_base.tables import write_table
+    from drake_pickplace.value_report import gradient_flow_figure, inference_benchmark, table_4_4
+
+    out = Path(args.out_dir)
+    table_4_4(args.robots, out)
+    rows = []
+    for robot in args.robots:
+        r = inference_benchmark(robot, objects=args.objects)
+        rows.append([robot, args.objects, r["points"], r["median_ms"], r["p90_ms"], r["threads"]])
+        print(f"{robot}: {r['points']}x{r['points']} DeLaN cost matrix, median "
+              f"{r['median_ms']:.3f} ms (p90 {r['p90_ms']:.3f} ms, {r['threads']} threads)")
+        print(f"wrote {gradient_flow_figure(robot, out / f'gradient_flow_{robot}.png')}")
+    write_table(out / "inference", ["robot", "objects", "points", "median_ms", "p90_ms",
+                                    "threads"], rows, "DeLaN cost-matrix inference (CPU)")
+    return 0
+
+
+def _cmd_sequence(args: argparse.Namespace) -> int:
+    from drake_base.atomic_io import save_json
+    from drake_pickplace.layout import load_layout
+    from drake_pickplace.sequencing import sequence_layout
+    from drake_pickplace.value_functions import get_cost
+
+    robot = get_robot(args.robot)
+    check_writable(args.out)
+    layout = load_layout(args.objects, robot)
+    result = sequence_layout(layout, get_cost(args.robot, args.cost), args.time_limit)
+    result.pop("matrix")
+    save_json(args.out, {"robot": args.robot, **result})
+    print(f"order {result['order']}, cost {result['cost']:.4f} {result['units']} "
+          f"(cost matrix {1e3 * result['cost_time_s']:.2f} ms, routing "
+          f"{1e3 * result['solve_time_s']:.1f} ms); wrote {args.out}")
+    return 0
+
+
+def _cmd_sequence_benchmark(args: argparse.Namespace) -> int:
+    from drake_pickplace.sequencing import table_4_3
+
+    for robot in args.robots:
+        get_robot(robot)
+        table_4_3(robot, args.sizes, args.out_dir, cost_name=args.cost, seed=args.seed)
     return 0
 
 
@@ -74,6 +182,53 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out-dir", default="out/dataset_benchmark")
     p.set_defaults(func=_cmd_dataset_benchmark)
+
+    p = sub.add_parser("train", help="train a value network on a ground-truth dataset")
+    p.add_argument("--robot", required=True)
+    p.add_argument("--data", required=True, help="dataset .npz from `dataset`")
+    p.add_argument("--model", choices=["delan", "mlp"], required=True)
+    p.add_argument("--out", required=True, help="checkpoint (.pt) to write")
+    p.add_argument("--epochs", type=positive_int, default=5000, help="at most this many")
+    p.add_argument("--patience", type=positive_int, default=150,
+                   help="stop after this many epochs without validation improvement")
+    p.add_argument("--no-early-stopping", action="store_true",
+                   help="train all --epochs (the method's 5000)")
+    p.add_argument("--diagonal", choices=["softplus", "relu"], default="softplus",
+                   help="DeLaN diagonal activation (relu as in the method)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("value", help="evaluate an arc-length cost on query pairs")
+    p.add_argument("--robot", required=True)
+    p.add_argument("--model", choices=["delan", "mlp", "euclidean", "exact"], required=True)
+    p.add_argument("--query", required=True, help=".npz with x_start (N,3), x_goal (N,3)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--checkpoint", default=None, help="default: the model shipped in models/")
+    p.set_defaults(func=_cmd_value)
+
+    p = sub.add_parser("value-benchmark",
+                       help="Table 4.4, cost-matrix inference time and the gradient-flow figure")
+    p.add_argument("--robots", nargs="+", default=["panda", "ur5e"])
+    p.add_argument("--objects", type=positive_int, default=50)
+    p.add_argument("--out-dir", default="out/value_benchmark")
+    p.set_defaults(func=_cmd_value_benchmark)
+
+    p = sub.add_parser("sequence", help="pick-and-place order by capacity-1 vehicle routing")
+    p.add_argument("--robot", required=True)
+    p.add_argument("--objects", required=True, help="objects YAML file")
+    p.add_argument("--cost", choices=["euclidean", "mlp", "delan", "exact"], default="delan")
+    p.add_argument("--time-limit", type=positive_float, default=None,
+                   help="routing search seconds (default: 0.1 to 0.2 by size)")
+    p.add_argument("--out", required=True, help="JSON file to write")
+    p.set_defaults(func=_cmd_sequence)
+
+    p = sub.add_parser("sequence-benchmark", help="Table 4.3: cost-matrix and routing time")
+    p.add_argument("--robots", nargs="+", default=["panda", "ur5e"])
+    p.add_argument("--sizes", type=positive_int, nargs="+", default=[4, 6, 10, 20, 50])
+    p.add_argument("--cost", choices=["euclidean", "mlp", "delan"], default="delan")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out-dir", default="out/sequence_benchmark")
+    p.set_defaults(func=_cmd_sequence_benchmark)
     return parser
 
 

@@ -54,3 +54,15 @@ def distinct_solutions(q: np.ndarray, tolerance: float = 1e-2) -> np.ndarray:
     # Keep row i unless an earlier row is close to it.
     duplicate = np.any(np.tril(close, k=-1), axis=1)
     return q[~duplicate]
+
+
+def reachable(robot: Robot, points: np.ndarray, seeds: int = 64, tolerance: float = 1e-5,
+              rng: np.random.Generator | None = None) -> np.ndarray:
+    """Whether each of ``points`` (P, 3) has an IK solution within the joint limits (P,) bool,
+    by multi-start projection from the nominal pose and ``seeds`` random configurations."""
+    rng = np.random.default_rng(0) if rng is None else rng
+    points = np.atleast_2d(np.asarray(points, float))
+    q0 = np.concatenate([robot.nominal_q[None], robot.random_configurations(seeds, rng)])
+    rows = np.repeat(np.arange(len(points)), len(q0))
+    _, error = project_to_point(robot, np.tile(q0, (len(points), 1)), points[rows])
+    return np.array([np.any(error[rows == p] < tolerance) for p in range(len(points))])
