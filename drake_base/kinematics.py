@@ -102,6 +102,22 @@ class SerialChainKinematics:
         _, p, R = self._frames(q)
         return (R[0], p[0]) if single else (R, p)
 
+    def pose_and_jacobians(self, q):
+        """(R_WE (B,3,3), p_WE (B,3), J_v (B,3,n), J_w (B,3,n)): translational and angular."""
+        q, single = self._as_batch(q)
+        axes, p, R = self._frames(q)
+        Jv = np.zeros((q.shape[0], 3, self.num_positions))
+        Jw = np.zeros_like(Jv)
+        for index, w, o in axes:
+            d = p - o
+            Jv[:, 0, index] = w[:, 1] * d[:, 2] - w[:, 2] * d[:, 1]
+            Jv[:, 1, index] = w[:, 2] * d[:, 0] - w[:, 0] * d[:, 2]
+            Jv[:, 2, index] = w[:, 0] * d[:, 1] - w[:, 1] * d[:, 0]
+            Jw[:, :, index] = w
+        if single:
+            return R[0], p[0], Jv[0], Jw[0]
+        return R, p, Jv, Jw
+
     def position_and_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """End-effector point (B,3) and translational Jacobian dp/dq (B,3,n)."""
         q, single = self._as_batch(q)

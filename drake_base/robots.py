@@ -30,6 +30,9 @@ class RobotConfig:
     base_frame: str = ""
     end_effector_frame: str = ""
     nominal_q: list[float] = dataclasses.field(default_factory=list)
+    # The model PyBullet loads for its IK baseline: "pybullet_data:<path>" for a model PyBullet
+    # ships, else a URL/path like model_url (default: model_url itself).
+    pybullet_model: str = ""
 
 
 @dataclasses.dataclass

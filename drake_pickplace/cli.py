@@ -146,6 +146,66 @@ def _cmd_sequence_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def _executor_settings(args):
+    from drake_pickplace.executors import ExecutorSettings
+
+    return ExecutorSettings(tolerance=args.tolerance, max_steps=args.max_steps,
+                            keep_pointing_down=args.keep_pointing_down, seed=args.seed)
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from drake_pickplace.layout import load_layout
+    from drake_pickplace.planning import plan_layout
+
+    robot = get_robot(args.robot)
+    check_writable(args.out)
+    if args.html:
+        check_writable(args.html, "--html")
+    layout = load_layout(args.objects, robot)
+    try:
+        plan = plan_layout(robot, layout, args.sequencer, args.executor, _executor_settings(args))
+    except RuntimeError as e:  # ExecutionError names the target; nothing is written
+        print(f"drake-pickplace plan: failed: {e}", file=sys.stderr)
+        return 1
+    plan.save(args.out)
+    if args.html:
+        from drake_pickplace.replay import write_plan_html
+
+        write_plan_html(robot, plan, args.html)
+    print(f"order {plan.order}: joint arc length {plan.arc_length:.3f} rad, execution "
+          f"{plan.duration:.2f} s; wrote {args.out}" + (f" and {args.html}" if args.html else ""))
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from drake_pickplace.demo import run_demo
+
+    run_demo(args.out_dir, objects=args.objects, seed=args.seed)
+    return 0
+
+
+def _cmd_benchmark(args: argparse.Namespace) -> int:
+    from drake_pickplace.benchmark import BenchmarkConfig, run_benchmark
+
+    for robot in args.robots:
+        get_robot(robot)
+    config = BenchmarkConfig(robots=args.robots, pairs=args.pairs, layouts=args.layouts,
+                             sizes=args.sizes, sequencers=args.sequencers,
+                             executors=args.executors, boxes=args.boxes, seed=args.seed,
+                             exact_max_objects=args.exact_max_objects, workers=args.workers)
+    run_benchmark(config, args.out_dir)
+    return 0
+
+
+def _add_executor_options(p) -> None:
+    p.add_argument("--tolerance", type=positive_float, default=1e-3, help="target tolerance (m)")
+    p.add_argument("--max-steps", type=positive_int, default=3000,
+                   help="step budget per leg of the reactive executors")
+    p.add_argument("--keep-pointing-down", action="store_true",
+                   help="metric-ik: keep the flange z axis pointing down (soft)")
+    p.add_argument("--seed", type=int, default=0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="drake-pickplace", description=__doc__)
     sub = parser.add_subparsers(title="subcommands", metavar="COMMAND")
@@ -229,6 +289,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out-dir", default="out/sequence_benchmark")
     p.set_defaults(func=_cmd_sequence_benchmark)
+
+    from drake_pickplace.executors import EXECUTORS
+
+    p = sub.add_parser("plan", help="sequence and execute a layout; a retimed joint trajectory")
+    p.add_argument("--robot", required=True)
+    p.add_argument("--objects", required=True, help="objects YAML file")
+    p.add_argument("--sequencer", choices=["euclidean", "mlp", "delan", "exact"], default="delan")
+    p.add_argument("--executor", choices=EXECUTORS, default="metric-ik")
+    p.add_argument("--out", required=True, help="PLAN.npz to write")
+    p.add_argument("--html", default=None, help="also write a Meshcat replay (StaticHtml)")
+    _add_executor_options(p)
+    p.set_defaults(func=_cmd_plan)
+
+    p = sub.add_parser("demo", help="10-object Panda task: tables and a replay (the main demo)")
+    p.add_argument("--objects", type=positive_int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out-dir", default="out/demo")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("benchmark", help="Tables 4.1, 4.2 and Figs. 4.5/4.6 for both robots")
+    p.add_argument("--robots", nargs="+", default=["panda", "ur5e"])
+    p.add_argument("--pairs", type=int, default=1000, help="start-goal pairs for Fig. 4.5/4.6")
+    p.add_argument("--layouts", type=positive_int, default=10)
+    p.add_argument("--sizes", type=positive_int, nargs="+", default=[4, 6, 10, 20, 50])
+    p.add_argument("--sequencers", nargs="+", default=["euclidean", "mlp", "delan", "exact"])
+    p.add_argument("--executors", nargs="+", choices=EXECUTORS, default=list(EXECUTORS))
+    p.add_argument("--boxes", nargs="+", default=["seed", "tabletop"])
+    p.add_argument("--exact-max-objects", type=positive_int, default=10,
+                   help="the exact sequencer only up to this many objects (it is slow)")
+    p.add_argument("--workers", type=positive_int, default=None, help="default: all cores")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out-dir", default="out/benchmark")
+    p.set_defaults(func=_cmd_benchmark)
     return parser
 
 

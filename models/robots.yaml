@@ -8,6 +8,7 @@ robots:
     base_frame: panda_link0
     end_effector_frame: panda_link8
     nominal_q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+    pybullet_model: pybullet_data:franka_panda/panda.urdf
   - name: ur5e
     model_url: package://drake_planning_models/ur5e.urdf
     base_frame: base_link

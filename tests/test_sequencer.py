@@ -57,7 +57,6 @@ def test_objective_equals_recomputed_scaled_cost():
 
 def test_asymmetry_changes_the_order():
     # Going 0 -> object A first is cheap one way only: a symmetric solver would not see it.
-    M = 2
     C = np.ones((5, 5))
     np.fill_diagonal(C, 0)
     C[0, 2] = 0.1  # depot -> pick of object 1 is cheap

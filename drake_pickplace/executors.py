@@ -1,0 +1,216 @@
+"""Executors: turn a start configuration and an ordered list of targets into joint paths.
+
+Each executor returns one waypoint array per leg (current configuration -> a configuration whose
+flange is within tolerance of the target). All are held to the same joint limits.
+
+* ``metric-ik``: the method's DeLaN metric IK (:mod:`drake_pickplace.metric_ik`);
+* ``jac-ik``: Drake's ``DoDifferentialInverseKinematics`` toward the target (ROS-KDL analogue);
+* ``pybullet-ik``: PyBullet's ``calculateInverseKinematics`` along a straight Cartesian line;
+* ``multi-ik``: several IK solutions per target, the nearest, joint-space line (IK-Fast analogue);
+* ``robotsp``: several IK solutions per target, shortest path through the layers (Dijkstra);
+* ``oracle``: one program over one configuration per target minimising the total joint distance.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_base.robots import Robot
+from drake_pickplace.arc_length import nearest_equivalent
+from drake_pickplace.ik_solutions import IkSolutions
+from drake_pickplace.metric_ik import MetricIkOptions, MetricIkStep, run_leg
+
+EXECUTORS = ("metric-ik", "jac-ik", "pybullet-ik", "multi-ik", "robotsp", "oracle")
+#: Straight joint-space legs are discretised at this spacing (rad).
+LINE_STEP = 0.02
+#: Differential IK's commanded flange speed is capped here (m/s).
+MAX_FLANGE_SPEED = 1.0
+
+
+class ExecutionError(RuntimeError):
+    """A target the executor could not reach; names the target."""
+
+    def __init__(self, target: int, reason: str):
+        super().__init__(f"target {target}: {reason}")
+        self.target = target
+
+
+@dataclass
+class ExecutorSettings:
+    tolerance: float = 1e-3
+    max_steps: int = 3000
+    dt: float = 0.02
+    w_rel: float = 1.0
+    keep_pointing_down: bool = False
+    ik_starts: int = 24
+    seed: int = 0
+
+
+def joint_line(q_a: np.ndarray, q_b: np.ndarray, step: float = LINE_STEP) -> np.ndarray:
+    count = max(2, int(np.ceil(np.linalg.norm(q_b - q_a) / step)) + 1)
+    s = np.linspace(0.0, 1.0, count)[:, None]
+    return (1 - s) * q_a + s * q_b
+
+
+def path_arc_length(legs: list[np.ndarray]) -> float:
+    return float(sum(np.sum(np.linalg.norm(np.diff(leg, axis=0), axis=1)) for leg in legs))
+
+
+# --- reactive executors -----------------------------------------------------------------------
+def metric_ik(robot: Robot, q0, targets, settings: ExecutorSettings, metric) -> list[np.ndarray]:
+    """``metric(x, x_goal) -> H``: the DeLaN metric (or any other, e.g. identity)."""
+    step = MetricIkStep(robot, MetricIkOptions(dt=settings.dt, w_rel=settings.w_rel,
+                                               tolerance=settings.tolerance,
+                                               max_steps=settings.max_steps,
+                                               keep_pointing_down=settings.keep_pointing_down))
+    legs, q = [], np.asarray(q0, float)
+    for k, x in enumerate(targets):
+        leg = run_leg(step, metric, q, x)
+        if not leg.reached:
+            raise ExecutionError(k, f"metric IK did not reach {np.round(x, 4).tolist()} within "
+                                    f"{settings.max_steps} steps")
+        legs.append(leg.q)
+        q = leg.q[-1]
+    return legs
+
+
+def jac_ik(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
+    from pydrake.multibody.inverse_kinematics import (
+        DifferentialInverseKinematicsParameters,
+        DifferentialInverseKinematicsStatus,
+        DoDifferentialInverseKinematics,
+    )
+
+    n = robot.num_positions
+    params = DifferentialInverseKinematicsParameters(n, n)
+    params.set_time_step(settings.dt)
+    params.set_joint_position_limits((robot.position_lower, robot.position_upper))
+    params.set_joint_velocity_limits((-robot.velocity_limit, robot.velocity_limit))
+    params.set_joint_acceleration_limits((-robot.acceleration_limit, robot.acceleration_limit))
+    legs, q, v = [], np.asarray(q0, float), np.zeros(n)
+    for k, x in enumerate(targets):
+        path = [q.copy()]
+        for _ in range(settings.max_steps):
+            p, J = robot.fk_jacobian(q)
+            error = x - p
+            if np.linalg.norm(error) <= settings.tolerance:
+                break
+            # eq. 4.7 with k = 1/dt (reach the target in one period), capped at a flange speed
+            V = error / settings.dt
+            V *= min(1.0, MAX_FLANGE_SPEED / np.linalg.norm(V))
+            result = DoDifferentialInverseKinematics(q, v, V, J, params)
+            if result.status == DifferentialInverseKinematicsStatus.kNoSolutionFound:
+                v = np.zeros(n)
+            else:
+                v = np.asarray(result.joint_velocities).ravel()
+            q = np.clip(q + v * settings.dt, robot.position_lower, robot.position_upper)
+            path.append(q.copy())
+        else:
+            raise ExecutionError(k, "differential IK got stuck before "
+                                    f"{np.round(x, 4).tolist()} ({settings.max_steps} steps)")
+        legs.append(np.array(path))
+    return legs
+
+
+def pybullet_ik(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
+    from drake_pickplace.pybullet_ik import PybulletIk
+
+    return PybulletIk(robot).execute(q0, targets, settings.tolerance)
+
+
+# --- IK-solution executors --------------------------------------------------------------------
+def _solutions(robot, targets, settings) -> list[np.ndarray]:
+    solver = IkSolutions(robot, starts=settings.ik_starts, seed=settings.seed)
+    layers = []
+    for k, x in enumerate(targets):
+        sols = solver.solve(x)
+        if len(sols) == 0:
+            raise ExecutionError(k, f"no IK solution for {np.round(x, 4).tolist()}")
+        layers.append(sols)
+    return layers
+
+
+def multi_ik(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
+    legs, q = [], np.asarray(q0, float)
+    for sols in _solutions(robot, targets, settings):
+        near = nearest_equivalent(sols, q, robot.position_lower, robot.position_upper)
+        best = near[np.argmin(np.linalg.norm(near - q, axis=1))]
+        legs.append(joint_line(q, best))
+        q = best
+    return legs
+
+
+def shortest_layered_path(q0: np.ndarray, layers: list[np.ndarray]) -> list[np.ndarray]:
+    """Dijkstra from q0 through one node per layer, edge weight = joint distance."""
+    start = (-1, 0)
+    dist = {start: 0.0}
+    parent = {}
+    heap = [(0.0, -1, 0)]
+    goal = None
+    while heap:
+        d, layer, index = heapq.heappop(heap)
+        if d > dist.get((layer, index), np.inf):
+            continue
+        if layer == len(layers) - 1:
+            goal = (layer, index)
+            break
+        q = q0 if layer < 0 else layers[layer][index]
+        nxt = layers[layer + 1]
+        for j, w in enumerate(np.linalg.norm(nxt - q, axis=1)):
+            node = (layer + 1, j)
+            if d + w < dist.get(node, np.inf):
+                dist[node] = d + w
+                parent[node] = (layer, index)
+                heapq.heappush(heap, (d + w, layer + 1, j))
+    path = []
+    node = goal
+    while node != start:
+        path.append(layers[node[0]][node[1]])
+        node = parent[node]
+    return path[::-1]
+
+
+def robotsp(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
+    q0 = np.asarray(q0, float)
+    configs = shortest_layered_path(q0, _solutions(robot, targets, settings))
+    return [joint_line(a, b) for a, b in zip([q0] + configs[:-1], configs)]
+
+
+def oracle(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
+    """min sum_k ||q_k - q_{k-1}|| (smoothed) over one configuration per target, FK(q_k) = x_k,
+    from the RoboTSP path: the lower bound the executors are measured against."""
+    from pydrake.multibody.inverse_kinematics import PositionConstraint
+    from pydrake.solvers import MathematicalProgram, SnoptSolver
+    from pydrake.symbolic import sqrt
+
+    q0 = np.asarray(q0, float)
+    init = np.array(shortest_layered_path(q0, _solutions(robot, targets, settings)))
+    K, n = init.shape
+    plant = robot.plant
+    prog = MathematicalProgram()
+    q = prog.NewContinuousVariables(K, n, "q")
+    contexts = [plant.CreateDefaultContext() for _ in range(K)]
+    for k in range(K):
+        x = np.asarray(targets[k], float)
+        prog.AddConstraint(PositionConstraint(plant, plant.world_frame(), x, x,
+                                              robot.end_effector_frame(), np.zeros(3),
+                                              contexts[k]), q[k])
+        prog.AddBoundingBoxConstraint(robot.position_lower, robot.position_upper, q[k])
+    eps = 1e-8  # smooths the norm at zero (a leg between coincident targets)
+    for k in range(K):
+        d = q[k] - (q0 if k == 0 else q[k - 1])
+        prog.AddCost(sqrt(d.dot(d) + eps))
+    prog.SetInitialGuess(q, init)
+    result = SnoptSolver().Solve(prog)
+    best = result.GetSolution(q) if result.is_success() else init
+    reached = np.linalg.norm(robot.fk(best) - np.asarray(targets), axis=1) <= settings.tolerance
+    if not reached.all() or np.any(best < robot.position_lower - 1e-9) or np.any(
+            best > robot.position_upper + 1e-9):
+        best = init
+    total = path_arc_length([np.vstack([q0[None], best])])
+    if total > path_arc_length([np.vstack([q0[None], init])]):
+        best = init
+    return [joint_line(a, b) for a, b in zip(np.vstack([q0[None], best[:-1]]), best)]

@@ -1,0 +1,126 @@
+"""The method's executor: DeLaN metric IK (thesis eq. 4.8), one small reusable Drake QP a step.
+
+Each step solves, for the joint velocity qdot over one period dt,
+
+    min 0.5 (x_next - x_f)^T H (x_next - x_f) + w ||qdot||^2
+    s.t. x_next = FK(q + qdot dt), joint position, velocity and acceleration limits,
+
+with H = H(x, x_f) from the DeLaN model evaluated at the current position (the method's
+simplification that makes the cost convex). The FK equality is linearised at the current q
+(x_next = x + J qdot dt, one SQP step, re-linearised every step), so each step is a box-constrained
+QP in n variables solved by OSQP in a program built once and updated in place.
+
+w is relative: w = w_rel * lambda_max(dt^2 J^T H J), so the step blends the H-weighted
+Gauss-Newton step (w_rel -> 0, an end-effector straight line like differential IK) with the
+joint-space gradient of the learned value, -J^T H (x - x_f) (w_rel large), which is what moves the
+arm along the learned metric.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+
+from drake_base.robots import Robot
+
+
+@dataclass
+class MetricIkOptions:
+    dt: float = 0.02
+    w_rel: float = 1.0
+    tolerance: float = 1e-3  # m
+    max_steps: int = 3000
+    keep_pointing_down: bool = False
+    orientation_weight: float = 1.0
+
+
+@dataclass
+class LegResult:
+    q: np.ndarray  # (L, n) waypoints, first = start
+    reached: bool
+    steps: int
+    step_times: list[float] = field(default_factory=list)
+
+
+class MetricIkStep:
+    """One metric-IK step as a reusable Drake program (no allocation per step)."""
+
+    def __init__(self, robot: Robot, options: MetricIkOptions | None = None):
+        self.robot = robot
+        self.options = options or MetricIkOptions()
+        n = robot.num_positions
+        prog = MathematicalProgram()
+        self._qd = prog.NewContinuousVariables(n, "qdot")
+        self._cost = prog.AddQuadraticCost(np.eye(n), np.zeros(n), self._qd, is_convex=True)
+        self._bounds = prog.AddBoundingBoxConstraint(-np.ones(n), np.ones(n), self._qd)
+        self._prog = prog
+        self._solver = OsqpSolver()
+        self._solver_options = SolverOptions()
+        sid = self._solver.solver_id()
+        for name, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7), ("polishing", 1),
+                            ("verbose", 0), ("max_iter", 4000)):
+            self._solver_options.SetOption(sid, name, value)
+
+    def bounds(self, q: np.ndarray, qd_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r, dt = self.robot, self.options.dt
+        lower = np.maximum.reduce([-r.velocity_limit, (r.position_lower - q) / dt,
+                                   qd_prev - r.acceleration_limit * dt])
+        upper = np.minimum.reduce([r.velocity_limit, (r.position_upper - q) / dt,
+                                   qd_prev + r.acceleration_limit * dt])
+        return lower, np.maximum(upper, lower)
+
+    def solve(self, q: np.ndarray, qd_prev: np.ndarray, x_goal: np.ndarray, H: np.ndarray
+              ) -> np.ndarray:
+        """The joint velocity for this period (the program's qdot)."""
+        o = self.options
+        dt = o.dt
+        R, x, Jv, Jw = self.robot.kinematics.pose_and_jacobians(q)
+        A = dt * Jv
+        e = x - x_goal
+        Q = A.T @ H @ A
+        g = A.T @ H @ e
+        if o.keep_pointing_down:
+            # Soft: the tool z axis a = R e_z should stay -z_W; da = (w x a) dt = -[a]x Jw qdot dt
+            a = R[:, 2]
+            skew = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+            B = -skew @ Jw * dt
+            r = a - np.array([0.0, 0.0, -1.0])
+            Q = Q + o.orientation_weight * B.T @ B
+            g = g + o.orientation_weight * B.T @ r
+        w = o.w_rel * max(np.linalg.eigvalsh(Q)[-1], 1e-12)
+        hessian = Q + (2 * w + 1e-9) * np.eye(len(q))
+        self._cost.evaluator().UpdateCoefficients(hessian, g, 0.0, is_convex=True)
+        lower, upper = self.bounds(q, qd_prev)
+        self._bounds.evaluator().set_bounds(lower, upper)
+        result = self._solver.Solve(self._prog, None, self._solver_options)
+        if not result.is_success():
+            return np.zeros_like(q)
+        return np.clip(result.GetSolution(self._qd), lower, upper)
+
+
+def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
+            qd_start: np.ndarray | None = None) -> LegResult:
+    """Steps from ``q_start`` until FK is within tolerance of ``x_goal`` or the budget ends.
+
+    ``metric(x, x_goal) -> H`` (3x3) is evaluated at the current position every step."""
+    o = step.options
+    robot = step.robot
+    q = np.array(q_start, float)
+    qd = np.zeros_like(q) if qd_start is None else np.array(qd_start, float)
+    path = [q.copy()]
+    times = []
+    for k in range(o.max_steps):
+        x = robot.fk(q)
+        if np.linalg.norm(x - x_goal) <= o.tolerance:
+            return LegResult(np.array(path), True, k, times)
+        start = time.perf_counter()
+        H = metric(x, x_goal)
+        qd = step.solve(q, qd, x_goal, H)
+        times.append(time.perf_counter() - start)
+        q = np.clip(q + qd * o.dt, robot.position_lower, robot.position_upper)
+        path.append(q.copy())
+    reached = np.linalg.norm(robot.fk(q) - x_goal) <= o.tolerance
+    return LegResult(np.array(path), bool(reached), o.max_steps, times)

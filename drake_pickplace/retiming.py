@@ -1,0 +1,50 @@
+"""Time-optimal retiming of a joint path with Drake's Toppra (thesis Table 4.2)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.optimization import CalcGridPointsOptions, Toppra
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_base.robots import Robot
+
+#: Toppra enforces the limits at grid points; this margin keeps the samples in between inside.
+LIMIT_MARGIN = 0.98
+
+
+def path_parameter(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cumulative joint distance along waypoints (duplicates dropped): (s, q)."""
+    step = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    keep = np.concatenate([[True], step > 1e-9])
+    q = q[keep]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))])
+    return s, q
+
+
+def retime_leg(robot: Robot, waypoints: np.ndarray, sample_dt: float = 0.02
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Rest-to-rest time-optimal samples of one leg: (t (T,), q (T, n)), t from 0."""
+    s, q = path_parameter(waypoints)
+    if len(s) < 2:
+        return np.zeros(1), q[:1]
+    if len(s) == 2:
+        path = PiecewisePolynomial.FirstOrderHold(s, q.T)
+    else:
+        path = PiecewisePolynomial.CubicShapePreserving(s, q.T, zero_end_point_derivatives=False)
+    options = CalcGridPointsOptions()
+    options.min_points = max(50, min(400, 4 * len(s)))
+    gridpoints = Toppra.CalcGridPoints(path, options)
+    toppra = Toppra(path, robot.plant, gridpoints)
+    v = LIMIT_MARGIN * robot.velocity_limit
+    a = LIMIT_MARGIN * robot.acceleration_limit
+    toppra.AddJointVelocityLimit(-v, v)
+    toppra.AddJointAccelerationLimit(-a, a)
+    s_of_t = toppra.SolvePathParameterization()
+    if s_of_t is None:
+        raise RuntimeError("Toppra found no time parameterisation for a leg")
+    duration = s_of_t.end_time()
+    t = np.linspace(0.0, duration, max(2, int(np.ceil(duration / sample_dt)) + 1))
+    s_t = np.clip([s_of_t.value(ti)[0, 0] for ti in t], s[0], s[-1])
+    samples = np.array([path.value(si).ravel() for si in s_t])
+    samples[-1] = q[-1]
+    return t, samples

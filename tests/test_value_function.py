@@ -1,0 +1,134 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from drake_pickplace.checkpoints import load_checkpoint, save_checkpoint, shipped_checkpoint
+from drake_pickplace.networks import DelanValue, MlpValue
+from drake_pickplace.systems import ValueFunction
+from drake_pickplace.training import TrainConfig, train
+from drake_pickplace.value_functions import NetworkCost
+from drake_pickplace.value_report import evaluate_split
+
+ROBOTS = ["panda", "ur5e"]
+
+
+def _points(n, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return torch.rand(n, 3, generator=g) * 1.6 - 0.8
+
+
+@pytest.mark.parametrize("diagonal", ["softplus", "relu"])
+def test_metric_is_positive_definite_and_v_vanishes_on_diagonal(diagonal):
+    torch.manual_seed(0)
+    model = DelanValue(diagonal=diagonal)
+    if diagonal == "relu":  # a dead ReLU diagonal: only eps * I keeps H definite
+        torch.nn.init.constant_(model.diag_head.bias, -10.0)
+    a, b = _points(500, 1), _points(500, 2)
+    with torch.no_grad():
+        H = model.metric(a, b)
+        assert torch.allclose(H, H.transpose(-1, -2))
+        assert torch.linalg.eigvalsh(H).min() > 0
+        assert torch.all(model(a, a) == 0)
+        dx = a - b
+        v = torch.einsum("ni,nij,nj->n", dx, H, dx)
+        assert torch.allclose(model(a, b), v, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("model", [DelanValue(), MlpValue()])
+def test_cost_matrix_matches_pairwise_evaluation(model):
+    p = _points(9)
+    with torch.no_grad():
+        C = model.cost_matrix(p)
+        i, j = torch.meshgrid(torch.arange(9), torch.arange(9), indexing="ij")
+        pairwise = model.arc_length(p[i.ravel()], p[j.ravel()]).reshape(9, 9)
+    assert torch.allclose(C, pairwise, rtol=1e-4, atol=1e-5)
+
+
+def test_training_is_deterministic_and_learns(panda):
+    rng = np.random.default_rng(0)
+    x_i, x_j = rng.uniform(-0.5, 0.5, (2, 400, 3))
+    data = {"x_start": x_i, "x_goal": x_j, "success": np.ones(400, bool),
+            "arc_length": 2.0 * np.linalg.norm(x_i - x_j, axis=1)}
+    config = TrainConfig(max_epochs=15, patience=None, learning_rate=3e-3)
+    first = train(data, config, progress=False)
+    second = train(data, config, progress=False)
+    assert first[2]["test"] == second[2]["test"]
+    assert first[2]["test"]["median_relative"] < 0.5
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("kind", ["delan", "mlp"])
+def test_shipped_models_reach_reported_errors(robot, kind):
+    _, meta = load_checkpoint(shipped_checkpoint(robot, kind), robot, kind)
+    measured = evaluate_split(robot, kind)
+    for split in ("train", "test"):
+        for key in ("mse", "median_relative"):
+            assert measured[split][key] == pytest.approx(meta["metrics"][split][key], rel=1e-3)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_shipped_delan_beats_mlp(robot):
+    delan = evaluate_split(robot, "delan")["test"]
+    mlp = evaluate_split(robot, "mlp")["test"]
+    assert delan["median_relative"] < mlp["median_relative"]
+
+
+def test_value_function_system_in_diagram():
+    cost = NetworkCost.load("panda", "delan")
+    x, goal = np.array([0.4, 0.1, 0.4]), np.array([-0.3, 0.2, 0.5])
+    builder = DiagramBuilder()
+    system = builder.AddSystem(ValueFunction(cost))
+    builder.Connect(builder.AddSystem(ConstantVectorSource(x)).get_output_port(),
+                    system.GetInputPort("position"))
+    builder.Connect(builder.AddSystem(ConstantVectorSource(goal)).get_output_port(),
+                    system.GetInputPort("goal"))
+    diagram = builder.Build()
+    context = system.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    value = system.GetOutputPort("value").Eval(context)
+    H = system.GetOutputPort("metric").Eval(context).reshape(3, 3)
+    assert value[0] == pytest.approx(cost.arc_length(x[None], goal[None])[0], rel=1e-6)
+    assert value[0] == pytest.approx(np.sqrt((x - goal) @ H @ (x - goal)), rel=1e-4)
+
+
+def test_bad_checkpoints_are_rejected(tmp_path):
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(ValueError, match="damaged"):
+        load_checkpoint(junk)
+    with pytest.raises(ValueError, match="trained for robot 'panda'"):
+        load_checkpoint(shipped_checkpoint("panda", "delan"), robot="ur5e")
+    with pytest.raises(ValueError, match="holds a 'delan' model"):
+        load_checkpoint(shipped_checkpoint("panda", "delan"), kind="mlp")
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "missing.pt")
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(shipped_checkpoint("panda", "delan").read_bytes()[:500])
+    with pytest.raises(ValueError, match="damaged"):
+        load_checkpoint(truncated)
+    other = tmp_path / "other.pt"
+    save_checkpoint(other, DelanValue(hidden=8), "panda", {"hidden": 16}, {}, {})
+    with pytest.raises(ValueError, match="does not match"):
+        load_checkpoint(other)
+
+
+def test_value_cli(tmp_path):
+    query = tmp_path / "q.npz"
+    rng = np.random.default_rng(0)
+    np.savez(query, x_start=rng.uniform(0.3, 0.5, (4, 3)), x_goal=rng.uniform(0.3, 0.5, (4, 3)))
+    for model in ("euclidean", "delan"):
+        out = tmp_path / f"{model}.npz"
+        subprocess.run([sys.executable, "-m", "drake_pickplace", "value", "--robot", "panda",
+                        "--model", model, "--query", str(query), "--out", str(out)], check=True,
+                       capture_output=True)
+        with np.load(out) as f:
+            assert f["value"].shape == (4,) and np.all(f["value"] > 0)
+    np.savez(query, x_start=np.full((2, 3), np.nan), x_goal=np.zeros((2, 3)))
+    bad = subprocess.run([sys.executable, "-m", "drake_pickplace", "value", "--robot", "panda",
+                          "--model", "delan", "--query", str(query), "--out",
+                          str(tmp_path / "x.npz")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "non-finite" in bad.stderr
