@@ -43,7 +43,7 @@ class ExecutorSettings:
     tolerance: float = 1e-3
     max_steps: int = 3000
     dt: float = 0.02
-    w_rel: float = 1.0
+    w_rel: float = 3.0
     keep_pointing_down: bool = False
     ik_starts: int = 24
     seed: int = 0

@@ -30,7 +30,7 @@ from drake_base.robots import Robot
 @dataclass
 class MetricIkOptions:
     dt: float = 0.02
-    w_rel: float = 1.0
+    w_rel: float = 3.0
     tolerance: float = 1e-3  # m
     max_steps: int = 3000
     keep_pointing_down: bool = False

@@ -119,7 +119,7 @@ def build_metric_ik_diagram(robot, cost, goal: np.ndarray, q0: np.ndarray, optio
     parts = {"controller": controller, "value": value, "integrator": integrator}
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, SceneGraph
-        from pydrake.multibody.plant import MultibodyPositionToGeometryPose
+        from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
         scene_graph = builder.AddSystem(SceneGraph())
         plant = MultibodyPlant(0.0)

@@ -1,0 +1,142 @@
+"""Generates the shipped benchmark scenes in ``models/scenes/`` (``drake-rtvs make-scenes``).
+
+Eight room-like scenes textured with real photographs and textures that scikit-image ships
+(nothing is downloaded), with geometry at several depths, spanning easy to hard start-goal pairs
+(overlap, texture, rotation, translation). Camera poses look along +x (rpy [-90, 0, -90]);
+roll -90 - a tilts the view down by a degrees, yaw -90 + b turns it left by b degrees.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from drake_base.atomic_io import save_text
+
+TEXTURES = {
+    "astronaut": "astronaut", "chelsea": "chelsea", "coffee": "coffee", "rocket": "rocket",
+    "hubble": "hubble_deep_field", "ihc": "immunohistochemistry", "retina": "retina",
+    "brick": "brick", "grass": "grass", "gravel": "gravel", "camera": "camera", "moon": "moon",
+    "coins": "coins",
+}
+
+
+def _write_textures(folder: Path) -> None:
+    import skimage.data
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, loader in TEXTURES.items():
+        image = getattr(skimage.data, loader)()
+        if image.ndim == 2:
+            image = np.stack([image] * 3, axis=-1)
+        image = image[..., :3]
+        scale = 512 / max(image.shape[:2])
+        if scale < 1:
+            image = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        cv2.imwrite(str(folder / f"{name}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+
+
+def _room(back: str, left: str, right: str, floor: str, depth: float = 6.0) -> list[dict]:
+    """Floor, ceiling and three walls of a room in front of the camera (x forward)."""
+    return [
+        {"box": [depth + 2, 6.0, 0.05], "xyz": [depth / 2, 0, -0.025], "texture": floor},
+        {"box": [depth + 2, 6.0, 0.05], "xyz": [depth / 2, 0, 3.0], "texture": "textures/moon.png"},
+        {"box": [0.05, 6.0, 3.0], "xyz": [depth, 0, 1.5], "texture": back},
+        {"box": [depth + 2, 0.05, 3.0], "xyz": [depth / 2, 3.0, 1.5], "texture": left},
+        {"box": [depth + 2, 0.05, 3.0], "xyz": [depth / 2, -3.0, 1.5], "texture": right},
+    ]
+
+
+def _box(size, xyz, texture, yaw=0.0) -> dict:
+    return {"box": list(size), "xyz": list(xyz), "rpy_deg": [0, 0, yaw],
+            "texture": f"textures/{texture}.png"}
+
+
+def _pose(xyz, tilt=0.0, turn=0.0, roll=0.0) -> dict:
+    return {"xyz": list(xyz), "rpy_deg": [-90.0 - tilt, roll, -90.0 + turn]}
+
+
+T = "textures/{}.png".format
+
+SCENES = {
+    "gallery_easy": dict(
+        description="Photo wall and two boxes; a short, mostly translational move.",
+        objects=_room(T("astronaut"), T("brick"), T("brick"), T("gravel"))
+        + [_box([0.6, 0.6, 0.9], [3.2, 0.8, 0.45], "coffee"),
+           _box([0.5, 0.5, 0.5], [4.0, -1.0, 0.25], "chelsea", 20)],
+        initial=_pose([0.6, 0.25, 1.3], 8, 4), goal=_pose([0.9, 0.0, 1.4], 10, 0)),
+    "photo_wall": dict(
+        description="A flat textured back wall: low parallax, moderate translation.",
+        objects=_room(T("hubble"), T("gravel"), T("gravel"), T("grass")),
+        initial=_pose([0.3, 0.5, 1.2], 5, 8), goal=_pose([1.0, 0.1, 1.5], 8, -2)),
+    "boxes_depth": dict(
+        description="Boxes at 1.5 to 4 m in front of a photo wall: strong depth variation.",
+        objects=_room(T("rocket"), T("brick"), T("ihc"), T("gravel"))
+        + [_box([0.5, 0.5, 1.0], [2.0, 0.6, 0.5], "astronaut", 15),
+           _box([0.6, 0.6, 0.6], [2.8, -0.7, 0.3], "coffee", -10),
+           _box([0.8, 0.4, 1.4], [4.0, 0.2, 0.7], "chelsea")],
+        initial=_pose([0.2, -0.4, 1.1], 10, -6), goal=_pose([1.0, 0.3, 1.3], 12, 6)),
+    "lounge": dict(
+        description="A furnished room; translation and rotation about the vertical axis.",
+        objects=_room(T("coffee"), T("astronaut"), T("retina"), T("gravel"))
+        + [_box([1.6, 0.8, 0.45], [3.5, 0.0, 0.225], "ihc"),
+           _box([0.4, 0.4, 1.8], [4.6, 1.8, 0.9], "rocket"),
+           _box([0.5, 0.5, 0.8], [2.6, -1.6, 0.4], "chelsea", 30)],
+        initial=_pose([0.0, 0.6, 1.4], 12, 12), goal=_pose([1.2, -0.2, 1.2], 8, -5)),
+    "corridor": dict(
+        description="A long room seen down its length: a large forward translation.",
+        objects=_room(T("astronaut"), T("coins"), T("camera"), T("grass"), depth=8.0)
+        + [_box([0.5, 0.5, 1.2], [5.0, 1.5, 0.6], "coffee"),
+           _box([0.5, 0.5, 1.2], [5.0, -1.5, 0.6], "rocket")],
+        initial=_pose([0.0, 0.3, 1.5], 5, 6), goal=_pose([1.8, -0.2, 1.3], 6, -8)),
+    "rotation_heavy": dict(
+        description="Mostly rotation: the view turns by about 30 degrees.",
+        objects=_room(T("retina"), T("chelsea"), T("coffee"), T("gravel"))
+        + [_box([0.6, 0.6, 0.9], [3.0, 1.2, 0.45], "astronaut"),
+           _box([0.6, 0.6, 0.9], [3.0, -1.2, 0.45], "rocket")],
+        initial=_pose([0.5, 0.2, 1.3], 15, 18, 5), goal=_pose([0.8, 0.0, 1.4], 5, -8)),
+    "low_texture": dict(
+        description="Grey, repetitive textures (brick, gravel, grass): weak, ambiguous flow.",
+        objects=_room(T("brick"), T("gravel"), T("grass"), T("gravel"))
+        + [_box([0.7, 0.7, 0.7], [3.0, 0.5, 0.35], "camera"),
+           _box([0.6, 0.6, 1.0], [3.8, -0.9, 0.5], "coins")],
+        initial=_pose([0.2, 0.5, 1.2], 6, 10), goal=_pose([1.2, 0.0, 1.35], 10, -3)),
+    "far_overlap": dict(
+        description="The hardest: large translation and rotation, partial overlap at start.",
+        objects=_room(T("ihc"), T("astronaut"), T("rocket"), T("gravel"))
+        + [_box([0.8, 0.8, 0.8], [3.2, 0.0, 0.4], "coffee", 25),
+           _box([0.5, 0.5, 1.5], [4.2, 1.4, 0.75], "chelsea")],
+        initial=_pose([0.0, -0.7, 1.5], 4, -14), goal=_pose([1.6, 0.5, 1.2], 12, 10)),
+}
+
+
+def _yaml(scene: dict) -> str:
+    def vec(v):
+        return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+
+    lines = [f"# {scene['description']}",
+             "# Generated by `drake-rtvs make-scenes`; textures from scikit-image's sample data.",
+             f"description: {scene['description']!r}",
+             "camera: {width: 512, height: 384, fov_y_deg: 73.7}",
+             f"initial_pose: {{xyz: {vec(scene['initial']['xyz'])}, "
+             f"rpy_deg: {vec(scene['initial']['rpy_deg'])}}}",
+             f"goal_pose: {{xyz: {vec(scene['goal']['xyz'])}, "
+             f"rpy_deg: {vec(scene['goal']['rpy_deg'])}}}",
+             "objects:"]
+    for obj in scene["objects"]:
+        rpy = obj.get("rpy_deg", [0, 0, 0])
+        lines.append(f"  - {{box: {vec(obj['box'])}, xyz: {vec(obj['xyz'])}, rpy_deg: {vec(rpy)}, "
+                     f"texture: {obj['texture']}}}")
+    return "\n".join(lines) + "\n"
+
+
+def make_scenes(folder: Path) -> list[Path]:
+    _write_textures(folder / "textures")
+    paths = []
+    for name, scene in SCENES.items():
+        path = folder / f"{name}.yaml"
+        save_text(path, _yaml(scene))
+        paths.append(path)
+    return paths

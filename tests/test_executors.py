@@ -1,0 +1,106 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from drake_pickplace.executors import EXECUTORS, ExecutionError, ExecutorSettings
+from drake_pickplace.layout import random_layout
+from drake_pickplace.metric_ik import MetricIkOptions, MetricIkStep, run_leg
+from drake_pickplace.planning import plan_layout
+from drake_pickplace.systems import build_metric_ik_diagram
+from drake_pickplace.task_space import TABLETOP_BOX
+from drake_pickplace.value_functions import get_cost
+
+
+@pytest.fixture(scope="module")
+def small_layouts(panda, ur5e):
+    return {r.name: random_layout(r, 2, TABLETOP_BOX, np.random.default_rng(4))
+            for r in (panda, ur5e)}
+
+
+@pytest.mark.parametrize("robot_name", ["panda", "ur5e"])
+@pytest.mark.parametrize("executor", EXECUTORS)
+def test_every_executor_plan_is_valid(robot_name, executor, small_layouts, request):
+    robot = request.getfixturevalue(robot_name)
+    layout = small_layouts[robot_name]
+    plan = plan_layout(robot, layout, "delan", executor)
+    # plan_layout checks these itself; assert them here independently.
+    assert len(plan.targets) == 2 * layout.num_objects + 1
+    error = np.linalg.norm(robot.fk(plan.q[plan.target_index]) - plan.targets, axis=1)
+    assert np.all(error <= 1e-3 + 1e-9)
+    assert np.all(plan.q >= robot.position_lower - 1e-9)
+    assert np.all(plan.q <= robot.position_upper + 1e-9)
+    speed = np.abs(np.diff(plan.q, axis=0)) / np.diff(plan.t)[:, None]
+    assert np.all(speed <= robot.velocity_limit * 1.001)
+    assert np.all(np.diff(plan.t) > 0) and plan.arc_length > 0
+    np.testing.assert_allclose(plan.q[0], layout.start_q)
+
+
+def test_oracle_is_a_lower_bound(panda, small_layouts):
+    layout = small_layouts["panda"]
+    arcs = {e: plan_layout(panda, layout, "euclidean", e).arc_length
+            for e in ("oracle", "multi-ik", "robotsp")}
+    assert arcs["oracle"] <= arcs["robotsp"] + 1e-6 and arcs["robotsp"] <= arcs["multi-ik"] + 1e-6
+
+
+def test_metric_ik_tolerance_and_budget(panda):
+    delan = get_cost("panda", "delan")
+    goal = np.array([0.45, 0.2, 0.35])
+    step = MetricIkStep(panda, MetricIkOptions(tolerance=5e-4))
+    leg = run_leg(step, delan.metric, panda.nominal_q, goal)
+    assert leg.reached and np.linalg.norm(panda.fk(leg.q[-1]) - goal) <= 5e-4
+    assert np.median(leg.step_times) < 5e-3  # the benchmark reports the real figure
+    short = run_leg(MetricIkStep(panda, MetricIkOptions(max_steps=3)), delan.metric,
+                    panda.nominal_q, goal)
+    assert not short.reached and short.steps == 3
+    layout = random_layout(panda, 1, TABLETOP_BOX, np.random.default_rng(0))
+    with pytest.raises(ExecutionError, match="target 0"):
+        plan_layout(panda, layout, "euclidean", "metric-ik", ExecutorSettings(max_steps=2))
+
+
+def test_metric_ik_controller_under_simulator(panda):
+    delan = get_cost("panda", "delan")
+    goal = np.array([0.4, -0.2, 0.4])
+    diagram, parts = build_metric_ik_diagram(panda, delan, goal, panda.nominal_q)
+    context = diagram.CreateDefaultContext()
+    parts["integrator"].set_integral_value(
+        parts["integrator"].GetMyMutableContextFromRoot(context), panda.nominal_q)
+    simulator = Simulator(diagram, context)
+    simulator.AdvanceTo(4.0)
+    q = parts["integrator"].get_output_port().Eval(
+        parts["integrator"].GetMyContextFromRoot(context))
+    assert np.linalg.norm(panda.fk(q) - goal) < 2e-3
+    assert np.all(q >= panda.position_lower) and np.all(q <= panda.position_upper)
+
+
+def test_plan_cli_and_replay(tmp_path, panda):
+    layout = random_layout(panda, 2, TABLETOP_BOX, np.random.default_rng(1))
+    objects = tmp_path / "objects.yaml"
+    layout.save(objects)
+    out, html = tmp_path / "plan.npz", tmp_path / "replay.html"
+    subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
+                    "--objects", str(objects), "--sequencer", "delan", "--executor", "multi-ik",
+                    "--out", str(out), "--html", str(html)], check=True, capture_output=True)
+    with np.load(out) as f:
+        assert f["q"].shape[1] == 7 and f["targets"].shape == (5, 3)
+        assert len(f["t"]) == len(f["q"]) and len(f["target_index"]) == 5
+    text = html.read_text()
+    assert "<html" in text.lower() and len(text) > 10_000
+
+
+def test_plan_cli_failures_write_nothing(tmp_path):
+    objects = tmp_path / "objects.yaml"
+    objects.write_text("objects:\n  - {pick: [0.5, 0.1, 0.3], place: [0.4, 0.2, 0.4]}\n"
+                       "  - {pick: [1.9, 0.1, 0.3], place: [0.4, 0.2, 0.4]}\n")
+    out = tmp_path / "plan.npz"
+    bad = subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
+                          "--objects", str(objects), "--executor", "jac-ik", "--out", str(out)],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "object 1 pick" in bad.stderr and not out.exists()
+    objects.write_text("objects:\n  - {pick: [0.5, 0.1, 0.3], place: [0.4, 0.2, 0.4]}\n")
+    budget = subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
+                             "--objects", str(objects), "--executor", "metric-ik",
+                             "--max-steps", "2", "--out", str(out)], capture_output=True, text=True)
+    assert budget.returncode == 1 and "target 0" in budget.stderr and not out.exists()
