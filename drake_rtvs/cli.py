@@ -4,12 +4,140 @@ from __future__ import annotations
 
 import argparse
 
-from drake_base.cli_support import run_main
+from drake_base.atomic_io import check_writable
+from drake_base.cli_support import nonnegative_float, positive_int, run_main
+
+
+def _quiet_torch() -> None:
+    import torch
+
+    torch.set_num_threads(1)  # the controller's tensors are tiny: threads only add overhead
+
+
+def _cmd_scenes(args) -> int:
+    from drake_rtvs.scene import load_scene, shipped_scenes
+    from drake_rtvs.se3 import pose_error
+
+    for name in shipped_scenes():
+        scene = load_scene(name)
+        t, r = pose_error(scene.X_WC_initial, scene.X_WC_goal)
+        print(f"{name:<16} {t:5.2f} m {r:5.1f} deg  {scene.config.description}")
+    return 0
+
+
+def _cmd_make_scenes(args) -> int:
+    from pathlib import Path
+
+    from drake_rtvs.make_scenes import make_scenes
+
+    for path in make_scenes(Path(args.out_dir)):
+        print(f"wrote {path}")
+    return 0
+
+
+def _cmd_servo(args) -> int:
+    from tqdm import tqdm
+
+    from drake_rtvs.scene import load_scene
+    from drake_rtvs.servo import ServoOptions, run_servo
+
+    _quiet_torch()
+    scene = load_scene(args.scene)
+    check_writable(args.out)
+    if args.html:
+        check_writable(args.html, "--html")
+    options = ServoOptions(controller=args.controller, depth=args.depth, flow=args.flow,
+                           max_steps=args.max_steps, noise=args.noise, seed=args.seed)
+    bar = tqdm(total=args.max_steps, desc=f"{args.controller} on {scene.name}", unit="step")
+
+    def progress(n, error):
+        bar.n = n
+        bar.set_postfix(photometric=f"{error:.0f}")
+        bar.refresh()
+
+    run = run_servo(scene, options, progress)
+    bar.close()
+    run.save(args.out)
+    if args.html:
+        from drake_rtvs.replay import write_run_html
+
+        write_run_html(scene, run.X_WC, args.html, options.dt)
+    print(f"{run.status} after {run.steps} steps: final error {100 * run.final_translation_error:.1f}"
+          f" cm, {run.final_rotation_error_deg:.2f} deg (from {run.initial_translation_error:.2f} m,"
+          f" {run.initial_rotation_error_deg:.1f} deg); controller median "
+          f"{1e3 * float(_median(run.t_control)):.2f} ms, flow {1e3 * float(_median(run.t_flow)):.1f}"
+          f" ms; wrote {args.out}")
+    return 0 if run.status == "converged" else 3
+
+
+def _median(values):
+    import numpy as np
+
+    return np.median(values) if len(values) else float("nan")
+
+
+def _cmd_benchmark(args) -> int:
+    from drake_rtvs.benchmark import run_benchmark
+
+    _quiet_torch()
+    run_benchmark(args.scenes, args.controllers, args.out_dir, noise=args.noise,
+                  max_steps=args.max_steps, workers=args.workers, seed=args.seed)
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from drake_rtvs.demo import run_demo
+
+    _quiet_torch()
+    run_demo(args.out_dir, scene=args.scene)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from drake_rtvs.laws import DEPTH_MODES
+
     parser = argparse.ArgumentParser(prog="drake-rtvs", description=__doc__)
-    parser.add_subparsers(title="subcommands", metavar="COMMAND")
+    sub = parser.add_subparsers(title="subcommands", metavar="COMMAND")
+    p = sub.add_parser("scenes", help="list the shipped scenes")
+    p.set_defaults(func=_cmd_scenes)
+
+    p = sub.add_parser("make-scenes", help="regenerate the shipped scenes and their textures")
+    p.add_argument("--out-dir", default="models/scenes")
+    p.set_defaults(func=_cmd_make_scenes)
+
+    p = sub.add_parser("servo", help="servo the camera to a scene's goal image")
+    p.add_argument("--scene", required=True, help="a shipped scene's name or a YAML path")
+    p.add_argument("--controller", default="rtvs",
+                   choices=["rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs"])
+    p.add_argument("--depth", choices=DEPTH_MODES, default="flow-normalised",
+                   help="flow depth with eq. 3.7 (the method), raw flow depth, or true depth")
+    p.add_argument("--flow", default="dis", help="dis, dis-ultrafast, dis-medium, farneback, "
+                                                 "or module:function")
+    p.add_argument("--out", required=True, help="RUN.npz to write")
+    p.add_argument("--html", default=None, help="also write a Meshcat replay")
+    p.add_argument("--max-steps", type=positive_int, default=1500)
+    p.add_argument("--noise", type=nonnegative_float, default=0.0,
+                   help="actuation noise sigma (m/s, rad/s)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_servo)
+
+    p = sub.add_parser("benchmark", help="Tables 3.1-3.4 and Figs. 3.3, 3.6")
+    p.add_argument("--scenes", nargs="+", default=None, help="default: every shipped scene")
+    p.add_argument("--controllers", nargs="+",
+                   default=["rtvs", "rtvs-raw", "rtvs-true", "dfvs", "deepmpcvs", "mpcnn",
+                            "photovs"])
+    p.add_argument("--out-dir", default="out/rtvs_benchmark")
+    p.add_argument("--noise", type=nonnegative_float, default=0.1,
+                   help="sigma of the Table 3.4 noisy RTVS runs")
+    p.add_argument("--max-steps", type=positive_int, default=1500)
+    p.add_argument("--workers", type=positive_int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_benchmark)
+
+    p = sub.add_parser("demo", help="RTVS and DFVS on one scene: comparison, replay, error plot")
+    p.add_argument("--scene", default="gallery_easy")
+    p.add_argument("--out-dir", default="out/rtvs_demo")
+    p.set_defaults(func=_cmd_demo)
     return parser
 
 

@@ -44,7 +44,7 @@ class DcemOptions:
     learning_rate: float = 0.005
     horizon: float = 10.0
     sigma_init: float = 1.0
-    sigma_min: float = 0.05
+    sigma_min: float = 0.01
     seed: int = 0
 
 

@@ -1,9 +1,17 @@
 """The depth proxy from the flow between the last two images (DFVS), and its normalisation.
 
-For a translating camera the flow between consecutive images scales with the inverse depth, so
-its magnitude |F(I_{t-1}, I_t)| (pixels) serves as an inverse-depth proxy. The method's eq. 3.7
-squashes it with a sigmoid, Z_s = nu (1 / (1 + exp(-Z)) - 0.5), nu = 0.4, removing the heavy
-outliers of the raw magnitudes; Z_s then stands in for 1/Z in the interaction matrix.
+Two-view depth: the flow F(I_{t-1}, I_t) is the image motion of the step just executed. Its
+rotational part does not depend on depth and its translational part scales with the inverse
+depth rho = 1/Z, so per grid point rho is the least-squares scale that maps the predicted
+unit-depth translational flow onto the measured flow minus the predicted rotational flow (the
+step is the commanded one: with actuation noise the estimate degrades, as on a real robot).
+Where the camera barely translated the points keep the median.
+
+Normalisation (eq. 3.7): Z_s = nu (1 / (1 + exp(-Z)) - 0.5), nu = 0.4, a sigmoid that bounds the
+heavy outliers of flow-based depth. It is applied to the proxy relative to its median and the
+median scale restored afterwards, so the squashing acts on outliers without changing the units
+the interaction matrix needs (applied to raw values, a sigmoid of 1/m numbers would also shrink
+every depth by an arbitrary factor).
 """
 
 from __future__ import annotations
@@ -17,9 +25,37 @@ def flow_magnitude(flow: np.ndarray) -> np.ndarray:
     return np.linalg.norm(flow, axis=-1)
 
 
-def normalise(flow_depth: np.ndarray, nu: float = NU) -> np.ndarray:
+def sigmoid_squash(z: np.ndarray, nu: float = NU) -> np.ndarray:
     """Eq. 3.7: nu * (sigmoid(Z) - 0.5), in [0, nu / 2) for Z >= 0."""
-    return nu * (1.0 / (1.0 + np.exp(-np.asarray(flow_depth, float))) - 0.5)
+    return nu * (1.0 / (1.0 + np.exp(-np.asarray(z, float))) - 0.5)
+
+
+def normalise(inverse_depth: np.ndarray, nu: float = NU) -> np.ndarray:
+    """Eq. 3.7 on the proxy relative to its median, median scale restored (see the module)."""
+    rho = np.asarray(inverse_depth, float)
+    median = float(np.median(rho[rho > 0])) if np.any(rho > 0) else 1.0
+    return median * sigmoid_squash(rho / median, nu) / sigmoid_squash(1.0, nu)
+
+
+def two_view_inverse_depth(flow_prev: np.ndarray, L_unit: np.ndarray, step: np.ndarray,
+                           previous: np.ndarray | None = None, min_parallax_px: float = 0.5,
+                           max_inverse_depth: float = 20.0) -> np.ndarray:
+    """Per-point inverse depth from the last step's flow (2P,) given the interaction matrix at
+    unit inverse depth ``L_unit`` (2P, 6, translational columns scale with rho) and the executed
+    ``step`` (6,: metres and radians).
+
+    A point whose predicted translational flow at 1 m is below ``min_parallax_px`` carries no
+    depth information (small steps near the goal, points near the focus of expansion): it keeps
+    its ``previous`` estimate, or the median of the informative points."""
+    a = (L_unit[:, :3] @ step[:3]).reshape(-1, 2)  # translational flow at rho = 1
+    b = (flow_prev - L_unit[:, 3:] @ step[3:]).reshape(-1, 2)  # measured minus rotational
+    norm2 = np.sum(a * a, axis=1)
+    rho = np.clip(np.sum(a * b, axis=1) / np.maximum(norm2, 1e-12), 0.0, max_inverse_depth)
+    informative = norm2 >= min_parallax_px**2
+    if previous is not None:
+        return np.where(informative, rho, previous)
+    fill = float(np.median(rho[informative])) if np.any(informative) else 0.5
+    return np.where(informative, rho, fill)
 
 
 def scale_aligned_mse(proxy: np.ndarray, truth: np.ndarray) -> float:

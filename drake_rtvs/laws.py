@@ -14,7 +14,7 @@ import numpy as np
 
 from drake_rtvs.dcem import DcemController, DcemOptions
 from drake_rtvs.flow import make_flow
-from drake_rtvs.flow_depth import flow_magnitude, normalise
+from drake_rtvs.flow_depth import normalise, two_view_inverse_depth
 from drake_rtvs.interaction import Intrinsics, interaction_matrix, pixel_grid, sample_flow
 
 DEPTH_MODES = ("flow-normalised", "flow", "true")
@@ -27,6 +27,8 @@ class LawOptions:
     stride: int = 7
     dcem: DcemOptions | None = None
     seed: int = 0
+    #: Inverse depth (1/m) assumed before the camera has moved (no two views yet).
+    initial_inverse_depth: float = 0.5
 
 
 class FlowLaw:
@@ -45,22 +47,36 @@ class FlowLaw:
         self.flow = make_flow(o.flow)
         self.rows, self.cols = pixel_grid(intrinsics, o.stride)
         self.previous: np.ndarray | None = None
+        self.last_step: np.ndarray | None = None  # the commanded step (m, rad) since previous
         self.last_inverse_depth: np.ndarray | None = None
+        self._raw_inverse_depth: np.ndarray | None = None  # before normalisation
+        self._L_unit = interaction_matrix(intrinsics, self.rows, self.cols,
+                                          np.ones(len(self.rows)))
 
     def inverse_depth(self, image, depth) -> tuple[np.ndarray, float]:
-        """Inverse-depth proxy on the grid and the flow seconds it took."""
+        """Inverse-depth proxy on the grid (1/m) and the flow seconds it took."""
         o = self.options
         if o.depth == "true":
             z = np.asarray(depth, float)[self.rows, self.cols]
             return 1.0 / np.clip(np.nan_to_num(z, nan=30.0, posinf=30.0), 0.05, 30.0), 0.0
-        if self.previous is None:
-            raw = np.ones(len(self.rows))  # no motion yet: a flat scene one pixel away
-            seconds = 0.0
-        else:
-            start = time.perf_counter()
-            raw = flow_magnitude(self.flow(self.previous, image))[self.rows, self.cols]
-            seconds = time.perf_counter() - start
-        return (normalise(raw) if o.depth == "flow-normalised" else raw), seconds
+        moved = self.last_step is not None and np.linalg.norm(self.last_step[:3]) > 1e-6
+        if self.previous is None or not moved:
+            if self.last_inverse_depth is not None:
+                return self.last_inverse_depth, 0.0
+            return np.full(len(self.rows), o.initial_inverse_depth), 0.0
+        start = time.perf_counter()
+        flow_prev = sample_flow(self.flow(self.previous, image), self.rows, self.cols)
+        seconds = time.perf_counter() - start
+        rho = two_view_inverse_depth(flow_prev, self._L_unit, self.last_step,
+                                     self._raw_inverse_depth)
+        self._raw_inverse_depth = rho
+        return (normalise(rho) if o.depth == "flow-normalised" else rho), seconds
+
+    def record_step(self, v: np.ndarray) -> np.ndarray:
+        """Remembers the commanded step of velocity ``v`` (for the next two-view depth)."""
+        v = np.clip(v, -1.0, 1.0)
+        self.last_step = v * self.step_scale
+        return v
 
     def prepare(self, image, depth):
         """(L in pixels per unit velocity per step, target flow on the grid, flow seconds)."""
@@ -87,6 +103,7 @@ class RtvsLaw(FlowLaw):
         L, target, t_flow = self.prepare(image, depth)
         start = time.perf_counter()
         v, loss = self.dcem.step(L, target)
+        v = self.record_step(v)
         return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start, "loss": loss}
 
 
@@ -103,7 +120,8 @@ class DfvsLaw(FlowLaw):
         L, target, t_flow = self.prepare(image, depth)
         start = time.perf_counter()
         H = L.T @ L
-        v = self.gain * np.linalg.solve(H + self.mu * np.diag(np.diag(H)), L.T @ target)
-        v = v / max(1.0, np.max(np.abs(v)))  # stay within the velocity limits
+        damped = H + self.mu * np.diag(np.diag(H)) + 1e-9 * np.trace(H) * np.eye(6)
+        v = self.gain * np.linalg.solve(damped, L.T @ target)
+        v = self.record_step(v / max(1.0, np.max(np.abs(v))))  # within the velocity limits
         return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start,
                    "loss": float(np.mean((L @ v - target) ** 2))}

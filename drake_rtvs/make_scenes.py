@@ -17,7 +17,7 @@ from drake_base.atomic_io import save_text
 
 TEXTURES = {
     "astronaut": "astronaut", "chelsea": "chelsea", "coffee": "coffee", "rocket": "rocket",
-    "hubble": "hubble_deep_field", "ihc": "immunohistochemistry", "retina": "retina",
+    "ihc": "immunohistochemistry",
     "brick": "brick", "grass": "grass", "gravel": "gravel", "camera": "camera", "moon": "moon",
     "coins": "coins",
 }
@@ -69,7 +69,7 @@ SCENES = {
         initial=_pose([0.6, 0.25, 1.3], 8, 4), goal=_pose([0.9, 0.0, 1.4], 10, 0)),
     "photo_wall": dict(
         description="A flat textured back wall: low parallax, moderate translation.",
-        objects=_room(T("hubble"), T("gravel"), T("gravel"), T("grass")),
+        objects=_room(T("ihc"), T("gravel"), T("gravel"), T("grass")),
         initial=_pose([0.3, 0.5, 1.2], 5, 8), goal=_pose([1.0, 0.1, 1.5], 8, -2)),
     "boxes_depth": dict(
         description="Boxes at 1.5 to 4 m in front of a photo wall: strong depth variation.",
@@ -80,7 +80,7 @@ SCENES = {
         initial=_pose([0.2, -0.4, 1.1], 10, -6), goal=_pose([1.0, 0.3, 1.3], 12, 6)),
     "lounge": dict(
         description="A furnished room; translation and rotation about the vertical axis.",
-        objects=_room(T("coffee"), T("astronaut"), T("retina"), T("gravel"))
+        objects=_room(T("coffee"), T("astronaut"), T("chelsea"), T("gravel"))
         + [_box([1.6, 0.8, 0.45], [3.5, 0.0, 0.225], "ihc"),
            _box([0.4, 0.4, 1.8], [4.6, 1.8, 0.9], "rocket"),
            _box([0.5, 0.5, 0.8], [2.6, -1.6, 0.4], "chelsea", 30)],
@@ -93,7 +93,7 @@ SCENES = {
         initial=_pose([0.0, 0.3, 1.5], 5, 6), goal=_pose([1.8, -0.2, 1.3], 6, -8)),
     "rotation_heavy": dict(
         description="Mostly rotation: the view turns by about 30 degrees.",
-        objects=_room(T("retina"), T("chelsea"), T("coffee"), T("gravel"))
+        objects=_room(T("rocket"), T("chelsea"), T("coffee"), T("gravel"))
         + [_box([0.6, 0.6, 0.9], [3.0, 1.2, 0.45], "astronaut"),
            _box([0.6, 0.6, 0.9], [3.0, -1.2, 0.45], "rocket")],
         initial=_pose([0.5, 0.2, 1.3], 15, 18, 5), goal=_pose([0.8, 0.0, 1.4], 5, -8)),

@@ -13,6 +13,7 @@ from pydrake.geometry import (
     DepthRange,
     DepthRenderCamera,
     GeometryInstance,
+    LightParameter,
     IllustrationProperties,
     PerceptionProperties,
     RenderLabel,
@@ -37,6 +38,18 @@ RENDERER = "rtvs_vtk"
 BACKEND_ENV = "DRAKE_RTVS_RENDER_BACKEND"
 
 
+def _light(direction, intensity: float) -> LightParameter:
+    return LightParameter(type="directional", frame="world", intensity=intensity,
+                          direction=np.asarray(direction, float))
+
+
+#: World-fixed lights (not a headlight), so a surface looks the same from every camera pose and
+#: brightness constancy, which optical flow relies on, holds; every wall of a room gets light.
+WORLD_LIGHTS = [_light([0.4, 0.2, -1.0], 0.7), _light([1.0, -0.5, -0.3], 0.5),
+                _light([1.0, 0.6, -0.2], 0.4), _light([-1.0, 0.3, 0.4], 0.3),
+                _light([0.2, 0.1, 1.0], 0.4)]
+
+
 def camera_info(scene: Scene) -> CameraInfo:
     c = scene.config.camera
     return CameraInfo(c.width, c.height, np.deg2rad(c.fov_y_deg))
@@ -50,6 +63,7 @@ def add_scene(builder, scene: Scene):
     scene_graph = builder.AddSystem(SceneGraph())
     params = RenderEngineVtkParams()
     params.backend = os.environ.get(BACKEND_ENV, "EGL")
+    params.lights = WORLD_LIGHTS
     scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(params))
     plant = MultibodyPlant(0.0)
     plant.RegisterAsSourceForSceneGraph(scene_graph)

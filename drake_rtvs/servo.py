@@ -13,13 +13,15 @@ from pydrake.systems.primitives import VectorLogSink
 
 from drake_base.atomic_io import save_npz
 from drake_base.versions import package_versions
+from drake_rtvs.baselines import HorizonMpcLaw, MpcNnLaw, PhotometricLaw
 from drake_rtvs.laws import DfvsLaw, LawOptions, RtvsLaw
 from drake_rtvs.scene import Scene
 from drake_rtvs.scene_builder import add_scene, free_body_positions, intrinsics
 from drake_rtvs.se3 import pose_error
 from drake_rtvs.systems import CameraKinematics, VisualServoController
 
-CONTROLLERS = {"rtvs": RtvsLaw, "dfvs": DfvsLaw}
+CONTROLLERS = {"rtvs": RtvsLaw, "dfvs": DfvsLaw, "deepmpcvs": HorizonMpcLaw,
+               "mpcnn": MpcNnLaw, "photovs": PhotometricLaw}
 
 
 @dataclass
@@ -73,6 +75,11 @@ def make_law(name: str, *args, **kwargs):
 
 def render_goal(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """The goal image (RGB) and depth rendered at the goal pose."""
+    return render_at(scene, scene.X_WC_goal)
+
+
+def render_at(scene: Scene, X_WC: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The RGB image and depth (m) the camera sees from pose ``X_WC``."""
     builder = DiagramBuilder()
     plant, scene_graph, _, sensor = add_scene(builder, scene)
     diagram = builder.Build()
@@ -84,7 +91,7 @@ def render_goal(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
 
     poses = FramePoseVector()
     poses.set_value(plant.GetBodyFrameIdOrThrow(plant.GetBodyByName("camera").index()),
-                    RigidTransform(scene.X_WC_goal))
+                    RigidTransform(X_WC))
     scene_graph.get_source_pose_port(plant.get_source_id()).FixValue(sg_context, poses)
     s_context = sensor.GetMyContextFromRoot(context)
     color = np.array(sensor.color_image_output_port().Eval(s_context).data)[..., :3]
@@ -92,7 +99,8 @@ def render_goal(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     return color, depth
 
 
-def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndarray):
+def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndarray,
+                        goal_depth: np.ndarray | None = None):
     from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
     builder = DiagramBuilder()
@@ -105,9 +113,12 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
                     scene_graph.get_source_pose_port(plant.get_source_id()))
     c = scene.config.camera
     step_scale = np.r_[np.full(3, options.max_speed), np.full(3, options.max_rate)] * options.dt
+    kwargs = dict(options.law_kwargs)
+    if options.controller == "photovs" and goal_depth is not None:
+        kwargs.setdefault("goal_depth", float(np.median(goal_depth[np.isfinite(goal_depth)])))
     law = make_law(options.controller, intrinsics(scene), goal_image, step_scale,
                    LawOptions(depth=options.depth, flow=options.flow, seed=options.seed),
-                   **options.law_kwargs)
+                   **kwargs)
     controller = builder.AddSystem(VisualServoController(
         law, goal_image, options.dt, step_scale / options.dt, options.max_steps, c.width,
         c.height))
@@ -125,8 +136,8 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
 def run_servo(scene: Scene, options: ServoOptions | None = None, progress=None) -> ServoRun:
     options = options or ServoOptions()
     start = time.perf_counter()
-    goal_image, _ = render_goal(scene)
-    diagram, parts = build_servo_diagram(scene, options, goal_image)
+    goal_image, goal_depth = render_goal(scene)
+    diagram, parts = build_servo_diagram(scene, options, goal_image, goal_depth)
     controller, kinematics = parts["controller"], parts["kinematics"]
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()

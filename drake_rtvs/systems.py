@@ -93,7 +93,7 @@ class VisualServoController(LeafSystem):
         if self.status is not None:
             discrete_state.get_mutable_vector().SetFromVector(np.zeros(6))
             return
-        image = np.asarray(self._color.Eval(context).data)[..., :3]
+        image = np.array(self._color.Eval(context).data[..., :3])  # a copy: the cache is reused
         log = self.log
         log["photometric_error"].append(photometric_error(image, self._goal))
         self.status = run_status(log["photometric_error"], self._max_steps)
@@ -102,7 +102,7 @@ class VisualServoController(LeafSystem):
             return
         depth = None
         if self._law.options.depth == "true":
-            depth = np.asarray(self._depth.Eval(context).data)[..., 0]
+            depth = np.array(self._depth.Eval(context).data[..., 0])
         v, info = self._law(image, depth)
         twist = np.clip(v, -1.0, 1.0) * self._scale
         log["velocity"].append(twist)

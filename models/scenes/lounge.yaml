@@ -9,7 +9,7 @@ objects:
   - {box: [8, 6, 0.05], xyz: [3, 0, 3], rpy_deg: [0, 0, 0], texture: textures/moon.png}
   - {box: [0.05, 6, 3], xyz: [6, 0, 1.5], rpy_deg: [0, 0, 0], texture: textures/coffee.png}
   - {box: [8, 0.05, 3], xyz: [3, 3, 1.5], rpy_deg: [0, 0, 0], texture: textures/astronaut.png}
-  - {box: [8, 0.05, 3], xyz: [3, -3, 1.5], rpy_deg: [0, 0, 0], texture: textures/retina.png}
+  - {box: [8, 0.05, 3], xyz: [3, -3, 1.5], rpy_deg: [0, 0, 0], texture: textures/chelsea.png}
   - {box: [1.6, 0.8, 0.45], xyz: [3.5, 0, 0.225], rpy_deg: [0, 0, 0], texture: textures/ihc.png}
   - {box: [0.4, 0.4, 1.8], xyz: [4.6, 1.8, 0.9], rpy_deg: [0, 0, 0], texture: textures/rocket.png}
   - {box: [0.5, 0.5, 0.8], xyz: [2.6, -1.6, 0.4], rpy_deg: [0, 0, 30], texture: textures/chelsea.png}

@@ -7,6 +7,6 @@ goal_pose: {xyz: [1, 0.1, 1.5], rpy_deg: [-98, 0, -92]}
 objects:
   - {box: [8, 6, 0.05], xyz: [3, 0, -0.025], rpy_deg: [0, 0, 0], texture: textures/grass.png}
   - {box: [8, 6, 0.05], xyz: [3, 0, 3], rpy_deg: [0, 0, 0], texture: textures/moon.png}
-  - {box: [0.05, 6, 3], xyz: [6, 0, 1.5], rpy_deg: [0, 0, 0], texture: textures/hubble.png}
+  - {box: [0.05, 6, 3], xyz: [6, 0, 1.5], rpy_deg: [0, 0, 0], texture: textures/ihc.png}
   - {box: [8, 0.05, 3], xyz: [3, 3, 1.5], rpy_deg: [0, 0, 0], texture: textures/gravel.png}
   - {box: [8, 0.05, 3], xyz: [3, -3, 1.5], rpy_deg: [0, 0, 0], texture: textures/gravel.png}

@@ -7,7 +7,7 @@ goal_pose: {xyz: [0.8, 0, 1.4], rpy_deg: [-95, 0, -98]}
 objects:
   - {box: [8, 6, 0.05], xyz: [3, 0, -0.025], rpy_deg: [0, 0, 0], texture: textures/gravel.png}
   - {box: [8, 6, 0.05], xyz: [3, 0, 3], rpy_deg: [0, 0, 0], texture: textures/moon.png}
-  - {box: [0.05, 6, 3], xyz: [6, 0, 1.5], rpy_deg: [0, 0, 0], texture: textures/retina.png}
+  - {box: [0.05, 6, 3], xyz: [6, 0, 1.5], rpy_deg: [0, 0, 0], texture: textures/rocket.png}
   - {box: [8, 0.05, 3], xyz: [3, 3, 1.5], rpy_deg: [0, 0, 0], texture: textures/chelsea.png}
   - {box: [8, 0.05, 3], xyz: [3, -3, 1.5], rpy_deg: [0, 0, 0], texture: textures/coffee.png}
   - {box: [0.6, 0.6, 0.9], xyz: [3, 1.2, 0.45], rpy_deg: [0, 0, 0], texture: textures/astronaut.png}

@@ -1,0 +1,109 @@
+import numpy as np
+import pytest
+import torch
+
+from drake_rtvs.dcem import DcemController, DcemOptions, FlowQuadratic
+from drake_rtvs.flow import make_flow
+from drake_rtvs.flow_depth import normalise, scale_aligned_mse, sigmoid_squash, two_view_inverse_depth
+from drake_rtvs.interaction import Intrinsics, interaction_matrix, pixel_grid, project
+from drake_rtvs.se3 import apply_twist, pose_from_xyz_rpy, pose_error, se3_exp
+
+K = Intrinsics(512, 384, 255.3, 240.7, 250.1, 190.2)  # fx != fy and cx != cy on purpose
+
+
+def _points(rng, n=40):
+    rows = rng.uniform(0, K.height, n)
+    cols = rng.uniform(0, K.width, n)
+    Z = rng.uniform(0.8, 5.0, n)
+    x, y = (cols - K.cx) / K.fx, (rows - K.cy) / K.fy
+    return rows, cols, Z, np.stack([x * Z, y * Z, Z], axis=1)
+
+
+def test_interaction_matrix_matches_finite_differences():
+    rng = np.random.default_rng(0)
+    rows, cols, Z, p_C = _points(rng)
+    X_WC = pose_from_xyz_rpy([0.3, -0.2, 1.0], [-95, 3, -80])
+    p_W = p_C @ X_WC[:3, :3].T + X_WC[:3, 3]
+    L = interaction_matrix(K, rows, cols, 1.0 / Z)
+    eps = 1e-6
+    for axis in range(6):
+        twist = np.zeros(6)
+        twist[axis] = 1.0
+        moved = project(apply_twist(X_WC, twist, eps), p_W, K)
+        back = project(apply_twist(X_WC, twist, -eps), p_W, K)
+        numeric = ((moved - back) / (2 * eps)).ravel()
+        np.testing.assert_allclose(L[:, axis], numeric, rtol=1e-5, atol=1e-4)
+
+
+def test_pixel_grid_has_stride_seven():
+    rows, cols = pixel_grid(K, 7)
+    assert rows.min() == 0 and cols.min() == 0 and np.all(np.diff(np.unique(cols)) == 7)
+    assert len(rows) == len(range(0, 384, 7)) * len(range(0, 512, 7))
+
+
+def test_se3_exp_composes_and_pose_error():
+    twist = np.array([0.2, -0.1, 0.3, 0.4, -0.2, 0.1])
+    np.testing.assert_allclose(se3_exp(twist) @ se3_exp(twist), se3_exp(2 * twist), atol=1e-12)
+    X = pose_from_xyz_rpy([1, 2, 3], [10, 20, 30])
+    Y = X @ se3_exp(np.array([0.1, 0, 0, 0, 0, np.deg2rad(5)]))
+    t, r = pose_error(X, Y)
+    assert t == pytest.approx(0.1, abs=1e-3) and r == pytest.approx(5.0, abs=1e-9)
+
+
+def test_flow_depth_normalisation():
+    assert sigmoid_squash(0.0) == 0.0 and sigmoid_squash(1e6) == pytest.approx(0.2)
+    rho = np.array([0.3, 0.5, 0.5, 0.6, 25.0])  # one heavy outlier
+    out = normalise(rho)
+    assert np.median(out) == pytest.approx(np.median(rho))  # keeps the proxy's scale
+    assert np.all(np.diff(out[np.argsort(rho)]) >= 0)  # monotone
+    assert out.max() < 3 * np.median(rho)  # the outlier is bounded
+    assert scale_aligned_mse(out, 1 / np.array([3, 2, 2, 1.7, 1.6])) < scale_aligned_mse(
+        rho, 1 / np.array([3, 2, 2, 1.7, 1.6]))
+
+
+def test_two_view_inverse_depth_recovers_truth():
+    rng = np.random.default_rng(1)
+    rows, cols, Z, p_C = _points(rng)
+    step = np.array([0.05, -0.02, 0.03, 0.01, -0.02, 0.005])
+    flow = (project(apply_twist(np.eye(4), step, 1.0), p_C, K) - project(np.eye(4), p_C, K))
+    L1 = interaction_matrix(K, rows, cols, np.ones(len(rows)))
+    rho = two_view_inverse_depth(flow.ravel(), L1, step, min_parallax_px=0.0)
+    np.testing.assert_allclose(rho, 1 / Z, rtol=0.08)
+    # no translation: no information; previous estimates are kept
+    kept = two_view_inverse_depth(flow.ravel(), L1, np.r_[0, 0, 0, step[3:]], previous=1 / Z)
+    np.testing.assert_allclose(kept, 1 / Z)
+
+
+def test_dcem_moves_mu_and_sigma_and_solves_flow():
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(2)
+    rows, cols, Z, _ = _points(rng, 200)
+    L = interaction_matrix(K, rows, cols, 1 / Z) * 0.05
+    v_true = np.array([0.3, -0.2, 0.4, 0.1, -0.1, 0.05])
+    target = 10 * L @ v_true
+    controller = DcemController(DcemOptions(seed=0))
+    mu0, sigma0 = controller.mu.clone(), controller.sigma.clone()
+    v, _ = controller.step(L, target)
+    assert not torch.equal(controller.mu, mu0) and not torch.equal(controller.sigma, sigma0)
+    assert torch.all(controller.sigma >= controller.options.sigma_min)
+    for _ in range(400):
+        v, loss = controller.step(L, target)
+    np.testing.assert_allclose(v, v_true, atol=0.02)
+    # the quadratic form equals the direct flow loss
+    q = FlowQuadratic(L, target)
+    direct = np.mean((10 * L @ v - target) ** 2)
+    assert float(q(torch.tensor(v[None], dtype=torch.float32), 10.0)[0]) == pytest.approx(
+        direct, rel=1e-3, abs=1e-3)
+
+
+def test_flow_plugins():
+    a = np.zeros((64, 80, 3), np.uint8)
+    a[20:40, 20:40] = 255
+    b = np.roll(a, 3, axis=1)
+    for name in ("dis", "farneback"):
+        flow = make_flow(name)(a, b)
+        assert flow.shape == (64, 80, 2)
+    custom = make_flow("drake_rtvs.flow:_farneback")
+    assert callable(custom)
+    with pytest.raises(ValueError, match="unknown flow"):
+        make_flow("flownet")

@@ -1,0 +1,140 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from drake_base.config import ConfigError
+from drake_rtvs.flow import make_flow
+from drake_rtvs.scene import SCENES_DIR, load_scene, shipped_scenes
+from drake_rtvs.scene_builder import intrinsics
+from drake_rtvs.se3 import apply_twist, pose_error
+from drake_rtvs.servo import CONTROLLERS, ServoOptions, make_law, render_at, run_servo
+from drake_rtvs.laws import LawOptions
+
+torch.set_num_threads(1)
+
+
+def _scene_text(**replace) -> str:
+    text = (SCENES_DIR / "gallery_easy.yaml").read_text()
+    text = text.replace("textures/", f"{SCENES_DIR / 'textures'}/")
+    for old, new in replace.items():
+        text = text.replace(old, new)
+    return text
+
+
+@pytest.fixture(scope="module")
+def near_scene(tmp_path_factory):
+    """gallery_easy with the start 8 cm and 3 degrees from the goal: a known displacement."""
+    path = tmp_path_factory.mktemp("scene") / "near.yaml"
+    path.write_text(_scene_text(**{"initial_pose: {xyz: [0.6, 0.25, 1.3], rpy_deg: [-98, 0, -86]}":
+                                   "initial_pose: {xyz: [0.85, 0.06, 1.37], rpy_deg: [-98, 0, -88]}"}))
+    return load_scene(str(path))
+
+
+def test_shipped_scenes():
+    names = shipped_scenes()
+    assert len(names) >= 8
+    errors = [pose_error(s.X_WC_initial, s.X_WC_goal) for s in map(load_scene, names)]
+    assert max(t for t, _ in errors) > 1.5 and max(r for _, r in errors) > 20
+
+
+@pytest.mark.parametrize("replace,message", [
+    ({"textures/astronaut.png": "textures/missing.png"}, r"objects\[2\].texture.*missing.png"),
+    ({"camera: {": "camera: {lens: 3, "}, "lens"),
+    ({"goal_pose: {xyz: [0.9, 0, 1.4]": "goal_pose: {xyz: [0.9, 0]"}, "goal_pose.xyz"),
+    ({"objects:": "objects: [\n"}, "not valid YAML"),
+])
+def test_scene_file_errors(tmp_path, replace, message):
+    text = (SCENES_DIR / "gallery_easy.yaml").read_text()
+    for old, new in replace.items():
+        text = text.replace(old, new)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("textures/", f"{SCENES_DIR / 'textures'}/").replace(
+        f"{SCENES_DIR / 'textures'}/missing", "textures/missing"))
+    with pytest.raises(ConfigError, match=message):
+        load_scene(str(bad))
+    with pytest.raises(ConfigError, match="unknown scene 'nowhere'"):
+        load_scene("nowhere")
+
+
+def _flow_error(scene, X_WC, goal):
+    image, _ = render_at(scene, X_WC)
+    return float(np.mean(np.linalg.norm(make_flow("dis")(image, goal), axis=-1))), image
+
+
+@pytest.mark.parametrize("controller", sorted(CONTROLLERS))
+def test_every_controller_reduces_flow_error(near_scene, controller):
+    goal, goal_depth = render_at(near_scene, near_scene.X_WC_goal)
+    options = ServoOptions(controller=controller)
+    step_scale = np.r_[np.full(3, options.max_speed), np.full(3, options.max_rate)] * options.dt
+    kwargs = {"goal_depth": float(np.median(goal_depth))} if controller == "photovs" else {}
+    law = make_law(controller, intrinsics(near_scene), goal, step_scale, LawOptions(), **kwargs)
+    X = near_scene.X_WC_initial
+    before, image = _flow_error(near_scene, X, goal)
+    for _ in range(6):
+        v, info = law(image)
+        assert np.all(np.abs(v) <= 1.0) and info["t_control"] >= 0
+        X = apply_twist(X, v * step_scale, 1.0)
+        after, image = _flow_error(near_scene, X, goal)
+    assert after < before, f"{controller}: mean flow error {before:.2f} -> {after:.2f} px"
+
+
+def test_rtvs_converges_on_easy_scene():
+    run = run_servo(load_scene("gallery_easy"), ServoOptions(controller="rtvs", max_steps=600))
+    assert run.status == "converged"
+    assert run.photometric_error[-1] < 500 < run.photometric_error[0]
+    assert run.final_translation_error < 0.05 and run.final_rotation_error_deg < 1.0
+    assert run.X_WC.shape == (run.steps + 1, 4, 4) and run.velocity.shape == (run.steps, 6)
+    assert np.all(np.abs(run.velocity[:, :3]) <= 0.5 + 1e-9)
+
+
+def test_servo_cli_with_replay(tmp_path):
+    out, html = tmp_path / "run.npz", tmp_path / "run.html"
+    proc = subprocess.run([sys.executable, "-m", "drake_rtvs", "servo", "--scene", "gallery_easy",
+                           "--controller", "dfvs", "--out", str(out), "--html", str(html),
+                           "--max-steps", "300"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    with np.load(out) as f:
+        K = len(f["velocity"])
+        assert f["X_WC"].shape == (K + 1, 4, 4) and f["photometric_error"].shape == (K + 1,)
+        assert f["t_control"].shape == (K,) and f["t_flow"].shape == (K,)
+        assert str(f["status"]) == "converged"
+    assert "<html" in html.read_text().lower()
+    bad = subprocess.run([sys.executable, "-m", "drake_rtvs", "servo", "--scene", "nowhere",
+                          "--out", str(out)], capture_output=True, text=True)
+    assert bad.returncode == 2 and "unknown scene" in bad.stderr
+
+
+def test_controller_holds_its_twist_between_ticks():
+    from pydrake.systems.analysis import Simulator
+
+    from drake_rtvs.servo import build_servo_diagram
+
+    scene = load_scene("gallery_easy")
+    goal, depth = render_at(scene, scene.X_WC_goal)
+    options = ServoOptions(controller="dfvs")
+    diagram, parts = build_servo_diagram(scene, options, goal, depth)
+    simulator = Simulator(diagram)
+    controller = parts["controller"]
+    context = controller.GetMyContextFromRoot(simulator.get_mutable_context())
+    simulator.AdvanceTo(0.15)
+    held = controller.GetOutputPort("twist").Eval(context).copy()
+    simulator.AdvanceTo(0.19)
+    np.testing.assert_array_equal(controller.GetOutputPort("twist").Eval(context), held)
+    np.testing.assert_allclose(held, controller.log["velocity"][-1])
+    assert len(controller.log["velocity"]) == 2  # ticks at t = 0 and 0.1
+
+
+def test_benchmark_on_two_scenes(tmp_path):
+    from drake_rtvs.benchmark import VARIANTS, run_benchmark
+
+    result = run_benchmark(["gallery_easy", "photo_wall"], list(VARIANTS), tmp_path, noise=0.1,
+                           max_steps=3, workers=2)
+    assert len(result["runs"]) == 2 * len(VARIANTS) + 2
+    assert all(r["status"] in ("budget", "converged", "diverged") for r in result["runs"])
+    for name in ("table_3_1", "table_3_2", "table_3_3", "table_3_4", "runs"):
+        assert (tmp_path / f"{name}.csv").exists() and (tmp_path / f"{name}.md").exists()
+    assert (tmp_path / "fig_3_3_error_vs_time.png").stat().st_size > 1000
+    assert (tmp_path / "fig_3_6_trajectories.png").stat().st_size > 1000
