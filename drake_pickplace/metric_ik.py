@@ -13,7 +13,8 @@ QP in n variables solved by OSQP in a program built once and updated in place.
 w is relative: w = w_rel * lambda_max(dt^2 J^T H J), so the step blends the H-weighted
 Gauss-Newton step (w_rel -> 0, an end-effector straight line like differential IK) with the
 joint-space gradient of the learned value, -J^T H (x - x_f) (w_rel large), which is what moves the
-arm along the learned metric.
+arm along the learned metric. A leg that stalls (no 1% progress in ``STALL_STEPS`` steps, e.g. a
+joint pressed into its limit) lowers its w_rel, leaning towards the Gauss-Newton step.
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
 from drake_base.robots import Robot
+
+#: Steps without a 1% gain in distance after which a leg lowers w_rel (by 0.3x).
+STALL_STEPS = 40
 
 
 @dataclass
@@ -60,7 +64,7 @@ class MetricIkStep:
         self._solver = OsqpSolver()
         self._solver_options = SolverOptions()
         sid = self._solver.solver_id()
-        for name, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7), ("polishing", 1),
+        for name, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7), ("polishing", 0),
                             ("verbose", 0), ("max_iter", 4000)):
             self._solver_options.SetOption(sid, name, value)
 
@@ -72,10 +76,11 @@ class MetricIkStep:
                                    qd_prev + r.acceleration_limit * dt])
         return lower, np.maximum(upper, lower)
 
-    def solve(self, q: np.ndarray, qd_prev: np.ndarray, x_goal: np.ndarray, H: np.ndarray
-              ) -> np.ndarray:
+    def solve(self, q: np.ndarray, qd_prev: np.ndarray, x_goal: np.ndarray, H: np.ndarray,
+              w_rel: float | None = None) -> np.ndarray:
         """The joint velocity for this period (the program's qdot)."""
         o = self.options
+        w_rel = o.w_rel if w_rel is None else w_rel
         dt = o.dt
         R, x, Jv, Jw = self.robot.kinematics.pose_and_jacobians(q)
         A = dt * Jv
@@ -90,7 +95,7 @@ class MetricIkStep:
             r = a - np.array([0.0, 0.0, -1.0])
             Q = Q + o.orientation_weight * B.T @ B
             g = g + o.orientation_weight * B.T @ r
-        w = o.w_rel * max(np.linalg.eigvalsh(Q)[-1], 1e-12)
+        w = w_rel * max(np.linalg.eigvalsh(Q)[-1], 1e-12)
         hessian = Q + (2 * w + 1e-9) * np.eye(len(q))
         self._cost.evaluator().UpdateCoefficients(hessian, g, 0.0, is_convex=True)
         lower, upper = self.bounds(q, qd_prev)
@@ -112,13 +117,22 @@ def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
     qd = np.zeros_like(q) if qd_start is None else np.array(qd_start, float)
     path = [q.copy()]
     times = []
+    w_rel, best, since_best = o.w_rel, np.inf, 0
     for k in range(o.max_steps):
         x = robot.fk(q)
-        if np.linalg.norm(x - x_goal) <= o.tolerance:
+        distance = float(np.linalg.norm(x - x_goal))
+        if distance <= o.tolerance:
             return LegResult(np.array(path), True, k, times)
+        # Stalled (e.g. pushed into a joint limit): lean towards the Gauss-Newton step.
+        if distance < 0.99 * best:
+            best, since_best = distance, 0
+        else:
+            since_best += 1
+            if since_best >= STALL_STEPS:
+                w_rel, since_best = max(w_rel * 0.3, 1e-3), 0
         start = time.perf_counter()
         H = metric(x, x_goal)
-        qd = step.solve(q, qd, x_goal, H)
+        qd = step.solve(q, qd, x_goal, H, w_rel)
         times.append(time.perf_counter() - start)
         q = np.clip(q + qd * o.dt, robot.position_lower, robot.position_upper)
         path.append(q.copy())

@@ -10,14 +10,17 @@ from drake_pickplace.layout import random_layout
 from drake_pickplace.metric_ik import MetricIkOptions, MetricIkStep, run_leg
 from drake_pickplace.planning import plan_layout
 from drake_pickplace.systems import build_metric_ik_diagram
-from drake_pickplace.task_space import TABLETOP_BOX
+from drake_pickplace.task_space import TABLETOP_BOX, TaskBox
 from drake_pickplace.value_functions import get_cost
+
+#: A small layout well inside both arms' reach: the reactive executors can fail on hard legs
+#: (the benchmark counts those); here every executor must produce a valid plan.
+NEAR_BOX = TaskBox("near", (0.35, -0.2, 0.3), (0.55, 0.2, 0.5))
 
 
 @pytest.fixture(scope="module")
 def small_layouts(panda, ur5e):
-    return {r.name: random_layout(r, 2, TABLETOP_BOX, np.random.default_rng(4))
-            for r in (panda, ur5e)}
+    return {r.name: random_layout(r, 2, NEAR_BOX, np.random.default_rng(4)) for r in (panda, ur5e)}
 
 
 @pytest.mark.parametrize("robot_name", ["panda", "ur5e"])

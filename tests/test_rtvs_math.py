@@ -4,9 +4,14 @@ import torch
 
 from drake_rtvs.dcem import DcemController, DcemOptions, FlowQuadratic
 from drake_rtvs.flow import make_flow
-from drake_rtvs.flow_depth import normalise, scale_aligned_mse, sigmoid_squash, two_view_inverse_depth
+from drake_rtvs.flow_depth import (
+    normalise,
+    scale_aligned_mse,
+    sigmoid_squash,
+    two_view_inverse_depth,
+)
 from drake_rtvs.interaction import Intrinsics, interaction_matrix, pixel_grid, project
-from drake_rtvs.se3 import apply_twist, pose_from_xyz_rpy, pose_error, se3_exp
+from drake_rtvs.se3 import apply_twist, pose_error, pose_from_xyz_rpy, se3_exp
 
 K = Intrinsics(512, 384, 255.3, 240.7, 250.1, 190.2)  # fx != fy and cx != cy on purpose
 

@@ -7,11 +7,11 @@ import torch
 
 from drake_base.config import ConfigError
 from drake_rtvs.flow import make_flow
+from drake_rtvs.laws import LawOptions
 from drake_rtvs.scene import SCENES_DIR, load_scene, shipped_scenes
 from drake_rtvs.scene_builder import intrinsics
 from drake_rtvs.se3 import apply_twist, pose_error
 from drake_rtvs.servo import CONTROLLERS, ServoOptions, make_law, render_at, run_servo
-from drake_rtvs.laws import LawOptions
 
 torch.set_num_threads(1)
 
