@@ -122,11 +122,28 @@ def pybullet_ik(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[n
 
 
 # --- IK-solution executors --------------------------------------------------------------------
+_IK_CACHE: dict = {}
+
+
+def ik_solutions_for(robot, x, settings) -> np.ndarray:
+    """IK solutions of one target, memoised: the random starts are seeded from the target and the
+    settings' seed, so the result is the same whatever the call order (executors and sequencers
+    that visit the same targets share the work)."""
+    x = np.asarray(x, float)
+    key = (robot.name, settings.ik_starts, settings.seed, tuple(np.round(x, 12)))
+    if key not in _IK_CACHE:
+        if len(_IK_CACHE) > 20000:
+            _IK_CACHE.clear()
+        digest = int(abs(hash(key[3])) % (2**31))
+        solver = IkSolutions(robot, starts=settings.ik_starts, seed=settings.seed * 7919 + digest)
+        _IK_CACHE[key] = solver.solve(x)
+    return _IK_CACHE[key]
+
+
 def _solutions(robot, targets, settings) -> list[np.ndarray]:
-    solver = IkSolutions(robot, starts=settings.ik_starts, seed=settings.seed)
     layers = []
     for k, x in enumerate(targets):
-        sols = solver.solve(x)
+        sols = ik_solutions_for(robot, x, settings)
         if len(sols) == 0:
             raise ExecutionError(k, f"no IK solution for {np.round(x, 4).tolist()}")
         layers.append(sols)

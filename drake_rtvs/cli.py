@@ -62,11 +62,12 @@ def _cmd_servo(args) -> int:
         from drake_rtvs.replay import write_run_html
 
         write_run_html(scene, run.X_WC, args.html, options.dt)
-    print(f"{run.status} after {run.steps} steps: final error {100 * run.final_translation_error:.1f}"
-          f" cm, {run.final_rotation_error_deg:.2f} deg (from {run.initial_translation_error:.2f} m,"
-          f" {run.initial_rotation_error_deg:.1f} deg); controller median "
-          f"{1e3 * float(_median(run.t_control)):.2f} ms, flow {1e3 * float(_median(run.t_flow)):.1f}"
-          f" ms; wrote {args.out}")
+    control_ms = 1e3 * float(_median(run.t_control))
+    flow_ms = 1e3 * float(_median(run.t_flow))
+    print(f"{run.status} after {run.steps} steps: final error "
+          f"{100 * run.final_translation_error:.1f} cm, {run.final_rotation_error_deg:.2f} deg "
+          f"(from {run.initial_translation_error:.2f} m, {run.initial_rotation_error_deg:.1f} deg);"
+          f" controller median {control_ms:.2f} ms, flow {flow_ms:.1f} ms; wrote {args.out}")
     return 0 if run.status == "converged" else 3
 
 

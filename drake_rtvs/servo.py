@@ -138,7 +138,7 @@ def run_servo(scene: Scene, options: ServoOptions | None = None, progress=None) 
     start = time.perf_counter()
     goal_image, goal_depth = render_goal(scene)
     diagram, parts = build_servo_diagram(scene, options, goal_image, goal_depth)
-    controller, kinematics = parts["controller"], parts["kinematics"]
+    controller = parts["controller"]
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     seen = [0]

@@ -65,8 +65,67 @@ PICK_AND_PLACE = [
     new_markdown_cell("## Replay\nA self-contained HTML file: open it in a browser."),
     new_code_cell(
         "os.makedirs('out', exist_ok=True)\n"
-        "write_plan_html(robot, plans['metric-ik'], 'out/pick_and_place_replay.html')\n"
-        "print('wrote out/pick_and_place_replay.html')"),
+        "shown = 'metric-ik' if 'metric-ik' in plans else next(iter(plans))\n"
+        "write_plan_html(robot, plans[shown], 'out/pick_and_place_replay.html')\n"
+        "print('wrote out/pick_and_place_replay.html, the', shown, 'plan')"),
+]
+
+
+VISUAL_SERVOING = [
+    new_markdown_cell(
+        "# Real-time visual servoing (RTVS) in a Drake Diagram\n\n"
+        "A free-flying camera (an `RgbdSensor` on a MultibodyPlant body) must reach the pose from "
+        "which a goal image was taken. Each MPC step: DIS optical flow to the goal image, a "
+        "two-view depth proxy from the flow between the last two images with the sigmoid "
+        "normalisation (eq. 3.7), the interaction matrix as the predictive model, and the "
+        "DirectionNN trained online by differentiable cross-entropy sampling."),
+    new_code_cell(
+        "import os\n"
+        "import numpy as np\n"
+        "import matplotlib\n"
+        "matplotlib.use('Agg')\n"
+        "import matplotlib.pyplot as plt\n"
+        "import torch\n"
+        "torch.set_num_threads(1)\n"
+        "from drake_rtvs.scene import load_scene, shipped_scenes\n"
+        "from drake_rtvs.servo import ServoOptions, render_at, run_servo\n"
+        "from drake_rtvs.replay import write_run_html\n"
+        "QUICK = os.environ.get('DRAKE_PLANNING_QUICK') == '1'\n"
+        "print(shipped_scenes())\n"
+        "scene = load_scene('gallery_easy')"),
+    new_markdown_cell("## The start and the goal\nScenes are YAML files (see `models/scenes/`)."),
+    new_code_cell(
+        "start, _ = render_at(scene, scene.X_WC_initial)\n"
+        "goal, goal_depth = render_at(scene, scene.X_WC_goal)\n"
+        "fig, axes = plt.subplots(1, 3, figsize=(15, 4))\n"
+        "for ax, image, title in zip(axes, (start, goal, goal_depth), ('start', 'goal', 'goal depth')):\n"
+        "    ax.imshow(image)\n"
+        "    ax.set_title(title)\n"
+        "    ax.axis('off')\n"
+        "os.makedirs('out', exist_ok=True)\n"
+        "fig.savefig('out/start_goal.png')"),
+    new_markdown_cell("## One RTVS run\nThe Simulator runs the camera, the renderer and the "
+                      "controller (a LeafSystem holding its twist between ticks) together."),
+    new_code_cell(
+        "rtvs = run_servo(scene, ServoOptions(controller='rtvs', max_steps=600))\n"
+        "print(rtvs.status, rtvs.steps, 'steps; final error', round(100 * "
+        "rtvs.final_translation_error, 2), 'cm', round(rtvs.final_rotation_error_deg, 2), 'deg')\n"
+        "print('median controller time', 1e3 * np.median(rtvs.t_control), 'ms; flow', "
+        "1e3 * np.median(rtvs.t_flow), 'ms')"),
+    new_markdown_cell("## Baseline comparison\nDFVS, the single-step flow-based IBVS, on the "
+                      "same scene, camera, flow and stopping rule (the benchmark, `drake-rtvs "
+                      "benchmark`, adds DeepMPCVS, MPC+NN and photometric servoing)."),
+    new_code_cell(
+        "dfvs = run_servo(scene, ServoOptions(controller='dfvs', max_steps=600))\n"
+        "fig, ax = plt.subplots(figsize=(7, 4))\n"
+        "for name, run in (('rtvs', rtvs), ('dfvs', dfvs)):\n"
+        "    t = np.concatenate([[0], np.cumsum(run.t_control + run.t_flow)])\n"
+        "    ax.plot(t, run.photometric_error, label=f'{name} ({run.status}, {run.steps} steps)')\n"
+        "ax.axhline(500, color='k', ls='--')\n"
+        "ax.set_yscale('log'); ax.set_xlabel('compute time (s)'); ax.legend()\n"
+        "fig.savefig('out/error_vs_time.png')\n"
+        "write_run_html(scene, rtvs.X_WC, 'out/rtvs_replay.html', 0.1)\n"
+        "print('wrote out/rtvs_replay.html')"),
 ]
 
 
@@ -79,7 +138,8 @@ def write(name: str, cells) -> Path:
     return path
 
 
-NOTEBOOKS = {"pick_and_place.ipynb": PICK_AND_PLACE}
+NOTEBOOKS = {"pick_and_place.ipynb": PICK_AND_PLACE,
+             "visual_servoing.ipynb": VISUAL_SERVOING}
 
 if __name__ == "__main__":
     for name, cells in NOTEBOOKS.items():

@@ -28,8 +28,9 @@ def _scene_text(**replace) -> str:
 def near_scene(tmp_path_factory):
     """gallery_easy with the start 8 cm and 3 degrees from the goal: a known displacement."""
     path = tmp_path_factory.mktemp("scene") / "near.yaml"
-    path.write_text(_scene_text(**{"initial_pose: {xyz: [0.6, 0.25, 1.3], rpy_deg: [-98, 0, -86]}":
-                                   "initial_pose: {xyz: [0.85, 0.06, 1.37], rpy_deg: [-98, 0, -88]}"}))
+    start = "initial_pose: {xyz: [0.6, 0.25, 1.3], rpy_deg: [-98, 0, -86]}"
+    near = "initial_pose: {xyz: [0.85, 0.06, 1.37], rpy_deg: [-98, 0, -88]}"
+    path.write_text(_scene_text(**{start: near}))
     return load_scene(str(path))
 
 
