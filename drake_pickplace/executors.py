@@ -217,9 +217,11 @@ def oracle(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.nda
                                               contexts[k]), q[k])
         prog.AddBoundingBoxConstraint(robot.position_lower, robot.position_upper, q[k])
     eps = 1e-8  # smooths the norm at zero (a leg between coincident targets)
-    for k in range(K):
-        d = q[k] - (q0 if k == 0 else q[k - 1])
-        prog.AddCost(sqrt(d.dot(d) + eps))
+    # Symbolic object arrays trip numpy's floating-point flags without any float being wrong.
+    with np.errstate(invalid="ignore"):
+        for k in range(K):
+            d = q[k] - (q0 if k == 0 else q[k - 1])
+            prog.AddCost(sqrt(d.dot(d) + eps))
     prog.SetInitialGuess(q, init)
     result = SnoptSolver().Solve(prog)
     best = result.GetSolution(q) if result.is_success() else init
