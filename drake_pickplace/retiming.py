@@ -27,6 +27,27 @@ def retime_leg(robot: Robot, waypoints: np.ndarray, sample_dt: float = 0.02
     s, q = path_parameter(waypoints)
     if len(s) < 2:
         return np.zeros(1), q[:1]
+    # A dense, kinked path can defeat Toppra's acceleration bound at a knot: retry on coarser
+    # knots (the path keeps every waypoint's neighbourhood within the spacing).
+    for spacing in (0.0, 0.05, 0.15):
+        keep = _thin(s, spacing)
+        result = _solve(robot, s[keep], q[keep], sample_dt)
+        if result is not None:
+            return result
+    raise RuntimeError("Toppra found no time parameterisation for a leg")
+
+
+def _thin(s: np.ndarray, spacing: float) -> np.ndarray:
+    """Indices of knots at least ``spacing`` apart along s (first and last always kept)."""
+    keep, last = [0], s[0]
+    for i in range(1, len(s) - 1):
+        if s[i] - last >= spacing:
+            keep.append(i)
+            last = s[i]
+    return np.array(keep + [len(s) - 1])
+
+
+def _solve(robot: Robot, s: np.ndarray, q: np.ndarray, sample_dt: float):
     if len(s) == 2:
         path = PiecewisePolynomial.FirstOrderHold(s, q.T)
     else:
@@ -41,7 +62,7 @@ def retime_leg(robot: Robot, waypoints: np.ndarray, sample_dt: float = 0.02
     toppra.AddJointAccelerationLimit(-a, a)
     s_of_t = toppra.SolvePathParameterization()
     if s_of_t is None:
-        raise RuntimeError("Toppra found no time parameterisation for a leg")
+        return None
     duration = s_of_t.end_time()
     t = np.linspace(0.0, duration, max(2, int(np.ceil(duration / sample_dt)) + 1))
     s_t = np.clip([s_of_t.value(ti)[0, 0] for ti in t], s[0], s[-1])
