@@ -9,7 +9,7 @@ budget exhausted) is counted as failed in the tables, never dropped silently.
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -118,9 +118,12 @@ def _parallel(jobs, workers, desc):
             rows += fn(*args)
         return rows
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(fn, *args) for fn, args in jobs]
-        for future in tqdm(futures, desc=desc):
-            rows += future.result()
+        futures = {pool.submit(fn, *args): k for k, (fn, args) in enumerate(jobs)}
+        results = [None] * len(jobs)
+        for future in tqdm(as_completed(futures), total=len(jobs), desc=desc):
+            results[futures[future]] = future.result()
+    for result in results:
+        rows += result
     return rows
 
 

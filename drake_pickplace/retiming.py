@@ -29,7 +29,7 @@ def retime_leg(robot: Robot, waypoints: np.ndarray, sample_dt: float = 0.02
         return np.zeros(1), q[:1]
     # A dense, kinked path can defeat Toppra's acceleration bound at a knot: retry on coarser
     # knots (the path keeps every waypoint's neighbourhood within the spacing).
-    for spacing in (0.0, 0.05, 0.15):
+    for spacing in (0.01, 0.05, 0.15):
         keep = _thin(s, spacing)
         result = _solve(robot, s[keep], q[keep], sample_dt)
         if result is not None:
@@ -53,7 +53,7 @@ def _solve(robot: Robot, s: np.ndarray, q: np.ndarray, sample_dt: float):
     else:
         path = PiecewisePolynomial.CubicShapePreserving(s, q.T, zero_end_point_derivatives=False)
     options = CalcGridPointsOptions()
-    options.min_points = max(50, min(400, 4 * len(s)))
+    options.min_points = int(np.clip(2 * len(s), 50, 150))
     gridpoints = Toppra.CalcGridPoints(path, options)
     toppra = Toppra(path, robot.plant, gridpoints)
     v = LIMIT_MARGIN * robot.velocity_limit
