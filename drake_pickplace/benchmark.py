@@ -73,7 +73,7 @@ def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequ
                 plan = plan_layout(robot, layout, sequencer, executor, ExecutorSettings(seed=index),
                                    order=order, metric_cost=_costs(robot_name)["delan"])
                 row.update(arc_length=plan.arc_length, duration=plan.duration, status="ok")
-            except RuntimeError as e:
+            except Exception as e:  # noqa: BLE001 - one failed plan must not end the benchmark
                 row.update(arc_length=np.nan, duration=np.nan, status=f"failed: {e}")
             rows.append(row)
     return rows
@@ -103,8 +103,8 @@ def pair_job(robot_name: str, box: str, index: int, seed: int, executors) -> lis
         try:
             arc = path_arc_length(run(q0, points[1:]))
             status = "ok"
-        except (ExecutionError, RuntimeError) as e:
-            arc, status = np.nan, f"failed: {e}"
+        except Exception as e:  # noqa: BLE001 - recorded, never dropped
+            arc, status = np.nan, f"failed: {type(e).__name__}: {e}"
         rows.append({"robot": robot_name, "box": box, "pair": index, "executor": executor,
                      "arc_length": arc, "status": status})
     return rows

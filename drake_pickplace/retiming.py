@@ -61,7 +61,7 @@ def _solve(robot: Robot, s: np.ndarray, q: np.ndarray, sample_dt: float):
     toppra.AddJointVelocityLimit(-v, v)
     toppra.AddJointAccelerationLimit(-a, a)
     s_of_t = toppra.SolvePathParameterization()
-    if s_of_t is None:
+    if s_of_t is None or not np.isfinite(s_of_t.end_time()):
         return None
     duration = s_of_t.end_time()
     t = np.linspace(0.0, duration, max(2, int(np.ceil(duration / sample_dt)) + 1))
