@@ -82,7 +82,7 @@ def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequ
 def pair_job(robot_name: str, box: str, index: int, seed: int, executors) -> list[dict]:
     """Figs. 4.5/4.6: every executor from one start (IK nearest the nominal pose) to one goal."""
     from drake_base.robots import get_robot
-    from drake_pickplace.executors import ExecutionError, path_arc_length
+    from drake_pickplace.executors import path_arc_length
     from drake_pickplace.ik_seeds import reachable
     from drake_pickplace.ik_solutions import IkSolutions
     from drake_pickplace.planning import make_executor
