@@ -238,6 +238,24 @@ def nearest_equivalent(q: np.ndarray, reference: np.ndarray, lower: np.ndarray,
     return np.where(inside, shifted, np.broadcast_to(q, shifted.shape))
 
 
+def periodic_equivalents(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                         limit: int = 64) -> np.ndarray:
+    """Every configuration equal to a row of ``q`` (K, n) up to 2 pi shifts of its joints that
+    stays within [lower, upper] (same FK), at most ``limit`` per row (K', n)."""
+    out = []
+    two_pi = 2 * np.pi
+    for row in np.atleast_2d(q):
+        variants = [row]
+        for j in range(len(row)):
+            options = [row[j] + k * two_pi for k in (-2, -1, 1, 2)
+                       if lower[j] - 1e-12 <= row[j] + k * two_pi <= upper[j] + 1e-12]
+            if options:
+                variants = [np.r_[v[:j], value, v[j + 1:]] for v in variants
+                            for value in [v[j]] + options][:limit]
+        out.extend(variants)
+    return np.array(out)
+
+
 def straight_line(q_a: np.ndarray, q_b: np.ndarray, knots: int) -> np.ndarray:
     """``knots`` evenly spaced configurations from q_a to q_b."""
     s = np.linspace(0.0, 1.0, knots)[:, None]

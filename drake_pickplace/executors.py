@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_base.robots import Robot
-from drake_pickplace.arc_length import nearest_equivalent
+from drake_pickplace.arc_length import nearest_equivalent, periodic_equivalents
 from drake_pickplace.ik_solutions import IkSolutions
 from drake_pickplace.metric_ik import MetricIkOptions, MetricIkStep, run_leg
 
@@ -190,9 +190,16 @@ def shortest_layered_path(q0: np.ndarray, layers: list[np.ndarray]) -> list[np.n
     return path[::-1]
 
 
+def _with_equivalents(robot, layers):
+    """Each layer's solutions plus their 2 pi equivalents within the limits (wide-range joints)."""
+    return [periodic_equivalents(sols, robot.position_lower, robot.position_upper)
+            for sols in layers]
+
+
 def robotsp(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
     q0 = np.asarray(q0, float)
-    configs = shortest_layered_path(q0, _solutions(robot, targets, settings))
+    configs = shortest_layered_path(q0, _with_equivalents(robot,
+                                                          _solutions(robot, targets, settings)))
     return [joint_line(a, b) for a, b in zip([q0] + configs[:-1], configs)]
 
 
@@ -204,7 +211,8 @@ def oracle(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.nda
     from pydrake.symbolic import sqrt
 
     q0 = np.asarray(q0, float)
-    init = np.array(shortest_layered_path(q0, _solutions(robot, targets, settings)))
+    init = np.array(shortest_layered_path(
+        q0, _with_equivalents(robot, _solutions(robot, targets, settings))))
     K, n = init.shape
     plant = robot.plant
     prog = MathematicalProgram()

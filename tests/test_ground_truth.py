@@ -158,3 +158,16 @@ def test_dataset_unwritable_output():
                            "--pairs", "3", "--out", "/proc/nope/x.npz"], capture_output=True,
                           text=True)
     assert proc.returncode == 2 and "--out" in proc.stderr
+
+
+def test_periodic_equivalents_stay_in_limits_and_keep_fk(ur5e):
+    from drake_pickplace.arc_length import periodic_equivalents
+
+    q = ur5e.random_configurations(2, np.random.default_rng(0))
+    variants = periodic_equivalents(q, ur5e.position_lower, ur5e.position_upper)
+    assert len(variants) > 2
+    assert np.all(variants >= ur5e.position_lower - 1e-12)
+    assert np.all(variants <= ur5e.position_upper + 1e-12)
+    first = variants[np.all(np.isclose(np.mod(variants - q[0] + np.pi, 2 * np.pi), np.pi), 1)]
+    np.testing.assert_allclose(ur5e.fk(first), np.tile(ur5e.fk(q[0]), (len(first), 1)),
+                               atol=1e-9)
