@@ -17,6 +17,14 @@ def _cell(value) -> str:
     return str(value)
 
 
+def finite_mean(values) -> float:
+    """Mean of the finite values (NaN when there are none): failed runs are NaN."""
+    import math
+
+    kept = [float(v) for v in values if math.isfinite(float(v))]
+    return sum(kept) / len(kept) if kept else float("nan")
+
+
 def to_markdown(header: Sequence[str], rows: Sequence[Sequence]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in rows]

@@ -8,15 +8,13 @@ budget exhausted) is counted as failed in the tables, never dropped silently.
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from drake_base.parallel import run_parallel
+from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.executors import EXECUTORS, ExecutorSettings
 
@@ -110,26 +108,8 @@ def pair_job(robot_name: str, box: str, index: int, seed: int, executors) -> lis
     return rows
 
 
-def _parallel(jobs, workers, desc):
-    rows = []
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        for fn, args in tqdm(jobs, desc=desc):
-            rows += fn(*args)
-        return rows
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(fn, *args): k for k, (fn, args) in enumerate(jobs)}
-        results = [None] * len(jobs)
-        for future in tqdm(as_completed(futures), total=len(jobs), desc=desc):
-            results[futures[future]] = future.result()
-    for result in results:
-        rows += result
-    return rows
-
-
-def _mean(values):
-    values = [v for v in values if np.isfinite(v)]
-    return float(np.mean(values)) if values else float("nan")
+def _parallel(jobs, workers, desc) -> list[dict]:
+    return [row for rows in run_parallel(jobs, workers, desc) for row in rows]
 
 
 def run_benchmark(config: BenchmarkConfig, out_dir) -> dict:

@@ -8,14 +8,12 @@ normalisation), ``rtvs-true`` (true depth, an oracle ablation), ``dfvs``, ``deep
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from drake_base.parallel import run_parallel
+from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
 
 VARIANTS = {"rtvs": ("rtvs", "flow-normalised"), "rtvs-raw": ("rtvs", "flow"),
@@ -70,20 +68,6 @@ def depth_mse_job(scene_name: str) -> dict:
             "normalised": scale_aligned_mse(normalise(rho), truth)}
 
 
-def _parallel(jobs, workers, desc):
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        return [fn(*args) for fn, args in tqdm(jobs, desc=desc)]
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(fn, *args) for fn, args in jobs]
-        return [f.result() for f in tqdm(futures, desc=desc)]
-
-
-def _mean(values):
-    values = [float(v) for v in values if np.isfinite(v)]
-    return float(np.mean(values)) if values else float("nan")
-
-
 def run_benchmark(scenes, controllers, out_dir, noise: float = 0.1, max_steps: int = 1500,
                   workers: int | None = None, seed: int = 0) -> dict:
     from drake_rtvs.scene import load_scene, shipped_scenes
@@ -99,8 +83,8 @@ def run_benchmark(scenes, controllers, out_dir, noise: float = 0.1, max_steps: i
     jobs = [(servo_job, (s, c, 0.0, max_steps, seed)) for c in controllers for s in scenes]
     if "rtvs" in controllers and noise > 0:
         jobs += [(servo_job, (s, "rtvs", noise, max_steps, seed)) for s in scenes]
-    runs = _parallel(jobs, workers, "servo runs")
-    depth = _parallel([(depth_mse_job, (s,)) for s in scenes], workers, "flow depth")
+    runs = run_parallel(jobs, workers, "servo runs")
+    depth = run_parallel([(depth_mse_job, (s,)) for s in scenes], workers, "flow depth")
     _tables(runs, depth, controllers, scenes, noise, out)
     _figures(runs, controllers, scenes, out)
     return {"runs": runs, "depth": depth}

@@ -1,0 +1,25 @@
+"""Running independent jobs on the local cores, with a progress bar, results in job order."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+
+from tqdm import tqdm
+
+
+def run_parallel(jobs: Sequence[tuple[Callable, tuple]], workers: int | None = None,
+                 desc: str = "") -> list:
+    """``[fn(*args) for fn, args in jobs]`` in spawned processes (Drake is not fork-safe); the
+    bar advances as jobs finish, whatever their order."""
+    workers = workers or os.cpu_count() or 1
+    if workers == 1:
+        return [fn(*args) for fn, args in tqdm(jobs, desc=desc)]
+    results: list = [None] * len(jobs)
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(fn, *args): k for k, (fn, args) in enumerate(jobs)}
+        for future in tqdm(as_completed(futures), total=len(jobs), desc=desc):
+            results[futures[future]] = future.result()
+    return results
