@@ -13,7 +13,6 @@ flange is within tolerance of the target). All are held to the same joint limits
 
 from __future__ import annotations
 
-import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -161,32 +160,22 @@ def multi_ik(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.n
 
 
 def shortest_layered_path(q0: np.ndarray, layers: list[np.ndarray]) -> list[np.ndarray]:
-    """Dijkstra from q0 through one node per layer, edge weight = joint distance."""
-    start = (-1, 0)
-    dist = {start: 0.0}
-    parent = {}
-    heap = [(0.0, -1, 0)]
-    goal = None
-    while heap:
-        d, layer, index = heapq.heappop(heap)
-        if d > dist.get((layer, index), np.inf):
-            continue
-        if layer == len(layers) - 1:
-            goal = (layer, index)
-            break
-        q = q0 if layer < 0 else layers[layer][index]
-        nxt = layers[layer + 1]
-        for j, w in enumerate(np.linalg.norm(nxt - q, axis=1)):
-            node = (layer + 1, j)
-            if d + w < dist.get(node, np.inf):
-                dist[node] = d + w
-                parent[node] = (layer, index)
-                heapq.heappush(heap, (d + w, layer + 1, j))
-    path = []
-    node = goal
-    while node != start:
-        path.append(layers[node[0]][node[1]])
-        node = parent[node]
+    """Shortest path from q0 through one node per layer, edge weight = joint distance.
+
+    On this layered DAG Dijkstra's search reduces to one relaxation per layer, done here as a
+    vectorised min over the distance matrix (memory O(nodes^2) per layer, not a heap of every
+    edge: with 2 pi equivalents a UR5e layer has ~1000 nodes)."""
+    cost = np.linalg.norm(layers[0] - q0, axis=1)
+    parents = []
+    for prev, layer in zip(layers[:-1], layers[1:]):
+        total = cost[:, None] + np.linalg.norm(prev[:, None, :] - layer[None, :, :], axis=2)
+        parents.append(np.argmin(total, axis=0))
+        cost = total[parents[-1], np.arange(len(layer))]
+    index = int(np.argmin(cost))
+    path = [layers[-1][index]]
+    for k in range(len(layers) - 1, 0, -1):
+        index = int(parents[k - 1][index])
+        path.append(layers[k - 1][index])
     return path[::-1]
 
 

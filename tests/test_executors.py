@@ -107,3 +107,20 @@ def test_plan_cli_failures_write_nothing(tmp_path):
                              "--objects", str(objects), "--executor", "metric-ik",
                              "--max-steps", "2", "--out", str(out)], capture_output=True, text=True)
     assert budget.returncode == 1 and "target 0" in budget.stderr and not out.exists()
+
+
+def test_shortest_layered_path_matches_brute_force():
+    import itertools
+
+    from drake_pickplace.executors import shortest_layered_path
+
+    rng = np.random.default_rng(0)
+    q0 = rng.normal(size=3)
+    layers = [rng.normal(size=(k, 3)) for k in (3, 4, 2, 3)]
+
+    def length(path):
+        points = [q0, *path]
+        return sum(np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:]))
+
+    best = min(itertools.product(*layers), key=length)
+    assert length(shortest_layered_path(q0, layers)) == pytest.approx(length(best))
