@@ -1,0 +1,47 @@
+"""DIS flow and RTVS controller (DCEM) step times at 512 x 384:
+``python benchmarks/rtvs_step_time.py``."""
+
+import time
+
+import numpy as np
+import torch
+
+from drake_rtvs.dcem import DcemController
+from drake_rtvs.flow import make_flow
+from drake_rtvs.interaction import interaction_matrix, pixel_grid
+from drake_rtvs.scene import load_scene
+from drake_rtvs.scene_builder import intrinsics
+from drake_rtvs.servo import render_at
+
+
+def _median_ms(fn, repeats: int, warmup: int = 5) -> tuple[float, float]:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return 1e3 * float(np.median(times)), 1e3 * float(np.percentile(times, 90))
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    scene = load_scene("gallery_easy")
+    k = intrinsics(scene)
+    first, _ = render_at(scene, scene.X_WC_initial)
+    goal, _ = render_at(scene, scene.X_WC_goal)
+    for name in ("dis-ultrafast", "dis", "dis-medium"):
+        flow = make_flow(name)
+        median, _ = _median_ms(lambda flow=flow: flow(first, goal), 30)
+        print(f"{name} flow 512x384: median {median:.2f} ms")
+    rows, cols = pixel_grid(k)
+    L = interaction_matrix(k, rows, cols, np.full(len(rows), 0.5)) * 0.05
+    target = 10 * L @ np.array([0.1, -0.05, 0.2, 0.01, 0.02, -0.01])
+    controller = DcemController()
+    median, p90 = _median_ms(lambda: controller.step(L, target), 500, warmup=50)
+    print(f"RTVS DCEM step ({len(rows)} grid points): median {median:.3f} ms, p90 {p90:.3f} ms")
+
+
+if __name__ == "__main__":
+    main()
