@@ -54,6 +54,7 @@ def _solve(robot: Robot, s: np.ndarray, q: np.ndarray, sample_dt: float):
         path = PiecewisePolynomial.CubicShapePreserving(s, q.T, zero_end_point_derivatives=False)
     options = CalcGridPointsOptions()
     options.min_points = int(np.clip(2 * len(s), 50, 150))
+    options.max_iter = 6  # bounds Toppra's grid refinement (each pass may double the points)
     gridpoints = Toppra.CalcGridPoints(path, options)
     toppra = Toppra(path, robot.plant, gridpoints)
     v = LIMIT_MARGIN * robot.velocity_limit
