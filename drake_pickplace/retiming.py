@@ -65,6 +65,13 @@ def _solve(robot: Robot, s: np.ndarray, q: np.ndarray, sample_dt: float):
     if s_of_t is None or not np.isfinite(s_of_t.end_time()):
         return None
     duration = s_of_t.end_time()
+    # A near-zero path speed somewhere gives a finite but absurd duration: treat it as failure
+    # (the caller retries on coarser knots). Bound: 10x the time of the same length at the
+    # slowest joint's limits, rest to rest.
+    slowest = float(np.min(robot.velocity_limit))
+    bound = 10.0 * (s[-1] / slowest + 2.0 * slowest / float(np.min(robot.acceleration_limit))) + 1.0
+    if duration > bound:
+        return None
     t = np.linspace(0.0, duration, max(2, int(np.ceil(duration / sample_dt)) + 1))
     s_t = np.clip([s_of_t.value(ti)[0, 0] for ti in t], s[0], s[-1])
     samples = np.array([path.value(si).ravel() for si in s_t])
