@@ -122,6 +122,7 @@ def pybullet_ik(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[n
 
 # --- IK-solution executors --------------------------------------------------------------------
 _IK_CACHE: dict = {}
+_IK_SOLVERS: dict = {}
 
 
 def ik_solutions_for(robot, x, settings) -> np.ndarray:
@@ -134,7 +135,11 @@ def ik_solutions_for(robot, x, settings) -> np.ndarray:
         if len(_IK_CACHE) > 20000:
             _IK_CACHE.clear()
         digest = int(abs(hash(key[3])) % (2**31))
-        solver = IkSolutions(robot, starts=settings.ik_starts, seed=settings.seed * 7919 + digest)
+        solver_key = (robot.name, settings.ik_starts)
+        if solver_key not in _IK_SOLVERS:  # one program per robot, re-targeted per point
+            _IK_SOLVERS[solver_key] = IkSolutions(robot, starts=settings.ik_starts)
+        solver = _IK_SOLVERS[solver_key]
+        solver.reseed(settings.seed * 7919 + digest)
         _IK_CACHE[key] = solver.solve(x)
     return _IK_CACHE[key]
 

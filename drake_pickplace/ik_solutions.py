@@ -27,6 +27,10 @@ class IkSolutions:
             np.zeros(3))
         self._solver = SnoptSolver()
 
+    def reseed(self, seed: int) -> None:
+        """Restarts the random starts from ``seed`` (results independent of call order)."""
+        self._rng = np.random.default_rng(seed)
+
     def solve(self, x: np.ndarray, tolerance: float = 1e-6) -> np.ndarray:
         """Distinct solutions (K, n) for target ``x``; empty if none was found."""
         robot = self.robot

@@ -21,10 +21,6 @@ import numpy as np
 NU = 0.4
 
 
-def flow_magnitude(flow: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(flow, axis=-1)
-
-
 def sigmoid_squash(z: np.ndarray, nu: float = NU) -> np.ndarray:
     """Eq. 3.7: nu * (sigmoid(Z) - 0.5), in [0, nu / 2) for Z >= 0."""
     return nu * (1.0 / (1.0 + np.exp(-np.asarray(z, float))) - 0.5)
