@@ -19,7 +19,7 @@ def write_static_html(meshcat: Meshcat, path: str | os.PathLike) -> None:
     save_text(path, meshcat.StaticHtml())
 
 
-def record_frames(meshcat: Meshcat, diagram, context, frames, set_frame, frame_rate: float = 30.0):
+def record_frames(meshcat: Meshcat, diagram, context, frames, set_frame):
     """Records a replay: for each (time, item) in ``frames`` calls ``set_frame(context, item)``
     and publishes the diagram's visualizers at that time; then publishes the recording."""
     from pydrake.geometry import MeshcatVisualizer

@@ -95,6 +95,10 @@ class ArcLengthSolver:
             self._ends.append(constraint)
         self._prog, self._qa, self._qb = prog, qa, qb
 
+    def reseed(self, seed) -> None:
+        """Restarts the random IK seeds (e.g. per dataset chunk, for order-free results)."""
+        self._rng = np.random.default_rng(seed)
+
     # --- inverse kinematics seeds -------------------------------------------------------------
     def ik_solutions(self, targets: np.ndarray, extra: list[np.ndarray | None] | None = None,
                      tolerance: float = 1e-5) -> list[np.ndarray]:
@@ -218,10 +222,11 @@ class ArcLengthSolver:
         # Feasibility decides, not SNOPT's optimality certificate: on these 11-knot programs it
         # often stops at its iteration limit on the optimum it has already reached (to 1e-8).
         within_steps = np.all(np.abs(np.diff(q_opt, axis=0)) <= robot.velocity_limit * dt + 1e-9)
-        ok = bool(np.all(np.isfinite(q_opt)) and within_steps
+        within_limits = np.all((q_opt >= robot.position_lower - 1e-9)
+                               & (q_opt <= robot.position_upper + 1e-9))
+        ok = bool(np.all(np.isfinite(q_opt)) and within_steps and within_limits
                   and self._reaches(q_opt[0], np.asarray(x_i, float))
-                  and self._reaches(q_opt[-1], np.asarray(x_j, float))
-                  and all(self._reaches(qk, robot.fk(qk)) for qk in q_opt[1:-1]))
+                  and self._reaches(q_opt[-1], np.asarray(x_j, float)))
         return q_opt, arc, ok
 
 

@@ -77,7 +77,7 @@ def _solver_for(config: DatasetConfig, chunk: int) -> ArcLengthSolver:
         _SOLVER_CACHE[key] = ArcLengthSolver(get_robot(config.robot), config.solver,
                                              config.starts, config.ik_seeds)
     solver = _SOLVER_CACHE[key]
-    solver._rng = np.random.default_rng([config.seed, chunk, 1])  # IK seeds, per chunk
+    solver.reseed([config.seed, chunk, 1])  # IK seeds, per chunk
     return solver
 
 
