@@ -6,11 +6,11 @@ import time
 import numpy as np
 import torch
 
-from drake_rtvs.dcem import DcemController
-from drake_rtvs.flow import make_flow
-from drake_rtvs.interaction import interaction_matrix, pixel_grid
-from drake_rtvs.scene import load_scene
-from drake_rtvs.scene_builder import intrinsics
+from drake_rtvs.control.dcem import DcemController
+from drake_rtvs.perception.flow import make_flow
+from drake_rtvs.perception.interaction import interaction_matrix, pixel_grid
+from drake_rtvs.scenes.scene import load_scene
+from drake_rtvs.scenes.scene_builder import intrinsics
 from drake_rtvs.servo import render_at
 
 

@@ -117,6 +117,13 @@ class Robot:
             raise ValueError(f"robot {self.name!r}: the model gives no acceleration limits")
         return a
 
+    def within_limits(self, q, tol: float = 1e-9) -> bool:
+        """True when every configuration in ``q`` ((n,) or (..., n)) is inside the position
+        limits, to ``tol`` rad."""
+        q = np.asarray(q, float)
+        return bool(np.all(q >= self.position_lower - tol)
+                    and np.all(q <= self.position_upper + tol))
+
     def random_configurations(self, count: int, rng: np.random.Generator) -> np.ndarray:
         """Uniform samples inside the joint position limits, (count, n)."""
         return rng.uniform(self.position_lower, self.position_upper, (count, self.num_positions))

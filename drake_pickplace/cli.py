@@ -20,7 +20,12 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    from drake_pickplace.dataset import DatasetConfig, DatasetWriter, load_dataset, summarize
+    from drake_pickplace.ground_truth.dataset import (
+        DatasetConfig,
+        DatasetWriter,
+        load_dataset,
+        summarize,
+    )
 
     config = DatasetConfig(robot=args.robot, pairs=args.pairs, box=args.box, starts=args.starts,
                            ik_seeds=args.ik_seeds, solver=args.solver, seed=args.seed,
@@ -34,7 +39,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 
 
 def _cmd_dataset_benchmark(args: argparse.Namespace) -> int:
-    from drake_pickplace.dataset_benchmark import run_dataset_benchmark
+    from drake_pickplace.reports.dataset_benchmark import run_dataset_benchmark
 
     run_dataset_benchmark(args.robots, args.pairs, args.out_dir, seed=args.seed,
                           starts_list=args.starts, trajectory_pairs=args.trajectory_pairs)
@@ -42,9 +47,9 @@ def _cmd_dataset_benchmark(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from drake_pickplace.checkpoints import save_checkpoint
-    from drake_pickplace.dataset import load_dataset
-    from drake_pickplace.training import TrainConfig, train
+    from drake_pickplace.ground_truth.dataset import load_dataset
+    from drake_pickplace.learning.checkpoints import save_checkpoint
+    from drake_pickplace.learning.training import TrainConfig, train
 
     get_robot(args.robot)
     check_writable(args.out)
@@ -71,7 +76,7 @@ def _cmd_value(args: argparse.Namespace) -> int:
     import numpy as np
 
     from drake_base.atomic_io import save_npz
-    from drake_pickplace.value_functions import get_cost
+    from drake_pickplace.learning.value_functions import get_cost
 
     get_robot(args.robot)
     check_writable(args.out)
@@ -103,7 +108,11 @@ def _cmd_value_benchmark(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from drake_base.tables import write_table
-    from drake_pickplace.value_report import gradient_flow_figure, inference_benchmark, table_4_4
+    from drake_pickplace.reports.value_report import (
+        gradient_flow_figure,
+        inference_benchmark,
+        table_4_4,
+    )
 
     out = Path(args.out_dir)
     table_4_4(args.robots, out)
@@ -121,9 +130,9 @@ def _cmd_value_benchmark(args: argparse.Namespace) -> int:
 
 def _cmd_sequence(args: argparse.Namespace) -> int:
     from drake_base.atomic_io import save_json
-    from drake_pickplace.layout import load_layout
-    from drake_pickplace.sequencing import sequence_layout
-    from drake_pickplace.value_functions import get_cost
+    from drake_pickplace.learning.value_functions import get_cost
+    from drake_pickplace.sequencing.layout import load_layout
+    from drake_pickplace.sequencing.sequence import sequence_layout
 
     robot = get_robot(args.robot)
     check_writable(args.out)
@@ -138,7 +147,7 @@ def _cmd_sequence(args: argparse.Namespace) -> int:
 
 
 def _cmd_sequence_benchmark(args: argparse.Namespace) -> int:
-    from drake_pickplace.sequencing import table_4_3
+    from drake_pickplace.sequencing.sequence import table_4_3
 
     for robot in args.robots:
         get_robot(robot)
@@ -147,15 +156,15 @@ def _cmd_sequence_benchmark(args: argparse.Namespace) -> int:
 
 
 def _executor_settings(args):
-    from drake_pickplace.executors import ExecutorSettings
+    from drake_pickplace.execution.legs import ExecutorSettings
 
     return ExecutorSettings(tolerance=args.tolerance, max_steps=args.max_steps,
                             keep_pointing_down=args.keep_pointing_down, seed=args.seed)
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from drake_pickplace.layout import load_layout
-    from drake_pickplace.planning import plan_layout
+    from drake_pickplace.execution.planning import plan_layout
+    from drake_pickplace.sequencing.layout import load_layout
 
     robot = get_robot(args.robot)
     check_writable(args.out)
@@ -169,7 +178,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         return 1
     plan.save(args.out)
     if args.html:
-        from drake_pickplace.replay import write_plan_html
+        from drake_pickplace.reports.replay import write_plan_html
 
         write_plan_html(robot, plan, args.html)
     print(f"order {plan.order}: joint arc length {plan.arc_length:.3f} rad, execution "
@@ -178,14 +187,14 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from drake_pickplace.demo import run_demo
+    from drake_pickplace.reports.demo import run_demo
 
     run_demo(args.out_dir, objects=args.objects, seed=args.seed)
     return 0
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
-    from drake_pickplace.benchmark import BenchmarkConfig, run_benchmark
+    from drake_pickplace.reports.benchmark import BenchmarkConfig, run_benchmark
 
     for robot in args.robots:
         get_robot(robot)
@@ -290,7 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-dir", default="out/sequence_benchmark")
     p.set_defaults(func=_cmd_sequence_benchmark)
 
-    from drake_pickplace.executors import EXECUTORS
+    from drake_pickplace.execution.executors import EXECUTORS
 
     p = sub.add_parser("plan", help="sequence and execute a layout; a retimed joint trajectory")
     p.add_argument("--robot", required=True)

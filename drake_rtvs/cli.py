@@ -15,7 +15,7 @@ def _quiet_torch() -> None:
 
 
 def _cmd_scenes(args) -> int:
-    from drake_rtvs.scene import load_scene, shipped_scenes
+    from drake_rtvs.scenes.scene import load_scene, shipped_scenes
     from drake_rtvs.se3 import pose_error
 
     for name in shipped_scenes():
@@ -28,7 +28,7 @@ def _cmd_scenes(args) -> int:
 def _cmd_make_scenes(args) -> int:
     from pathlib import Path
 
-    from drake_rtvs.make_scenes import make_scenes
+    from drake_rtvs.scenes.make_scenes import make_scenes
 
     for path in make_scenes(Path(args.out_dir)):
         print(f"wrote {path}")
@@ -38,7 +38,7 @@ def _cmd_make_scenes(args) -> int:
 def _cmd_servo(args) -> int:
     from tqdm import tqdm
 
-    from drake_rtvs.scene import load_scene
+    from drake_rtvs.scenes.scene import load_scene
     from drake_rtvs.servo import ServoOptions, run_servo
 
     _quiet_torch()
@@ -59,7 +59,7 @@ def _cmd_servo(args) -> int:
     bar.close()
     run.save(args.out)
     if args.html:
-        from drake_rtvs.replay import write_run_html
+        from drake_rtvs.reports.replay import write_run_html
 
         write_run_html(scene, run.X_WC, args.html, options.dt)
     control_ms = 1e3 * float(_median(run.t_control))
@@ -78,7 +78,7 @@ def _median(values):
 
 
 def _cmd_benchmark(args) -> int:
-    from drake_rtvs.benchmark import run_benchmark
+    from drake_rtvs.reports.benchmark import run_benchmark
 
     _quiet_torch()
     run_benchmark(args.scenes, args.controllers, args.out_dir, noise=args.noise,
@@ -87,7 +87,7 @@ def _cmd_benchmark(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from drake_rtvs.demo import run_demo
+    from drake_rtvs.reports.demo import run_demo
 
     _quiet_torch()
     run_demo(args.out_dir, scene=args.scene)
@@ -95,7 +95,7 @@ def _cmd_demo(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from drake_rtvs.laws import DEPTH_MODES
+    from drake_rtvs.control.laws import DEPTH_MODES
 
     parser = argparse.ArgumentParser(prog="drake-rtvs", description=__doc__)
     sub = parser.add_subparsers(title="subcommands", metavar="COMMAND")

@@ -13,10 +13,10 @@ from pydrake.systems.primitives import VectorLogSink
 
 from drake_base.atomic_io import save_npz
 from drake_base.versions import package_versions
-from drake_rtvs.baselines import HorizonMpcLaw, MpcNnLaw, PhotometricLaw
-from drake_rtvs.laws import DfvsLaw, LawOptions, RtvsLaw
-from drake_rtvs.scene import Scene
-from drake_rtvs.scene_builder import add_scene, free_body_positions, intrinsics
+from drake_rtvs.control.baselines import HorizonMpcLaw, MpcNnLaw, PhotometricLaw
+from drake_rtvs.control.laws import DfvsLaw, LawOptions, RtvsLaw
+from drake_rtvs.scenes.scene import Scene
+from drake_rtvs.scenes.scene_builder import add_scene, free_body_positions, intrinsics
 from drake_rtvs.se3 import pose_error
 from drake_rtvs.systems import CameraKinematics, VisualServoController
 

@@ -7,8 +7,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
-from drake_rtvs.photometric import photometric_error, run_status
-from drake_rtvs.scene_builder import free_body_positions
+from drake_rtvs.perception.photometric import photometric_error, run_status
+from drake_rtvs.scenes.scene_builder import free_body_positions
 from drake_rtvs.se3 import apply_twist
 
 

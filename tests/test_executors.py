@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from drake_pickplace.executors import EXECUTORS, ExecutionError, ExecutorSettings
-from drake_pickplace.layout import random_layout
-from drake_pickplace.metric_ik import MetricIkOptions, MetricIkStep, run_leg
-from drake_pickplace.planning import plan_layout
-from drake_pickplace.systems import build_metric_ik_diagram
-from drake_pickplace.task_space import TABLETOP_BOX, TaskBox
-from drake_pickplace.value_functions import get_cost
+from drake_pickplace.execution.executors import EXECUTORS
+from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings
+from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep, run_leg
+from drake_pickplace.execution.planning import plan_layout
+from drake_pickplace.execution.systems import build_metric_ik_diagram
+from drake_pickplace.ground_truth.task_space import TABLETOP_BOX, TaskBox
+from drake_pickplace.learning.value_functions import get_cost
+from drake_pickplace.sequencing.layout import random_layout
 
 #: A small layout well inside both arms' reach: the reactive executors can fail on hard legs
 #: (the benchmark counts those); here every executor must produce a valid plan.
@@ -112,7 +113,7 @@ def test_plan_cli_failures_write_nothing(tmp_path):
 def test_shortest_layered_path_matches_brute_force():
     import itertools
 
-    from drake_pickplace.executors import shortest_layered_path
+    from drake_pickplace.execution.ik_based import shortest_layered_path
 
     rng = np.random.default_rng(0)
     q0 = rng.normal(size=3)

@@ -7,9 +7,13 @@ import time
 import numpy as np
 import pytest
 
-from drake_pickplace.arc_length import ArcLengthSolver, nearest_equivalent, straight_line
-from drake_pickplace.dataset import DatasetConfig, DatasetWriter, load_dataset
-from drake_pickplace.task_space import SEED_BOX
+from drake_base.paths import linear_path
+from drake_pickplace.ground_truth.arc_length import (
+    ArcLengthSolver,
+    nearest_equivalent,
+)
+from drake_pickplace.ground_truth.dataset import DatasetConfig, DatasetWriter, load_dataset
+from drake_pickplace.ground_truth.task_space import SEED_BOX
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +34,7 @@ def test_pair_program_agrees_with_trajectory_optimisation(panda_pairs):
     for a, b, _ in pairs:
         seeds, _ = solver.seed_pairs(a, b)
         pair = solver.solve_pair_from(a, b, seeds)
-        trajectories = [solver.solve_trajectory(a, b, straight_line(qa, qb, 8)) for qa, qb in seeds]
+        trajectories = [solver.solve_trajectory(a, b, linear_path(qa, qb, 8)) for qa, qb in seeds]
         best = min(arc for _, arc, ok in trajectories if ok)
         assert best == pytest.approx(pair.arc_length, abs=1e-6)
 
@@ -38,7 +42,7 @@ def test_pair_program_agrees_with_trajectory_optimisation(panda_pairs):
 def test_trajectory_velocity_bounds_bind_when_dt_is_small(panda_pairs):
     solver, pairs = panda_pairs
     a, b, pair = pairs[0]
-    knots = straight_line(pair.q_start, pair.q_goal, 6)
+    knots = linear_path(pair.q_start, pair.q_goal, 6)
     dt = 0.5 * np.max(np.abs(pair.q_goal - pair.q_start) / solver.robot.velocity_limit) / 5
     q, _, ok = solver.solve_trajectory(a, b, knots, dt=dt)
     if ok:  # feasible only by leaving the straight line; every step must respect the bound
@@ -161,7 +165,7 @@ def test_dataset_unwritable_output():
 
 
 def test_periodic_equivalents_stay_in_limits_and_keep_fk(ur5e):
-    from drake_pickplace.arc_length import periodic_equivalents
+    from drake_pickplace.ground_truth.arc_length import periodic_equivalents
 
     q = ur5e.random_configurations(2, np.random.default_rng(0))
     variants = periodic_equivalents(q, ur5e.position_lower, ur5e.position_upper)

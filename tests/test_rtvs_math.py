@@ -2,15 +2,15 @@ import numpy as np
 import pytest
 import torch
 
-from drake_rtvs.dcem import DcemController, DcemOptions, FlowQuadratic
-from drake_rtvs.flow import make_flow
-from drake_rtvs.flow_depth import (
+from drake_rtvs.control.dcem import DcemController, DcemOptions, FlowQuadratic
+from drake_rtvs.perception.flow import make_flow
+from drake_rtvs.perception.flow_depth import (
     normalise,
     scale_aligned_mse,
     sigmoid_squash,
     two_view_inverse_depth,
 )
-from drake_rtvs.interaction import Intrinsics, interaction_matrix, pixel_grid, project
+from drake_rtvs.perception.interaction import Intrinsics, interaction_matrix, pixel_grid, project
 from drake_rtvs.se3 import apply_twist, pose_error, pose_from_xyz_rpy, se3_exp
 
 K = Intrinsics(512, 384, 255.3, 240.7, 250.1, 190.2)  # fx != fy and cx != cy on purpose
@@ -108,7 +108,7 @@ def test_flow_plugins():
     for name in ("dis", "farneback"):
         flow = make_flow(name)(a, b)
         assert flow.shape == (64, 80, 2)
-    custom = make_flow("drake_rtvs.flow:_farneback")
+    custom = make_flow("drake_rtvs.perception.flow:_farneback")
     assert callable(custom)
     with pytest.raises(ValueError, match="unknown flow"):
         make_flow("flownet")

@@ -6,10 +6,10 @@ import pytest
 import torch
 
 from drake_base.config import ConfigError
-from drake_rtvs.flow import make_flow
-from drake_rtvs.laws import LawOptions
-from drake_rtvs.scene import SCENES_DIR, load_scene, shipped_scenes
-from drake_rtvs.scene_builder import intrinsics
+from drake_rtvs.control.laws import LawOptions
+from drake_rtvs.perception.flow import make_flow
+from drake_rtvs.scenes.scene import SCENES_DIR, load_scene, shipped_scenes
+from drake_rtvs.scenes.scene_builder import intrinsics
 from drake_rtvs.se3 import apply_twist, pose_error
 from drake_rtvs.servo import CONTROLLERS, ServoOptions, make_law, render_at, run_servo
 
@@ -129,7 +129,7 @@ def test_controller_holds_its_twist_between_ticks():
 
 
 def test_benchmark_on_two_scenes(tmp_path):
-    from drake_rtvs.benchmark import VARIANTS, run_benchmark
+    from drake_rtvs.reports.benchmark import VARIANTS, run_benchmark
 
     result = run_benchmark(["gallery_easy", "photo_wall"], list(VARIANTS), tmp_path, noise=0.1,
                            max_steps=3, workers=2)

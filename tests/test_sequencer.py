@@ -5,8 +5,9 @@ import sys
 import numpy as np
 import pytest
 
-from drake_pickplace.layout import load_layout, random_layout
-from drake_pickplace.sequencer import (
+from drake_pickplace.ground_truth.task_space import TABLETOP_BOX
+from drake_pickplace.sequencing.layout import load_layout, random_layout
+from drake_pickplace.sequencing.routing import (
     check_route,
     solve_brute_force,
     solve_exact,
@@ -14,7 +15,6 @@ from drake_pickplace.sequencer import (
     tour_cost,
     tour_nodes,
 )
-from drake_pickplace.task_space import TABLETOP_BOX
 
 
 def _asymmetric_costs(M, rng):
@@ -45,7 +45,7 @@ def test_routing_order_is_valid_and_near_optimal(M):
 
 
 def test_objective_equals_recomputed_scaled_cost():
-    from drake_pickplace.sequencer import scale_costs
+    from drake_pickplace.sequencing.routing import scale_costs
 
     C = _asymmetric_costs(6, np.random.default_rng(9))
     seq = solve_routing(C)

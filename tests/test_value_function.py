@@ -7,12 +7,16 @@ import torch
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_pickplace.checkpoints import load_checkpoint, save_checkpoint, shipped_checkpoint
-from drake_pickplace.networks import DelanValue, MlpValue
-from drake_pickplace.systems import ValueFunction
-from drake_pickplace.training import TrainConfig, train
-from drake_pickplace.value_functions import NetworkCost
-from drake_pickplace.value_report import evaluate_split
+from drake_pickplace.execution.systems import ValueFunction
+from drake_pickplace.learning.checkpoints import (
+    load_checkpoint,
+    save_checkpoint,
+    shipped_checkpoint,
+)
+from drake_pickplace.learning.networks import DelanValue, MlpValue
+from drake_pickplace.learning.training import TrainConfig, train
+from drake_pickplace.learning.value_functions import NetworkCost
+from drake_pickplace.reports.value_report import evaluate_split
 
 ROBOTS = ["panda", "ur5e"]
 

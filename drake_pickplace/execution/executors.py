@@ -1,0 +1,41 @@
+"""The executor registry: every executor by name, as ``executor(q0, targets) -> legs``.
+
+The names are the rows of the method's tables (Tables 4.1, 4.2); reactive executors live in
+:mod:`~drake_pickplace.execution.reactive`, those built on IK solutions in
+:mod:`~drake_pickplace.execution.ik_based`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from drake_base.robots import Robot
+from drake_pickplace.execution import ik_based, reactive
+from drake_pickplace.execution.legs import ExecutorSettings
+
+#: Every executor, in the order of the method's tables; ``metric-ik`` is the method.
+EXECUTORS = ("metric-ik", "jac-ik", "pybullet-ik", "multi-ik", "robotsp", "oracle")
+
+Executor = Callable[[np.ndarray, np.ndarray], list[np.ndarray]]
+
+
+def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = None,
+                  metric_cost=None) -> Executor:
+    """``executor(q0, targets) -> legs`` for ``name``; ``metric_cost`` (a cost with
+    ``.metric``) feeds metric IK, the shipped DeLaN of ``robot`` by default."""
+    settings = settings or ExecutorSettings()
+    if name not in EXECUTORS:
+        raise ValueError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")
+    if name == "metric-ik":
+        if metric_cost is None:
+            from drake_pickplace.learning.value_functions import get_cost
+
+            metric_cost = get_cost(robot.name, "delan")
+        return lambda q0, targets: reactive.metric_ik(robot, q0, targets, settings,
+                                                      metric_cost.metric)
+    function = {"jac-ik": reactive.jac_ik, "pybullet-ik": reactive.pybullet_ik,
+                "multi-ik": ik_based.multi_ik, "robotsp": ik_based.robotsp,
+                "oracle": ik_based.oracle}[name]
+    return lambda q0, targets: function(robot, q0, targets, settings)

@@ -1,0 +1,46 @@
+"""What an executor produces: one joint waypoint array per leg, under shared settings.
+
+A leg runs from the current configuration to one whose flange is within ``tolerance`` of the
+target; every executor is held to the same settings and joint limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_base.paths import linear_path, path_length
+
+#: Straight joint-space legs are discretised at this spacing (rad).
+LINE_STEP = 0.02
+
+
+class ExecutionError(RuntimeError):
+    """A target the executor could not reach; names the target."""
+
+    def __init__(self, target: int, reason: str):
+        super().__init__(f"target {target}: {reason}")
+        self.target = target
+
+
+@dataclass
+class ExecutorSettings:
+    tolerance: float = 1e-3
+    max_steps: int = 3000
+    dt: float = 0.02
+    w_rel: float = 3.0
+    keep_pointing_down: bool = False
+    ik_starts: int = 24
+    seed: int = 0
+
+
+def joint_line(q_a: np.ndarray, q_b: np.ndarray, step: float = LINE_STEP) -> np.ndarray:
+    """The straight joint-space line from q_a to q_b, waypoints at most ``step`` rad apart."""
+    count = max(2, int(np.ceil(np.linalg.norm(np.asarray(q_b) - q_a) / step)) + 1)
+    return linear_path(q_a, q_b, count)
+
+
+def path_arc_length(legs: list[np.ndarray]) -> float:
+    """Joint arc length (rad) of a list of legs."""
+    return float(sum(path_length(leg) for leg in legs))

@@ -1,0 +1,96 @@
+"""A whole pick-and-place plan: sequence, execute, retime, check, save, replay.
+
+A plan is valid only if every target is reached within the tolerance and the retimed trajectory
+respects the joint position and velocity limits; anything else raises before a file is written.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from drake_base.atomic_io import save_npz
+from drake_base.robots import Robot
+from drake_base.versions import package_versions
+from drake_pickplace.execution.executors import make_executor
+from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, path_arc_length
+from drake_pickplace.execution.retiming import retime_leg
+from drake_pickplace.learning.value_functions import get_cost
+from drake_pickplace.sequencing.layout import Layout
+from drake_pickplace.sequencing.sequence import sequence_layout
+
+
+@dataclass
+class Plan:
+    q: np.ndarray  # (T, n)
+    t: np.ndarray  # (T,)
+    targets: np.ndarray  # (M, 3): picks and places in visiting order, then the depot
+    target_index: np.ndarray  # (M,) row of q where each target is reached
+    order: list[int]
+    arc_length: float  # joint arc length of the executed path (rad)
+    meta: dict
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def save(self, path) -> None:
+        save_npz(path, q=self.q, t=self.t, targets=self.targets, target_index=self.target_index,
+                 order=np.asarray(self.order, int), meta=np.array(json.dumps(self.meta)))
+
+
+def ordered_targets(layout: Layout, order: list[int]) -> np.ndarray:
+    points = []
+    for k in order:
+        points += [layout.picks[k], layout.places[k]]
+    return np.array(points + [layout.depot])
+
+
+def check_plan(robot: Robot, plan: Plan, tolerance: float) -> None:
+    """Raises unless targets are reached and limits hold along the retimed samples."""
+    reached = robot.fk(plan.q[plan.target_index])
+    error = np.linalg.norm(reached - plan.targets, axis=1)
+    if np.any(error > tolerance + 1e-9):
+        k = int(np.argmax(error))
+        raise ExecutionError(k, f"missed by {1e3 * error[k]:.2f} mm")
+    if not robot.within_limits(plan.q):
+        raise RuntimeError("plan leaves the joint position limits")
+    dt = np.diff(plan.t)
+    moving = dt > 1e-9
+    speed = np.abs(np.diff(plan.q, axis=0)[moving]) / dt[moving, None]
+    if np.any(speed > robot.velocity_limit * (1 + 1e-3)):
+        raise RuntimeError(f"plan exceeds joint velocity limits (max ratio "
+                           f"{np.max(speed / robot.velocity_limit):.3f})")
+
+
+def plan_layout(robot: Robot, layout: Layout, sequencer: str, executor: str,
+                settings: ExecutorSettings | None = None, order: list[int] | None = None,
+                metric_cost=None) -> Plan:
+    settings = settings or ExecutorSettings()
+    start = time.perf_counter()
+    if order is None:
+        order = sequence_layout(layout, get_cost(robot.name, sequencer))["order"]
+    sequence_time = time.perf_counter() - start
+    targets = ordered_targets(layout, order)
+    run = make_executor(robot, executor, settings, metric_cost)
+    start = time.perf_counter()
+    legs = run(layout.start_q, targets)
+    execute_time = time.perf_counter() - start
+    qs, ts, index, t0 = [layout.start_q[None]], [np.zeros(1)], [], 0.0
+    for leg in legs:
+        t, q = retime_leg(robot, leg)
+        qs.append(q[1:])
+        ts.append(t0 + t[1:])
+        t0 += t[-1]
+        index.append(sum(len(a) for a in qs) - 1)
+    q_all, t_all = np.vstack(qs), np.concatenate(ts)
+    meta = {"robot": robot.name, "sequencer": sequencer, "executor": executor,
+            "settings": asdict(settings), "arc_length_rad": path_arc_length(legs),
+            "duration_s": float(t_all[-1]), "sequence_time_s": sequence_time,
+            "execute_time_s": execute_time, "versions": package_versions()}
+    plan = Plan(q_all, t_all, targets, np.array(index), list(order), meta["arc_length_rad"], meta)
+    check_plan(robot, plan, settings.tolerance)
+    return plan

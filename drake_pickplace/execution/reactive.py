@@ -1,0 +1,77 @@
+"""Reactive executors: one velocity step at a time toward each target.
+
+* ``metric-ik``: the method's DeLaN metric IK (:mod:`drake_pickplace.execution.metric_ik`);
+* ``jac-ik``: Drake's ``DoDifferentialInverseKinematics`` toward the target (ROS-KDL analogue);
+* ``pybullet-ik``: PyBullet's ``calculateInverseKinematics`` along a straight Cartesian line.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.inverse_kinematics import (
+    DifferentialInverseKinematicsParameters,
+    DifferentialInverseKinematicsStatus,
+    DoDifferentialInverseKinematics,
+)
+
+from drake_base.robots import Robot
+from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings
+from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep, run_leg
+
+#: Differential IK's commanded flange speed is capped here (m/s).
+MAX_FLANGE_SPEED = 1.0
+
+
+def metric_ik(robot: Robot, q0, targets, settings: ExecutorSettings, metric) -> list[np.ndarray]:
+    """``metric(x, x_goal) -> H``: the DeLaN metric (or any other, e.g. identity)."""
+    step = MetricIkStep(robot, MetricIkOptions(dt=settings.dt, w_rel=settings.w_rel,
+                                               tolerance=settings.tolerance,
+                                               max_steps=settings.max_steps,
+                                               keep_pointing_down=settings.keep_pointing_down))
+    legs, q = [], np.asarray(q0, float)
+    for k, x in enumerate(targets):
+        leg = run_leg(step, metric, q, x)
+        if not leg.reached:
+            raise ExecutionError(k, f"metric IK did not reach {np.round(x, 4).tolist()} within "
+                                    f"{settings.max_steps} steps")
+        legs.append(leg.q)
+        q = leg.q[-1]
+    return legs
+
+
+def jac_ik(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
+    n = robot.num_positions
+    params = DifferentialInverseKinematicsParameters(n, n)
+    params.set_time_step(settings.dt)
+    params.set_joint_position_limits((robot.position_lower, robot.position_upper))
+    params.set_joint_velocity_limits((-robot.velocity_limit, robot.velocity_limit))
+    params.set_joint_acceleration_limits((-robot.acceleration_limit, robot.acceleration_limit))
+    legs, q, v = [], np.asarray(q0, float), np.zeros(n)
+    for k, x in enumerate(targets):
+        path = [q.copy()]
+        for _ in range(settings.max_steps):
+            p, J = robot.fk_jacobian(q)
+            error = x - p
+            if np.linalg.norm(error) <= settings.tolerance:
+                break
+            # eq. 4.7 with k = 1/dt (reach the target in one period), capped at a flange speed
+            V = error / settings.dt
+            V *= min(1.0, MAX_FLANGE_SPEED / np.linalg.norm(V))
+            result = DoDifferentialInverseKinematics(q, v, V, J, params)
+            if result.status == DifferentialInverseKinematicsStatus.kNoSolutionFound:
+                v = np.zeros(n)
+            else:
+                v = np.asarray(result.joint_velocities).ravel()
+            q = np.clip(q + v * settings.dt, robot.position_lower, robot.position_upper)
+            path.append(q.copy())
+        else:
+            raise ExecutionError(k, "differential IK got stuck before "
+                                    f"{np.round(x, 4).tolist()} ({settings.max_steps} steps)")
+        legs.append(np.array(path))
+    return legs
+
+
+def pybullet_ik(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
+    from drake_pickplace.execution.pybullet_ik import PybulletIk  # pybullet loads on demand
+
+    return PybulletIk(robot).execute(q0, targets, settings.tolerance)

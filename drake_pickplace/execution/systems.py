@@ -1,0 +1,138 @@
+"""Drake systems wrapping the learned value function and the metric-IK controller."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+class ValueFunction(LeafSystem):
+    """The learned arc-length value v(x, x_goal) and its metric H as a Drake system.
+
+    .. pydrake_system::
+
+        name: ValueFunction
+        input_ports:
+        - position
+        - goal
+        output_ports:
+        - value
+        - metric
+
+    ``value`` is sqrt(v) (radians of joint travel); ``metric`` is H (3x3, row-major, 9 entries).
+    """
+
+    def __init__(self, cost):
+        """``cost``: a :class:`~drake_pickplace.learning.value_functions.NetworkCost`
+        (DeLaN for H)."""
+        super().__init__()
+        self._cost = cost
+        self._position = self.DeclareVectorInputPort("position", 3)
+        self._goal = self.DeclareVectorInputPort("goal", 3)
+        self.DeclareVectorOutputPort("value", 1, self._calc_value)
+        self.DeclareVectorOutputPort("metric", 9, self._calc_metric)
+
+    def _inputs(self, context):
+        return self._position.Eval(context), self._goal.Eval(context)
+
+    def _calc_value(self, context, output: BasicVector):
+        x, goal = self._inputs(context)
+        output.SetFromVector(self._cost.arc_length(x[None], goal[None]))
+
+    def _calc_metric(self, context, output: BasicVector):
+        x, goal = self._inputs(context)
+        output.SetFromVector(np.asarray(self._cost.metric(x, goal)).ravel())
+
+
+class MetricIKController(LeafSystem):
+    """The metric-IK executor as a controller: holds a joint-velocity command between ticks.
+
+    .. pydrake_system::
+
+        name: MetricIKController
+        input_ports:
+        - measured_position
+        - goal
+        - metric
+        output_ports:
+        - commanded_velocity
+        - flange_position
+
+    Every ``dt`` it solves one :class:`~drake_pickplace.execution.metric_ik.MetricIkStep` with the
+    metric H
+    read from ``metric`` (9 entries, e.g. a :class:`ValueFunction`'s output fed with this
+    system's ``flange_position``) and stores the joint velocity as its discrete state; the
+    command is zero once the flange is within tolerance of ``goal``. No direct feedthrough from
+    the inputs to ``commanded_velocity``, so the loop through the value function is not algebraic.
+    """
+
+    def __init__(self, robot, options=None):
+        from drake_pickplace.execution.metric_ik import MetricIkStep
+
+        super().__init__()
+        self._robot = robot
+        self._step = MetricIkStep(robot, options)
+        n = robot.num_positions
+        self._q = self.DeclareVectorInputPort("measured_position", n)
+        self._goal = self.DeclareVectorInputPort("goal", 3)
+        self._metric = self.DeclareVectorInputPort("metric", 9)
+        state = self.DeclareDiscreteState(n)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._step.options.dt, 0.0, self._update)
+        self.DeclareStateOutputPort("commanded_velocity", state)
+        self.DeclareVectorOutputPort("flange_position", 3, self._calc_flange,
+                                     prerequisites_of_calc={self._q.ticket()})
+
+    def _calc_flange(self, context, output):
+        output.SetFromVector(self._robot.fk(self._q.Eval(context)))
+
+    def _update(self, context, discrete_state):
+        q = self._q.Eval(context)
+        goal = self._goal.Eval(context)
+        qd_prev = context.get_discrete_state_vector().CopyToVector()
+        if np.linalg.norm(self._robot.fk(q) - goal) <= self._step.options.tolerance:
+            qd = np.zeros_like(q)
+        else:
+            H = self._metric.Eval(context).reshape(3, 3)
+            qd = self._step.solve(q, qd_prev, goal, H)
+        discrete_state.get_mutable_vector().SetFromVector(qd)
+
+
+def build_metric_ik_diagram(robot, cost, goal: np.ndarray, q0: np.ndarray, options=None,
+                            meshcat=None):
+    """Plant + kinematic integrator + MetricIKController + ValueFunction, wired together.
+
+    Returns (diagram, parts) where parts maps names to the subsystems."""
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator
+
+    builder = DiagramBuilder()
+    controller = builder.AddSystem(MetricIKController(robot, options))
+    value = builder.AddSystem(ValueFunction(cost))
+    integrator = builder.AddSystem(Integrator(robot.num_positions))
+    integrator.set_name("joint_integrator")
+    goal_source = builder.AddSystem(ConstantVectorSource(np.asarray(goal, float)))
+    builder.Connect(controller.GetOutputPort("commanded_velocity"), integrator.get_input_port())
+    builder.Connect(integrator.get_output_port(), controller.GetInputPort("measured_position"))
+    builder.Connect(goal_source.get_output_port(), controller.GetInputPort("goal"))
+    builder.Connect(goal_source.get_output_port(), value.GetInputPort("goal"))
+    builder.Connect(controller.GetOutputPort("flange_position"), value.GetInputPort("position"))
+    builder.Connect(value.GetOutputPort("metric"), controller.GetInputPort("metric"))
+    parts = {"controller": controller, "value": value, "integrator": integrator}
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, SceneGraph
+        from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+        scene_graph = builder.AddSystem(SceneGraph())
+        plant = MultibodyPlant(0.0)
+        plant.RegisterAsSourceForSceneGraph(scene_graph)
+        robot.add_to_plant(plant, scene_graph)
+        plant.Finalize()
+        to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+        builder.Connect(integrator.get_output_port(), to_pose.get_input_port())
+        builder.Connect(to_pose.get_output_port(),
+                        scene_graph.get_source_pose_port(plant.get_source_id()))
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+        parts["plant"] = plant
+    diagram = builder.Build()
+    return diagram, parts

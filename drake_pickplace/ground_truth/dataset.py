@@ -1,0 +1,262 @@
+"""Ground-truth arc-length datasets: parallel, resumable, distributable, never half-written.
+
+Work is split into chunks of pairs; chunk ``c`` draws its points from the generator seeded with
+``(seed, c)``, so the dataset depends on the seed alone, not on the worker count or engine. Each
+finished chunk is stored atomically in ``OUT.parts/``; an interrupted run (Ctrl-C, a killed
+process, a lost worker) skips the chunks already there. When all are done they are merged into
+``OUT`` in one atomic write and the parts folder is removed.
+
+Engines: ``local`` (a process pool over the local cores) and ``dask`` (a ``dask.distributed``
+cluster: the scheduler address in ``--scheduler`` or ``$DASK_SCHEDULER_ADDRESS``, else a local
+cluster).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from drake_base.atomic_io import check_writable, save_npz
+from drake_base.robots import get_robot, known_robots
+from drake_base.versions import package_versions
+from drake_pickplace.ground_truth.arc_length import SOLVERS, ArcLengthSolver
+from drake_pickplace.ground_truth.task_space import BOXES, get_box
+
+ENGINES = ("local", "dask")
+ARRAYS = ("x_start", "x_goal", "q_start", "q_goal", "arc_length", "success", "status")
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    robot: str
+    pairs: int
+    box: str = "seed"
+    starts: int = 4
+    ik_seeds: int = 128
+    solver: str = "snopt"
+    seed: int = 0
+    chunk_size: int = 50
+
+    def validate(self) -> None:
+        if self.robot not in known_robots():
+            raise ValueError(f"unknown robot {self.robot!r}; known robots: "
+                             f"{', '.join(known_robots())}")
+        if self.box not in BOXES:
+            raise ValueError(f"unknown box {self.box!r}; known boxes: {', '.join(BOXES)}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"unknown solver {self.solver!r}; choose one of {', '.join(SOLVERS)}")
+        for name in ("pairs", "starts", "ik_seeds", "chunk_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+
+    @property
+    def num_chunks(self) -> int:
+        return math.ceil(self.pairs / self.chunk_size)
+
+    def chunk_pairs(self, chunk: int) -> int:
+        return min(self.chunk_size, self.pairs - chunk * self.chunk_size)
+
+
+_SOLVER_CACHE: dict[tuple, ArcLengthSolver] = {}
+
+
+def _solver_for(config: DatasetConfig, chunk: int) -> ArcLengthSolver:
+    key = (config.robot, config.solver, config.starts, config.ik_seeds)
+    if key not in _SOLVER_CACHE:
+        _SOLVER_CACHE[key] = ArcLengthSolver(get_robot(config.robot), config.solver,
+                                             config.starts, config.ik_seeds)
+    solver = _SOLVER_CACHE[key]
+    solver.reseed([config.seed, chunk, 1])  # IK seeds, per chunk
+    return solver
+
+
+def generate_chunk(config: DatasetConfig, chunk: int) -> dict[str, np.ndarray]:
+    """Solves chunk ``chunk``: its pairs of reachable points, with unreachable draws counted."""
+    solver = _solver_for(config, chunk)
+    box = get_box(config.box)
+    rng = np.random.default_rng([config.seed, chunk, 0])
+    n = solver.robot.num_positions
+    rows: dict[str, list] = {name: [] for name in ARRAYS}
+    unreachable = sampled = 0
+    target = config.chunk_pairs(chunk)
+    while len(rows["x_start"]) < target:
+        x_i, x_j = box.sample(2, rng)
+        sampled += 2
+        neighbour = _nearest_solved(rows, x_i, x_j)
+        result = solver.solve_pair(x_i, x_j, neighbour)
+        if result.status.startswith("Unreachable"):
+            unreachable += ("Start" in result.status) + ("Goal" in result.status)
+            continue
+        for name, value in (("x_start", x_i), ("x_goal", x_j), ("q_start", result.q_start),
+                            ("q_goal", result.q_goal), ("arc_length", result.arc_length),
+                            ("success", result.success), ("status", result.status)):
+            rows[name].append(value)
+    out = {name: np.asarray(values) for name, values in rows.items()}
+    out["q_start"] = out["q_start"].reshape(-1, n)
+    out["q_goal"] = out["q_goal"].reshape(-1, n)
+    out["status"] = out["status"].astype("U32")
+    out["sampled_points"] = np.array(sampled)
+    out["unreachable_points"] = np.array(unreachable)
+    return out
+
+
+def _nearest_solved(rows, x_i, x_j):
+    """End configurations of the solved pair nearest to (x_i, x_j), as extra IK seeds."""
+    if not rows["x_start"]:
+        return None
+    ok = np.asarray(rows["success"])
+    if not ok.any():
+        return None
+    d = (np.linalg.norm(np.asarray(rows["x_start"])[ok] - x_i, axis=1)
+         + np.linalg.norm(np.asarray(rows["x_goal"])[ok] - x_j, axis=1))
+    k = int(np.argmin(d))
+    return np.asarray(rows["q_start"])[ok][k], np.asarray(rows["q_goal"])[ok][k]
+
+
+def _run_chunk(config: DatasetConfig, chunk: int, path: str) -> int:
+    save_npz(path, **generate_chunk(config, chunk))
+    return config.chunk_pairs(chunk)
+
+
+class DatasetWriter:
+    """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``."""
+
+    def __init__(self, config: DatasetConfig, out: str | os.PathLike):
+        config.validate()
+        self.config = config
+        self.out = check_writable(out)
+        if self.out.suffix != ".npz":
+            raise ValueError(f"--out {str(self.out)!r} must end in .npz")
+        self.parts = self.out.with_name(self.out.name + ".parts")
+
+    def chunk_path(self, chunk: int) -> Path:
+        return self.parts / f"chunk_{chunk:06d}.npz"
+
+    def pending(self) -> list[int]:
+        return [c for c in range(self.config.num_chunks) if not self.chunk_path(c).exists()]
+
+    def _prepare_parts(self) -> None:
+        self.parts.mkdir(parents=True, exist_ok=True)
+        meta = self.parts / "config.json"
+        want = asdict(self.config)
+        if meta.exists():
+            have = json.loads(meta.read_text())
+            if have != want:
+                raise ValueError(f"{self.parts} holds an interrupted run with other settings "
+                                 f"({have}); delete it or rerun with those settings")
+        else:
+            meta.write_text(json.dumps(want))
+
+    def run(self, workers: int | None = None, engine: str = "local",
+            scheduler: str | None = None, progress: bool = True) -> Path:
+        if engine not in ENGINES:
+            raise ValueError(f"unknown engine {engine!r}; choose one of {', '.join(ENGINES)}")
+        self._prepare_parts()
+        pending = self.pending()
+        done = self.config.pairs - sum(self.config.chunk_pairs(c) for c in pending)
+        bar = tqdm(total=self.config.pairs, initial=done, unit="pair", disable=not progress,
+                   desc=f"{self.config.robot} arc lengths", smoothing=0.1)
+        try:
+            if engine == "local":
+                self._run_local(pending, workers or os.cpu_count() or 1, bar)
+            else:
+                self._run_dask(pending, workers, scheduler, bar)
+        finally:
+            bar.close()
+        return self.merge()
+
+    def _run_local(self, pending: list[int], workers: int, bar) -> None:
+        if workers == 1:
+            for c in pending:
+                bar.update(_run_chunk(self.config, c, str(self.chunk_path(c))))
+            return
+        for _attempt in range(3):  # a killed worker breaks the pool: restart on what is left
+            try:
+                with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+                    futures = [pool.submit(_run_chunk, self.config, c, str(self.chunk_path(c)))
+                               for c in pending]
+                    for future in as_completed(futures):
+                        bar.update(future.result())
+                return
+            except BrokenProcessPool:
+                pending = self.pending()
+        raise RuntimeError("worker processes keep dying; finished chunks are kept in "
+                           f"{self.parts}, rerun to continue")
+
+    def _run_dask(self, pending: list[int], workers: int | None, scheduler: str | None,
+                  bar) -> None:
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_as_completed
+
+        address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+        cluster = None
+        if address:
+            client = Client(address)
+        else:
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                                   threads_per_worker=1, processes=True, dashboard_address=None)
+            client = Client(cluster)
+        try:
+            # Lost workers are handled by dask: their tasks are rescheduled (retries=2).
+            futures = [client.submit(_run_chunk, self.config, c, str(self.chunk_path(c)),
+                                     pure=False, retries=2) for c in pending]
+            for future in dask_as_completed(futures):
+                bar.update(future.result())
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+    def merge(self) -> Path:
+        missing = self.pending()
+        if missing:
+            raise RuntimeError(f"{len(missing)} chunks are missing in {self.parts}")
+        chunks = [dict(np.load(self.chunk_path(c))) for c in range(self.config.num_chunks)]
+        data = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in ARRAYS}
+        meta = asdict(self.config)
+        meta.update(
+            formulation="pair program min ||q_a - q_b||^2 (equivalent to eq. 4.1)",
+            frame=get_robot(self.config.robot).config.end_effector_frame,
+            box_bounds=[list(get_box(self.config.box).lower), list(get_box(self.config.box).upper)],
+            sampled_points=int(sum(int(c["sampled_points"]) for c in chunks)),
+            unreachable_points=int(sum(int(c["unreachable_points"]) for c in chunks)),
+            solved_pairs=int(data["success"].sum()),
+            versions=package_versions(),
+        )
+        save_npz(self.out, meta=np.array(json.dumps(meta)), **data)
+        shutil.rmtree(self.parts)
+        return self.out
+
+
+def load_dataset(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
+    """Arrays and metadata of a dataset written by :class:`DatasetWriter`."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"dataset {str(path)!r} does not exist")
+    try:
+        with np.load(path) as f:
+            data = {name: f[name] for name in f.files}
+    except Exception as e:  # noqa: BLE001 - any read failure means a bad file
+        raise ValueError(f"dataset {str(path)!r} is not a readable npz file: {e}") from None
+    missing = [name for name in ("x_start", "x_goal", "arc_length", "meta") if name not in data]
+    if missing:
+        raise ValueError(f"dataset {str(path)!r} lacks arrays {missing}")
+    return data, json.loads(str(data.pop("meta")))
+
+
+def summarize(data: dict[str, np.ndarray], meta: dict) -> Iterable[str]:
+    ok = data["success"].astype(bool)
+    yield (f"{meta['robot']}: {len(ok)} pairs, {ok.sum()} solved ({100 * ok.mean():.2f}%), "
+           f"mean arc length {np.nanmean(data['arc_length'][ok]):.4f} rad; "
+           f"{meta['unreachable_points']} of {meta['sampled_points']} sampled points unreachable")

@@ -1,0 +1,50 @@
+"""Several inverse-kinematics solutions per target: Drake ``InverseKinematics``, multi-start.
+
+Starts come from the batched projection seeds of :mod:`drake_pickplace.ground_truth.ik_seeds`
+(random
+configurations moved onto the target); each is polished by one ``InverseKinematics`` program
+(position constraint, joint limits), built once and re-targeted in place.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import SnoptSolver
+
+from drake_base.robots import Robot
+from drake_pickplace.ground_truth.ik_seeds import distinct_solutions, project_to_point
+
+
+class IkSolutions:
+    def __init__(self, robot: Robot, starts: int = 24, seed: int = 0):
+        self.robot = robot
+        self.starts = starts
+        self._rng = np.random.default_rng(seed)
+        plant = robot.plant
+        self._ik = InverseKinematics(plant, with_joint_limits=True)
+        self._position = self._ik.AddPositionConstraint(
+            robot.end_effector_frame(), np.zeros(3), plant.world_frame(), np.zeros(3),
+            np.zeros(3))
+        self._solver = SnoptSolver()
+
+    def reseed(self, seed: int) -> None:
+        """Restarts the random starts from ``seed`` (results independent of call order)."""
+        self._rng = np.random.default_rng(seed)
+
+    def solve(self, x: np.ndarray, tolerance: float = 1e-6) -> np.ndarray:
+        """Distinct solutions (K, n) for target ``x``; empty if none was found."""
+        robot = self.robot
+        x = np.asarray(x, float)
+        seeds = np.concatenate([robot.nominal_q[None],
+                                robot.random_configurations(self.starts - 1, self._rng)])
+        seeds, error = project_to_point(robot, seeds, x)
+        seeds = distinct_solutions(seeds[error < 1e-3], 1e-3)
+        self._position.evaluator().set_bounds(x, x)
+        out = []
+        for q0 in seeds:
+            result = self._solver.Solve(self._ik.prog(), q0, None)
+            q = result.GetSolution(self._ik.q())
+            if result.is_success() and np.linalg.norm(robot.fk(q) - x) <= tolerance:
+                out.append(q)
+        return distinct_solutions(np.array(out).reshape(-1, robot.num_positions))

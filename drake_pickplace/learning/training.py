@@ -1,0 +1,111 @@
+"""Training the value networks on ground-truth arc lengths (thesis section 4.2.3, Table 4.4).
+
+Adam, learning rate 1e-4, batch 256 as in the method; early stopping on a validation split by
+default (``max_epochs=5000, patience=None`` reproduces the method's fixed 5000 epochs). The split
+is a fixed function of the dataset, so the test rows are the same for every model and run.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from drake_pickplace.learning.networks import make_model
+
+TEST_FRACTION = 0.15
+VALIDATION_FRACTION = 0.1
+
+
+@dataclass
+class TrainConfig:
+    model: str = "delan"
+    learning_rate: float = 1e-4
+    batch_size: int = 256
+    max_epochs: int = 5000
+    patience: int | None = 150
+    seed: int = 0
+    diagonal: str = "softplus"
+    hidden: int = 64
+
+
+def split_indices(count: int) -> dict[str, np.ndarray]:
+    """Fixed train / validation / test rows of a dataset of ``count`` solved pairs."""
+    order = np.random.default_rng(12345).permutation(count)
+    n_test = int(round(TEST_FRACTION * count))
+    n_val = int(round(VALIDATION_FRACTION * count))
+    return {"test": order[:n_test], "validation": order[n_test:n_test + n_val],
+            "train": order[n_test + n_val:]}
+
+
+def solved_pairs(data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ok = data["success"].astype(bool)
+    return data["x_start"][ok], data["x_goal"][ok], data["arc_length"][ok]
+
+
+def errors(model, x_i: np.ndarray, x_j: np.ndarray, arc: np.ndarray) -> dict[str, float]:
+    """MSE (rad^2), mean absolute and median relative error of the predicted arc length."""
+    with torch.inference_mode():
+        pred = model.arc_length(torch.as_tensor(x_i, dtype=torch.float32),
+                                torch.as_tensor(x_j, dtype=torch.float32)).numpy()
+    rel = np.abs(pred - arc) / np.maximum(arc, 1e-9)
+    return {"mse": float(np.mean((pred - arc) ** 2)), "mae": float(np.mean(np.abs(pred - arc))),
+            "median_relative": float(np.median(rel))}
+
+
+def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = True):
+    """Trains a model; returns (model, model_kwargs, metrics, history)."""
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    x_i, x_j, arc = solved_pairs(data)
+    split = split_indices(len(arc))
+    kwargs = {"hidden": config.hidden}
+    if config.model == "delan":
+        kwargs["diagonal"] = config.diagonal
+    model = make_model(config.model, **kwargs)
+    train_rows = split["train"]
+    points = np.concatenate([x_i[train_rows], x_j[train_rows]])
+    model.normalizer.mean.copy_(torch.as_tensor(points.mean(0)))
+    model.normalizer.std.copy_(torch.as_tensor(points.std(0)))
+    # The ground truth is symmetric (the reversed straight line): train on both directions.
+    a = torch.as_tensor(np.concatenate([x_i[train_rows], x_j[train_rows]]), dtype=torch.float32)
+    b = torch.as_tensor(np.concatenate([x_j[train_rows], x_i[train_rows]]), dtype=torch.float32)
+    y = torch.as_tensor(np.concatenate([arc[train_rows], arc[train_rows]]), dtype=torch.float32)
+    val = split["validation"]
+    va, vb = (torch.as_tensor(x[val], dtype=torch.float32) for x in (x_i, x_j))
+    vy = torch.as_tensor(arc[val], dtype=torch.float32)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    best_state, best_loss, best_epoch = None, np.inf, 0
+    history = []
+    start = time.perf_counter()
+    bar = tqdm(range(config.max_epochs), desc=f"train {config.model}", disable=not progress)
+    for epoch in bar:
+        model.train()
+        order = torch.as_tensor(rng.permutation(len(y)))
+        for k in range(0, len(y), config.batch_size):
+            rows = order[k:k + config.batch_size]
+            loss = torch.mean((model.arc_length(a[rows], b[rows]) - y[rows]) ** 2)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+        model.eval()
+        with torch.inference_mode():
+            val_loss = float(torch.mean((model.arc_length(va, vb) - vy) ** 2))
+        history.append(val_loss)
+        if val_loss < best_loss:
+            best_loss, best_epoch = val_loss, epoch
+            best_state = {k: v.clone() for k, v in model.state_dict().items()}
+        bar.set_postfix(val_mse=f"{val_loss:.4g}", best=best_epoch)
+        if config.patience is not None and epoch - best_epoch >= config.patience:
+            break
+    model.load_state_dict(best_state)
+    model.eval()
+    metrics = {name: errors(model, x_i[rows], x_j[rows], arc[rows]) for name, rows in split.items()}
+    metrics["epochs"] = len(history)
+    metrics["best_epoch"] = best_epoch
+    metrics["train_seconds"] = time.perf_counter() - start
+    metrics["config"] = asdict(config)
+    return model, kwargs, metrics, history

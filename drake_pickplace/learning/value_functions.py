@@ -1,0 +1,117 @@
+"""Edge costs between end-effector positions, one interface for all: Euclidean, MLP, DeLaN, exact.
+
+Every cost is in the units of the ground truth's ``arc_length`` (radians of joint travel), except
+``euclidean``, which is in metres (it is only ever compared with itself, e.g. by the sequencer).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from drake_base.robots import Robot, get_robot
+from drake_pickplace.learning.checkpoints import load_checkpoint, shipped_checkpoint
+
+COSTS = ("euclidean", "mlp", "delan", "exact")
+
+
+class EuclideanCost:
+    name = "euclidean"
+    units = "m"
+
+    def arc_length(self, x_i, x_j) -> np.ndarray:
+        return np.linalg.norm(np.asarray(x_i) - np.asarray(x_j), axis=-1)
+
+    def cost_matrix(self, points) -> np.ndarray:
+        points = np.asarray(points, float)
+        return np.linalg.norm(points[:, None] - points[None], axis=-1)
+
+    def metric(self, x, x_goal) -> np.ndarray:
+        return np.eye(3)
+
+
+class NetworkCost:
+    """A trained value network (``delan`` or ``mlp``); torch inference, float32."""
+
+    units = "rad"
+
+    def __init__(self, model: torch.nn.Module, meta: dict):
+        self.model = model
+        self.meta = meta
+        self.name = model.kind
+
+    @classmethod
+    def load(cls, robot: str, kind: str, checkpoint=None) -> NetworkCost:
+        path = shipped_checkpoint(robot, kind) if checkpoint is None else checkpoint
+        return cls(*load_checkpoint(path, robot=robot, kind=kind))
+
+    def arc_length(self, x_i, x_j) -> np.ndarray:
+        with torch.inference_mode():
+            return self.model.arc_length(torch.as_tensor(np.asarray(x_i), dtype=torch.float32),
+                                         torch.as_tensor(np.asarray(x_j), dtype=torch.float32)
+                                         ).double().numpy()
+
+    def cost_matrix(self, points) -> np.ndarray:
+        with torch.inference_mode():
+            C = self.model.cost_matrix(torch.as_tensor(np.asarray(points), dtype=torch.float32))
+        C = C.double().numpy()
+        np.fill_diagonal(C, 0.0)
+        return C
+
+    def metric(self, x, x_goal) -> np.ndarray:
+        if not hasattr(self.model, "metric"):
+            raise ValueError(f"the {self.name!r} model has no metric H (use delan)")
+        with torch.inference_mode():
+            H = self.model.metric(torch.as_tensor(np.asarray(x), dtype=torch.float32),
+                                  torch.as_tensor(np.asarray(x_goal), dtype=torch.float32))
+        return H.double().numpy()
+
+
+class ExactCost:
+    """The ground-truth solver itself (slow: one multi-start program per pair)."""
+
+    name = "exact"
+    units = "rad"
+
+    def __init__(self, robot: Robot, starts: int = 4):
+        from drake_pickplace.ground_truth.arc_length import ArcLengthSolver
+
+        self.solver = ArcLengthSolver(robot, starts=starts)
+
+    def arc_length(self, x_i, x_j) -> np.ndarray:
+        x_i, x_j = np.atleast_2d(x_i), np.atleast_2d(x_j)
+        out = np.empty(len(x_i))
+        for k, (a, b) in enumerate(zip(x_i, x_j)):
+            if np.allclose(a, b):
+                out[k] = 0.0
+                continue
+            result = self.solver.solve_pair(a, b)
+            if not result.success:
+                raise ValueError(f"exact arc length from {a.tolist()} to {b.tolist()} failed: "
+                                 f"{result.status}")
+            out[k] = result.arc_length
+        return out
+
+    def cost_matrix(self, points) -> np.ndarray:
+        points = np.asarray(points, float)
+        P = len(points)
+        i, j = np.triu_indices(P, k=1)
+        upper = self.arc_length(points[i], points[j])  # the ground truth is symmetric
+        C = np.zeros((P, P))
+        C[i, j] = upper
+        C[j, i] = upper
+        return C
+
+    def metric(self, x, x_goal) -> np.ndarray:
+        raise ValueError("the exact cost has no metric H (use delan)")
+
+
+def get_cost(robot: str, kind: str, checkpoint=None):
+    """The edge cost ``kind`` for ``robot`` (shipped model unless ``checkpoint`` is given)."""
+    if kind not in COSTS:
+        raise ValueError(f"unknown cost {kind!r}; choose one of {', '.join(COSTS)}")
+    if kind == "euclidean":
+        return EuclideanCost()
+    if kind == "exact":
+        return ExactCost(get_robot(robot))
+    return NetworkCost.load(robot, kind, checkpoint)

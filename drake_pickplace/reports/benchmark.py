@@ -1,0 +1,208 @@
+"""The pick-and-place benchmark: thesis Tables 4.1 and 4.2 and Figs. 4.5/4.6, per robot and box.
+
+Layout ``k`` of size ``m`` in box ``b`` is drawn from the generator seeded with
+``(seed, m, k, box index)``, so every sequencer x executor pair sees the same layouts. Layouts and
+start-goal pairs run in parallel processes. A plan that fails (a target not reached, a step
+budget exhausted) is counted as failed in the tables, never dropped silently.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from drake_base.parallel import run_parallel
+from drake_base.tables import finite_mean as _mean
+from drake_base.tables import to_markdown, write_table
+from drake_pickplace.execution.executors import EXECUTORS, make_executor
+from drake_pickplace.execution.legs import ExecutorSettings, path_arc_length
+
+BOX_NAMES = ("seed", "tabletop")
+
+
+@dataclass
+class BenchmarkConfig:
+    robots: list[str] = field(default_factory=lambda: ["panda", "ur5e"])
+    pairs: int = 1000
+    layouts: int = 10
+    sizes: list[int] = field(default_factory=lambda: [4, 6, 10, 20, 50])
+    sequencers: list[str] = field(default_factory=lambda: ["euclidean", "mlp", "delan", "exact"])
+    executors: list[str] = field(default_factory=lambda: list(EXECUTORS))
+    boxes: list[str] = field(default_factory=lambda: list(BOX_NAMES))
+    seed: int = 0
+    exact_max_objects: int = 10
+    workers: int | None = None
+
+
+_CACHE: dict = {}
+
+
+def _costs(robot_name: str):
+    from drake_pickplace.learning.value_functions import get_cost
+
+    if robot_name not in _CACHE:
+        _CACHE[robot_name] = {"delan": get_cost(robot_name, "delan")}
+    return _CACHE[robot_name]
+
+
+def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequencers,
+               executors, exact_max_objects: int) -> list[dict]:
+    """Every sequencer x executor on one layout: rows of arc length, duration, status."""
+    from drake_base.robots import get_robot
+    from drake_pickplace.execution.planning import plan_layout
+    from drake_pickplace.ground_truth.task_space import get_box
+    from drake_pickplace.learning.value_functions import get_cost
+    from drake_pickplace.sequencing.layout import random_layout
+    from drake_pickplace.sequencing.sequence import sequence_layout
+
+    robot = get_robot(robot_name)
+    rng = np.random.default_rng([seed, size, index, BOX_NAMES.index(box)])
+    layout = random_layout(robot, size, get_box(box), rng)
+    rows = []
+    for sequencer in sequencers:
+        if sequencer == "exact" and size > exact_max_objects:
+            continue
+        order = sequence_layout(layout, get_cost(robot_name, sequencer))["order"]
+        for executor in executors:
+            row = {"robot": robot_name, "box": box, "objects": size, "layout": index,
+                   "sequencer": sequencer, "executor": executor}
+            try:
+                plan = plan_layout(robot, layout, sequencer, executor, ExecutorSettings(seed=index),
+                                   order=order, metric_cost=_costs(robot_name)["delan"])
+                row.update(arc_length=plan.arc_length, duration=plan.duration, status="ok")
+            except Exception as e:  # noqa: BLE001 - one failed plan must not end the benchmark
+                row.update(arc_length=np.nan, duration=np.nan, status=f"failed: {e}")
+            rows.append(row)
+    return rows
+
+
+def pair_job(robot_name: str, box: str, index: int, seed: int, executors) -> list[dict]:
+    """Figs. 4.5/4.6: every executor from one start (IK nearest the nominal pose) to one goal."""
+    from drake_base.robots import get_robot
+    from drake_pickplace.ground_truth.ik_seeds import reachable
+    from drake_pickplace.ground_truth.ik_solutions import IkSolutions
+    from drake_pickplace.ground_truth.task_space import get_box
+
+    robot = get_robot(robot_name)
+    rng = np.random.default_rng([seed, 999, index, BOX_NAMES.index(box)])
+    while True:
+        points = get_box(box).sample(2, rng)
+        if reachable(robot, points, rng=rng).all():
+            break
+    solutions = IkSolutions(robot, seed=index).solve(points[0])
+    q0 = solutions[np.argmin(np.linalg.norm(solutions - robot.nominal_q, axis=1))]
+    rows = []
+    settings = ExecutorSettings(seed=index)
+    for executor in executors:
+        run = make_executor(robot, executor, settings, _costs(robot_name)["delan"])
+        try:
+            arc = path_arc_length(run(q0, points[1:]))
+            status = "ok"
+        except Exception as e:  # noqa: BLE001 - recorded, never dropped
+            arc, status = np.nan, f"failed: {type(e).__name__}: {e}"
+        rows.append({"robot": robot_name, "box": box, "pair": index, "executor": executor,
+                     "arc_length": arc, "status": status})
+    return rows
+
+
+def _parallel(jobs, workers, desc) -> list[dict]:
+    return [row for rows in run_parallel(jobs, workers, desc) for row in rows]
+
+
+def run_benchmark(config: BenchmarkConfig, out_dir) -> dict:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    for robot in config.robots:
+        for box in config.boxes:
+            tag = f"{robot}_{box}"
+            if config.pairs > 0:
+                jobs = [(pair_job, (robot, box, k, config.seed, config.executors))
+                        for k in range(config.pairs)]
+                pairs = _parallel(jobs, config.workers, f"{tag} pairs")
+                results[f"{tag}_pairs"] = pairs
+                _pairs_outputs(pairs, config.executors, out / f"fig_4_5_pairs_{tag}", tag)
+            jobs = [(layout_job, (robot, box, size, k, config.seed, config.sequencers,
+                                  config.executors, config.exact_max_objects))
+                    for size in config.sizes for k in range(config.layouts)]
+            rows = _parallel(jobs, config.workers, f"{tag} layouts")
+            results[tag] = rows
+            _layout_outputs(rows, config, out, tag)
+    return results
+
+
+def _pairs_outputs(rows, executors, stem: Path, tag: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    header = ["executor", "pairs", "failed", "mean_arc_rad", "median_arc_rad", "vs_oracle"]
+    by = {e: np.array([r["arc_length"] for r in rows if r["executor"] == e]) for e in executors}
+    oracle = by.get("oracle")
+    table = []
+    for e, arcs in by.items():
+        ratio = (float(np.nanmean(arcs / oracle)) if oracle is not None else float("nan"))
+        table.append([e, len(arcs), int(np.sum(~np.isfinite(arcs))), _mean(arcs),
+                      float(np.nanmedian(arcs)) if np.isfinite(arcs).any() else float("nan"),
+                      ratio])
+    write_table(stem, header, table, f"Fig. 4.5/4.6 data, {tag}: joint arc length per executor")
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.boxplot([arcs[np.isfinite(arcs)] for arcs in by.values()])
+    ax.set_xticks(range(1, len(by) + 1), list(by))
+    ax.set_ylabel("joint arc length (rad)")
+    ax.set_title(f"start-goal pairs, {tag} ({len(rows) // max(len(by), 1)} pairs)")
+    fig.tight_layout()
+    fig.savefig(stem.with_suffix(".png"), dpi=120)
+    plt.close(fig)
+    print(to_markdown(header, table))
+
+
+def _layout_outputs(rows, config: BenchmarkConfig, out: Path, tag: str) -> None:
+    sizes = config.sizes
+    header = ["sequencer", "executor"] + [f"{m} objects" for m in sizes]
+    table_41, table_42, ratios = [], [], []
+    for sequencer in config.sequencers:
+        for executor in config.executors:
+            cells = []
+            for m in sizes:
+                sel = [r for r in rows if r["sequencer"] == sequencer and r["executor"] == executor
+                       and r["objects"] == m]
+                if not sel:
+                    cells.append("n/a")
+                    continue
+                failed = sum(r["status"] != "ok" for r in sel)
+                value = _mean([r["arc_length"] for r in sel])
+                cells.append(f"{value:.3f}" + (f" ({failed}/{len(sel)} failed)" if failed else ""))
+            table_41.append([sequencer, executor] + cells)
+    seq = "delan" if "delan" in config.sequencers else config.sequencers[0]
+    for executor in config.executors:
+        cells = []
+        for m in sizes:
+            sel = [r for r in rows if r["sequencer"] == seq and r["executor"] == executor
+                   and r["objects"] == m]
+            cells.append(f"{_mean([r['duration'] for r in sel]):.2f}" if sel else "n/a")
+        table_42.append([executor] + cells)
+    for m in sizes:
+        def arcs(executor, m=m):
+            return {r["layout"]: r["arc_length"] for r in rows if r["sequencer"] == seq
+                    and r["executor"] == executor and r["objects"] == m}
+        mik, jac, orc = arcs("metric-ik"), arcs("jac-ik"), arcs("oracle")
+        vs_jac = [mik[k] / jac[k] for k in mik if k in jac and np.isfinite(mik[k] / jac[k])]
+        vs_orc = [mik[k] / orc[k] for k in mik if k in orc and np.isfinite(mik[k] / orc[k])]
+        ratios.append([m, _mean(vs_jac), len(vs_jac), _mean(vs_orc), len(vs_orc)])
+    write_table(out / f"table_4_1_{tag}", header, table_41,
+                f"Table 4.1, {tag}: mean joint arc length (rad) over {config.layouts} layouts")
+    write_table(out / f"table_4_2_{tag}", ["executor"] + header[2:], table_42,
+                f"Table 4.2, {tag}: mean execution time (s, Toppra), {seq} sequencer")
+    write_table(out / f"ratios_{tag}", ["objects", "metric-ik/jac-ik", "layouts",
+                                        "metric-ik/oracle", "layouts"], ratios,
+                f"Targets, {tag}: metric-ik <= 0.65 x jac-ik and <= 1.2 x oracle ({seq} order)")
+    write_table(out / f"runs_{tag}", list(rows[0]), [list(r.values()) for r in rows],
+                f"All runs, {tag}")
+    print(f"\n{tag}")
+    print(to_markdown(header, table_41))
+    print(to_markdown(["executor"] + header[2:], table_42))
+    print(to_markdown(["objects", "metric-ik/jac-ik", "n", "metric-ik/oracle", "n"], ratios))

@@ -1,0 +1,51 @@
+"""The README's main demo: a 10-object Panda task, every sequencer and executor, one replay."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drake_base.robots import get_robot
+from drake_base.tables import to_markdown, write_table
+from drake_pickplace.execution.executors import EXECUTORS
+from drake_pickplace.execution.legs import ExecutorSettings
+from drake_pickplace.execution.planning import plan_layout
+from drake_pickplace.ground_truth.task_space import SEED_BOX
+from drake_pickplace.learning.value_functions import get_cost
+from drake_pickplace.reports.replay import write_plan_html
+from drake_pickplace.sequencing.layout import random_layout
+from drake_pickplace.sequencing.sequence import sequence_layout
+
+
+def run_demo(out_dir, objects: int = 10, seed: int = 0, robot_name: str = "panda") -> dict:
+    start = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    robot = get_robot(robot_name)
+    layout = random_layout(robot, objects, SEED_BOX, np.random.default_rng(seed))
+    layout.save(out / "layout.yaml")
+    delan = get_cost(robot_name, "delan")
+    rows, plans = [], {}
+    for sequencer in ("euclidean", "delan"):
+        seq = sequence_layout(layout, get_cost(robot_name, sequencer))
+        for executor in EXECUTORS:
+            try:
+                plan = plan_layout(robot, layout, sequencer, executor, ExecutorSettings(),
+                                   order=seq["order"], metric_cost=delan)
+                plans[(sequencer, executor)] = plan
+                rows.append([sequencer, executor, plan.arc_length, plan.duration, "ok"])
+            except RuntimeError as e:
+                rows.append([sequencer, executor, float("nan"), float("nan"), f"failed: {e}"])
+    header = ["sequencer", "executor", "joint_arc_rad", "execution_s", "status"]
+    write_table(out / "demo_table", header, rows,
+                f"{objects}-object {robot_name} task (seed {seed}), shipped models")
+    print(to_markdown(header, rows))
+    best = plans.get(("delan", "metric-ik"))
+    if best is not None:
+        best.save(out / "plan_delan_metric_ik.npz")
+        write_plan_html(robot, best, out / "replay_delan_metric_ik.html")
+        print(f"replay: {out / 'replay_delan_metric_ik.html'}")
+    print(f"demo finished in {time.perf_counter() - start:.1f} s; outputs in {out}")
+    return {"rows": rows, "plans": plans}

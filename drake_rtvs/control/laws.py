@@ -1,0 +1,132 @@
+"""Control laws: from the current image (and the goal image) to a camera twist.
+
+Every law shares the same pieces (flow to the goal, a depth source, the interaction matrix on
+the stride-7 grid) and returns a velocity in [-1, 1]^6, scaled to the twist by the loop.
+``rtvs`` is the method (DirectionNN + DCEM); the baselines of the benchmark live beside it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_rtvs.control.dcem import DcemController, DcemOptions
+from drake_rtvs.perception.flow import make_flow
+from drake_rtvs.perception.flow_depth import normalise, two_view_inverse_depth
+from drake_rtvs.perception.interaction import (
+    Intrinsics,
+    interaction_matrix,
+    pixel_grid,
+    sample_flow,
+)
+
+DEPTH_MODES = ("flow-normalised", "flow", "true")
+
+
+@dataclass
+class LawOptions:
+    depth: str = "flow-normalised"  # the method; "flow" (raw, no eq. 3.7) or "true" (oracle)
+    flow: str = "dis"
+    stride: int = 7
+    dcem: DcemOptions | None = None
+    seed: int = 0
+    #: Inverse depth (1/m) assumed before the camera has moved (no two views yet).
+    initial_inverse_depth: float = 0.5
+
+
+class FlowLaw:
+    """Shared state of the flow-based laws: goal image, flow, previous image, grid."""
+
+    name = "flow"
+
+    def __init__(self, intrinsics: Intrinsics, goal_image: np.ndarray, step_scale: np.ndarray,
+                 options: LawOptions | None = None):
+        self.options = o = options or LawOptions()
+        if o.depth not in DEPTH_MODES:
+            raise ValueError(f"unknown depth mode {o.depth!r}; choose one of {DEPTH_MODES}")
+        self.intrinsics = intrinsics
+        self.goal = goal_image
+        self.step_scale = np.asarray(step_scale, float)  # twist per unit velocity, times dt
+        self.flow = make_flow(o.flow)
+        self.rows, self.cols = pixel_grid(intrinsics, o.stride)
+        self.previous: np.ndarray | None = None
+        self.last_step: np.ndarray | None = None  # the commanded step (m, rad) since previous
+        self.last_inverse_depth: np.ndarray | None = None
+        self._raw_inverse_depth: np.ndarray | None = None  # before normalisation
+        self._L_unit = interaction_matrix(intrinsics, self.rows, self.cols,
+                                          np.ones(len(self.rows)))
+
+    def inverse_depth(self, image, depth) -> tuple[np.ndarray, float]:
+        """Inverse-depth proxy on the grid (1/m) and the flow seconds it took."""
+        o = self.options
+        if o.depth == "true":
+            z = np.asarray(depth, float)[self.rows, self.cols]
+            return 1.0 / np.clip(np.nan_to_num(z, nan=30.0, posinf=30.0), 0.05, 30.0), 0.0
+        moved = self.last_step is not None and np.linalg.norm(self.last_step[:3]) > 1e-6
+        if self.previous is None or not moved:
+            if self.last_inverse_depth is not None:
+                return self.last_inverse_depth, 0.0
+            return np.full(len(self.rows), o.initial_inverse_depth), 0.0
+        start = time.perf_counter()
+        flow_prev = sample_flow(self.flow(self.previous, image), self.rows, self.cols)
+        seconds = time.perf_counter() - start
+        rho = two_view_inverse_depth(flow_prev, self._L_unit, self.last_step,
+                                     self._raw_inverse_depth)
+        self._raw_inverse_depth = rho
+        return (normalise(rho) if o.depth == "flow-normalised" else rho), seconds
+
+    def record_step(self, v: np.ndarray) -> np.ndarray:
+        """Remembers the commanded step of velocity ``v`` (for the next two-view depth)."""
+        v = np.clip(v, -1.0, 1.0)
+        self.last_step = v * self.step_scale
+        return v
+
+    def prepare(self, image, depth):
+        """(L in pixels per unit velocity per step, target flow on the grid, flow seconds)."""
+        start = time.perf_counter()
+        target = sample_flow(self.flow(image, self.goal), self.rows, self.cols)
+        t_flow = time.perf_counter() - start
+        rho, t_depth = self.inverse_depth(image, depth)
+        self.last_inverse_depth = rho
+        self.previous = image
+        L = interaction_matrix(self.intrinsics, self.rows, self.cols, rho) * self.step_scale
+        return L, target, t_flow + t_depth
+
+
+class RtvsLaw(FlowLaw):
+    """The method: DirectionNN + DCEM against the flow-depth interaction matrix."""
+
+    name = "rtvs"
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.dcem = DcemController(self.options.dcem or DcemOptions(seed=self.options.seed))
+
+    def __call__(self, image, depth=None) -> tuple[np.ndarray, dict]:
+        L, target, t_flow = self.prepare(image, depth)
+        start = time.perf_counter()
+        v, loss = self.dcem.step(L, target)
+        v = self.record_step(v)
+        return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start, "loss": loss}
+
+
+class DfvsLaw(FlowLaw):
+    """DFVS: v = lambda (H + mu diag(H))^-1 L^T F, H = L^T L (Levenberg-Marquardt IBVS on flow)."""
+
+    name = "dfvs"
+
+    def __init__(self, *args, gain: float = 0.1, mu: float = 0.01, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.gain, self.mu = gain, mu
+
+    def __call__(self, image, depth=None) -> tuple[np.ndarray, dict]:
+        L, target, t_flow = self.prepare(image, depth)
+        start = time.perf_counter()
+        H = L.T @ L
+        damped = H + self.mu * np.diag(np.diag(H)) + 1e-9 * np.trace(H) * np.eye(6)
+        v = self.gain * np.linalg.solve(damped, L.T @ target)
+        v = self.record_step(v / max(1.0, np.max(np.abs(v))))  # within the velocity limits
+        return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start,
+                   "loss": float(np.mean((L @ v - target) ** 2))}

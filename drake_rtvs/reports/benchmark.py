@@ -1,0 +1,190 @@
+"""The RTVS benchmark (thesis Tables 3.1-3.4, Figs. 3.3 and 3.6): every controller on the same
+scenes, camera, flow and stopping rule, scenes in parallel processes.
+
+Controller names: ``rtvs`` (flow depth with eq. 3.7, the method), ``rtvs-raw`` (flow depth, no
+normalisation), ``rtvs-true`` (true depth, an oracle ablation), ``dfvs``, ``deepmpcvs``,
+``mpcnn``, ``photovs``. Runs that do not converge are reported with their status, never dropped.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from drake_base.parallel import run_parallel
+from drake_base.tables import finite_mean as _mean
+from drake_base.tables import to_markdown, write_table
+
+VARIANTS = {"rtvs": ("rtvs", "flow-normalised"), "rtvs-raw": ("rtvs", "flow"),
+            "rtvs-true": ("rtvs", "true"), "dfvs": ("dfvs", "flow-normalised"),
+            "deepmpcvs": ("deepmpcvs", "flow-normalised"), "mpcnn": ("mpcnn", "flow-normalised"),
+            "photovs": ("photovs", "flow-normalised")}
+
+
+def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed: int) -> dict:
+    import torch
+
+    from drake_rtvs.scenes.scene import load_scene
+    from drake_rtvs.servo import ServoOptions, run_servo
+
+    torch.set_num_threads(1)
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown controller {variant!r}; choose from {', '.join(VARIANTS)}")
+    controller, depth = VARIANTS[variant]
+    scene = load_scene(scene_name)
+    run = run_servo(scene, ServoOptions(controller=controller, depth=depth, noise=noise,
+                                        max_steps=max_steps, seed=seed))
+    return {"scene": scene_name, "controller": variant, "noise": noise, "status": run.status,
+            "steps": run.steps, "t_control": run.t_control, "t_flow": run.t_flow,
+            "photometric_error": run.photometric_error, "X_WC": run.X_WC,
+            "initial_t": run.initial_translation_error, "initial_r": run.initial_rotation_error_deg,
+            "final_t": run.final_translation_error, "final_r": run.final_rotation_error_deg,
+            "length": run.trajectory_length}
+
+
+def depth_mse_job(scene_name: str) -> dict:
+    """Table 3.1: scale-aligned MSE of the two-view inverse-depth proxy against the truth, raw
+    and normalised, for a small known step from the scene's initial pose."""
+    from drake_rtvs.perception.flow import make_flow
+    from drake_rtvs.perception.flow_depth import (
+        normalise,
+        scale_aligned_mse,
+        two_view_inverse_depth,
+    )
+    from drake_rtvs.perception.interaction import interaction_matrix, pixel_grid, sample_flow
+    from drake_rtvs.scenes.scene import load_scene
+    from drake_rtvs.scenes.scene_builder import intrinsics
+    from drake_rtvs.se3 import apply_twist
+    from drake_rtvs.servo import render_at
+
+    scene = load_scene(scene_name)
+    k = intrinsics(scene)
+    step = np.array([0.03, 0.01, 0.02, 0.0, 0.01, 0.0])
+    first, _ = render_at(scene, scene.X_WC_initial)
+    second, depth = render_at(scene, apply_twist(scene.X_WC_initial, step, 1.0))
+    rows, cols = pixel_grid(k)
+    flow = sample_flow(make_flow("dis")(first, second), rows, cols)
+    rho = two_view_inverse_depth(flow, interaction_matrix(k, rows, cols, np.ones(len(rows))),
+                                 step)
+    truth = 1.0 / np.clip(depth[rows, cols], 0.05, 30.0)
+    return {"scene": scene_name, "raw": scale_aligned_mse(rho, truth),
+            "normalised": scale_aligned_mse(normalise(rho), truth)}
+
+
+def run_benchmark(scenes, controllers, out_dir, noise: float = 0.1, max_steps: int = 1500,
+                  workers: int | None = None, seed: int = 0) -> dict:
+    from drake_rtvs.scenes.scene import load_scene, shipped_scenes
+
+    scenes = list(scenes or shipped_scenes())
+    for name in scenes:
+        load_scene(name)  # bad names fail before any work
+    for c in controllers:
+        if c not in VARIANTS:
+            raise ValueError(f"unknown controller {c!r}; choose from {', '.join(VARIANTS)}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(servo_job, (s, c, 0.0, max_steps, seed)) for c in controllers for s in scenes]
+    if "rtvs" in controllers and noise > 0:
+        jobs += [(servo_job, (s, "rtvs", noise, max_steps, seed)) for s in scenes]
+    runs = run_parallel(jobs, workers, "servo runs")
+    depth = run_parallel([(depth_mse_job, (s,)) for s in scenes], workers, "flow depth")
+    _tables(runs, depth, controllers, scenes, noise, out)
+    _figures(runs, controllers, scenes, out)
+    return {"runs": runs, "depth": depth}
+
+
+def _tables(runs, depth, controllers, scenes, noise, out: Path) -> None:
+    clean = [r for r in runs if r["noise"] == 0.0]
+    header = ["controller", "time_wo_flow_s", "time_w_flow_s", "iterations", "total_time_s",
+              "converged"]
+    rows_32, rows_33 = [], []
+    for c in controllers:
+        sel = [r for r in clean if r["controller"] == c]
+        t_ctl = np.concatenate([r["t_control"] for r in sel]) if sel else np.zeros(0)
+        t_all = np.concatenate([r["t_control"] + r["t_flow"] for r in sel]) if sel else t_ctl
+        converged = [r for r in sel if r["status"] == "converged"]
+        rows_32.append([c, float(np.median(t_ctl)) if len(t_ctl) else float("nan"),
+                        float(np.median(t_all)) if len(t_all) else float("nan"),
+                        _mean([r["steps"] for r in converged]),
+                        _mean([np.sum(r["t_control"] + r["t_flow"]) for r in converged]),
+                        f"{len(converged)}/{len(sel)}"])
+        rows_33.append([c, _mean([r["initial_t"] for r in sel]),
+                        _mean([r["initial_r"] for r in sel]),
+                        _mean([r["final_t"] for r in converged]),
+                        _mean([r["final_r"] for r in converged]),
+                        _mean([r["length"] for r in converged]), f"{len(converged)}/{len(sel)}"])
+    write_table(out / "table_3_2", header, rows_32,
+                "Table 3.2: per-step time (median, s), iterations and total time (mean over "
+                "converged scenes), converged scenes")
+    header_33 = ["controller", "initial_t_m", "initial_r_deg", "final_t_m", "final_r_deg",
+                 "trajectory_m", "converged"]
+    write_table(out / "table_3_3", header_33, rows_33,
+                "Table 3.3: pose errors and trajectory length (mean over converged scenes)")
+    per_scene = [[r["scene"], r["controller"], r["noise"], r["status"], r["steps"],
+                  r["final_t"], r["final_r"], float(np.sum(r["t_control"] + r["t_flow"]))]
+                 for r in runs]
+    write_table(out / "runs", ["scene", "controller", "noise", "status", "steps", "final_t_m",
+                               "final_r_deg", "compute_s"], per_scene, "Every run")
+    rows_34 = []
+    for sigma in sorted({r["noise"] for r in runs if r["controller"] == "rtvs"}):
+        sel = [r for r in runs if r["controller"] == "rtvs" and r["noise"] == sigma]
+        converged = [r for r in sel if r["status"] == "converged"]
+        rows_34.append([sigma, _mean([r["steps"] for r in converged]),
+                        _mean([np.sum(r["t_control"] + r["t_flow"]) for r in converged]),
+                        _mean([r["final_t"] for r in converged]),
+                        _mean([r["final_r"] for r in converged]), f"{len(converged)}/{len(sel)}"])
+    write_table(out / "table_3_4", ["noise_sigma", "iterations", "total_time_s", "final_t_m",
+                                    "final_r_deg", "converged"], rows_34,
+                f"Table 3.4: RTVS without and with actuation noise (sigma = {noise})")
+    rows_31 = [[d["scene"], d["raw"], d["normalised"]] for d in depth]
+    write_table(out / "table_3_1", ["scene", "mse_flow_depth", "mse_normalised"], rows_31,
+                "Table 3.1: scale-aligned MSE of the inverse-depth proxy (1/m^2)")
+    for title, head, rows in (("Table 3.2", header, rows_32), ("Table 3.3", header_33, rows_33),
+                              ("Table 3.4", ["sigma", "iters", "total_s", "t_m", "r_deg",
+                                             "converged"], rows_34),
+                              ("Table 3.1", ["scene", "raw", "normalised"], rows_31)):
+        print(f"\n{title}\n" + to_markdown(head, rows))
+
+
+def _figures(runs, controllers, scenes, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    clean = [r for r in runs if r["noise"] == 0.0]
+    shown = scenes[:2]
+    fig, axes = plt.subplots(1, len(shown), figsize=(6 * len(shown), 4), squeeze=False)
+    for ax, scene in zip(axes[0], shown):
+        for r in clean:
+            if r["scene"] != scene:
+                continue
+            t = np.concatenate([[0.0], np.cumsum(r["t_control"] + r["t_flow"])])
+            e = r["photometric_error"][: len(t)]
+            ax.plot(t[: len(e)], e, label=f"{r['controller']} ({r['status']})")
+        ax.axhline(500, color="k", ls="--", lw=0.8)
+        ax.set_xlabel("controller + flow time (s)")
+        ax.set_ylabel("photometric error")
+        ax.set_yscale("log")
+        ax.set_title(f"Fig. 3.3: {scene}")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "fig_3_3_error_vs_time.png", dpi=110)
+    plt.close(fig)
+    cols = min(4, len(scenes))
+    rows = int(np.ceil(len(scenes) / cols))
+    fig = plt.figure(figsize=(4.5 * cols, 4 * rows))
+    for i, scene in enumerate(scenes):
+        ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
+        for r in clean:
+            if r["scene"] == scene:
+                p = r["X_WC"][:, :3, 3]
+                ax.plot(p[:, 0], p[:, 1], p[:, 2], label=r["controller"], lw=1)
+        ax.set_title(scene, fontsize=9)
+        if i == 0:
+            ax.legend(fontsize=6)
+    fig.suptitle("Fig. 3.6: camera trajectories")
+    fig.tight_layout()
+    fig.savefig(out / "fig_3_6_trajectories.png", dpi=110)
+    plt.close(fig)

@@ -1,0 +1,105 @@
+"""Builds a scene into a Drake Diagram: anchored textured geometry, a free-flying camera body
+carrying an ``RgbdSensor``, rendered by VTK (EGL, headless)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from pydrake.geometry import (
+    Box,
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    GeometryInstance,
+    IllustrationProperties,
+    LightParameter,
+    MakeRenderEngineVtk,
+    Mesh,
+    PerceptionProperties,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    RenderLabel,
+    Rgba,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import SpatialInertia
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+from drake_rtvs.perception.interaction import Intrinsics
+from drake_rtvs.scenes.scene import Scene
+from drake_rtvs.se3 import pose_from_xyz_rpy
+
+RENDERER = "rtvs_vtk"
+#: Headless by default; set DRAKE_RTVS_RENDER_BACKEND=GLX to render through an X display.
+BACKEND_ENV = "DRAKE_RTVS_RENDER_BACKEND"
+
+
+def _light(direction, intensity: float) -> LightParameter:
+    return LightParameter(type="directional", frame="world", intensity=intensity,
+                          direction=np.asarray(direction, float))
+
+
+#: World-fixed lights (not a headlight), so a surface looks the same from every camera pose and
+#: brightness constancy, which optical flow relies on, holds; every wall of a room gets light.
+WORLD_LIGHTS = [_light([0.4, 0.2, -1.0], 0.7), _light([1.0, -0.5, -0.3], 0.5),
+                _light([1.0, 0.6, -0.2], 0.4), _light([-1.0, 0.3, 0.4], 0.3),
+                _light([0.2, 0.1, 1.0], 0.4)]
+
+
+def camera_info(scene: Scene) -> CameraInfo:
+    c = scene.config.camera
+    return CameraInfo(c.width, c.height, np.deg2rad(c.fov_y_deg))
+
+
+def add_scene(builder, scene: Scene):
+    """Adds SceneGraph, a MultibodyPlant with the scene and the camera body, and the sensor.
+
+    The plant is not simulated (the camera is moved kinematically): returns
+    (plant, scene_graph, camera_body, sensor)."""
+    scene_graph = builder.AddSystem(SceneGraph())
+    params = RenderEngineVtkParams()
+    params.backend = os.environ.get(BACKEND_ENV, "EGL")
+    params.lights = WORLD_LIGHTS
+    scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(params))
+    plant = MultibodyPlant(0.0)
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    world = plant.world_body()
+    for k, obj in enumerate(scene.config.objects):
+        X = RigidTransform(pose_from_xyz_rpy(obj.xyz, obj.rpy_deg))
+        rgba = Rgba(*(obj.rgba or ([1.0, 1.0, 1.0, 1.0] if obj.texture else [0.8, 0.8, 0.8, 1])))
+        shape = Box(*obj.box) if obj.box is not None else Mesh(str(scene.resolve(obj.mesh)),
+                                                              obj.scale)
+        instance = GeometryInstance(X, shape, f"object_{k}")
+        illustration, perception = IllustrationProperties(), PerceptionProperties()
+        for props in (illustration, perception):
+            props.AddProperty("phong", "diffuse", rgba)
+        if obj.texture:  # (Meshcat's illustration shows the plain colour)
+            perception.AddProperty("phong", "diffuse_map", str(scene.resolve(obj.texture)))
+        perception.AddProperty("label", "id", RenderLabel(k + 1))
+        instance.set_illustration_properties(illustration)
+        instance.set_perception_properties(perception)
+        plant.RegisterVisualGeometry(world, instance)
+    camera = plant.AddRigidBody("camera", SpatialInertia.SolidBoxWithMass(0.1, 0.05, 0.05, 0.05))
+    plant.Finalize()
+    c = scene.config.camera
+    core = RenderCameraCore(RENDERER, camera_info(scene), ClippingRange(c.near, c.far),
+                            RigidTransform())
+    sensor = builder.AddSystem(RgbdSensor(
+        plant.GetBodyFrameIdOrThrow(camera.index()), RigidTransform(),
+        ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(c.near, c.far * 0.99))))
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    return plant, scene_graph, camera, sensor
+
+
+def intrinsics(scene: Scene) -> Intrinsics:
+    return Intrinsics.from_camera_info(camera_info(scene))
+
+
+def free_body_positions(X_WC: np.ndarray) -> np.ndarray:
+    """The free camera body's plant positions [qw, qx, qy, qz, x, y, z] for pose X_WC."""
+    q = RigidTransform(X_WC).rotation().ToQuaternion()
+    return np.array([q.w(), q.x(), q.y(), q.z(), *X_WC[:3, 3]])
