@@ -1,4 +1,8 @@
-"""Where models come from: the project's ``models/`` folder and an offline ``drake_models``.
+"""Where models come from: the installed data package and an offline ``drake_models``.
+
+The top-level ``models/`` folder is installed as the Python package ``drake_planning_models``
+(pyproject.toml maps it), found through ``importlib.resources`` in a checkout with an editable
+install and in a wheel alike.
 
 Drake resolves ``package://drake_models/...`` by downloading RobotLocomotion/models on first use.
 Machines without network can point the environment variable ``DRAKE_MODELS_DIR`` at a local copy
@@ -9,17 +13,36 @@ creates then reads the models from there.
 from __future__ import annotations
 
 import os
+from importlib import resources
 from pathlib import Path
 
 from pydrake.multibody.parsing import PackageMap, Parser
 
-#: The repository's ``models/`` folder (robot descriptions, weights, scenes, datasets).
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
-
-#: The package name under which ``models/`` is reachable: ``package://drake_planning_models/...``.
+#: The Python package holding ``models/``, and Drake's name for it:
+#: ``package://drake_planning_models/...``.
 MODELS_PACKAGE = "drake_planning_models"
 
 DRAKE_MODELS_ENV = "DRAKE_MODELS_DIR"
+
+
+def installed_models_dir() -> Path:
+    """The data package's folder on disk; a clear error when it is missing or not a folder."""
+    try:
+        root = resources.files(MODELS_PACKAGE)
+    except ModuleNotFoundError:
+        raise ModuleNotFoundError(
+            f"the data package {MODELS_PACKAGE!r} (the repository's models/ folder) is not "
+            "installed: install the project with `pip install .`, or in a checkout re-run "
+            "`bash scripts/bootstrap.sh` (pip install -e .)") from None
+    if not isinstance(root, Path) or not (root / "robots.yaml").is_file():
+        raise FileNotFoundError(
+            f"the data package {MODELS_PACKAGE!r} at {str(root)!r} is not a folder holding "
+            "robots.yaml: install the project unzipped (`pip install .`)")
+    return root
+
+
+#: The installed ``models/`` folder (robot descriptions, weights, scenes, datasets).
+MODELS_DIR = installed_models_dir()
 
 
 def drake_models_dir() -> Path | None:
