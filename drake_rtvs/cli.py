@@ -95,7 +95,8 @@ def _cmd_demo(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from drake_rtvs.control.laws import DEPTH_MODES
+    from drake_rtvs.control.registry import CONTROLLER_NAMES, VARIANTS
+    from drake_rtvs.perception.flow_depth import DEPTH_MODES
 
     parser = argparse.ArgumentParser(prog="drake-rtvs", description=__doc__)
     sub = parser.add_subparsers(title="subcommands", metavar="COMMAND")
@@ -109,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("servo", help="servo the camera to a scene's goal image")
     p.add_argument("--scene", required=True, help="a shipped scene's name or a YAML path")
     p.add_argument("--controller", default="rtvs",
-                   choices=["rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs"])
+                   choices=CONTROLLER_NAMES)
     p.add_argument("--depth", choices=DEPTH_MODES, default="flow-normalised",
                    help="flow depth with eq. 3.7 (the method), raw flow depth, or true depth")
     p.add_argument("--flow", default="dis", help="dis, dis-ultrafast, dis-medium, farneback, "
@@ -125,8 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("benchmark", help="Tables 3.1-3.4 and Figs. 3.3, 3.6")
     p.add_argument("--scenes", nargs="+", default=None, help="default: every shipped scene")
     p.add_argument("--controllers", nargs="+",
-                   default=["rtvs", "rtvs-raw", "rtvs-true", "dfvs", "deepmpcvs", "mpcnn",
-                            "photovs"])
+                   default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--out-dir", default="out/rtvs_benchmark")
     p.add_argument("--noise", type=nonnegative_float, default=0.1,
                    help="sigma of the Table 3.4 noisy RTVS runs")

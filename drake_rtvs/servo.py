@@ -7,21 +7,22 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from pydrake.geometry import FramePoseVector
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import VectorLogSink
 
 from drake_base.atomic_io import save_npz
+from drake_base.paths import path_length
 from drake_base.versions import package_versions
-from drake_rtvs.control.baselines import HorizonMpcLaw, MpcNnLaw, PhotometricLaw
-from drake_rtvs.control.laws import DfvsLaw, LawOptions, RtvsLaw
+from drake_rtvs.control.laws import LawOptions
+from drake_rtvs.control.registry import make_law
+from drake_rtvs.perception.photometric import ServoStatus
 from drake_rtvs.scenes.scene import Scene
 from drake_rtvs.scenes.scene_builder import add_scene, free_body_positions, intrinsics
 from drake_rtvs.se3 import pose_error
-from drake_rtvs.systems import CameraKinematics, VisualServoController
-
-CONTROLLERS = {"rtvs": RtvsLaw, "dfvs": DfvsLaw, "deepmpcvs": HorizonMpcLaw,
-               "mpcnn": MpcNnLaw, "photovs": PhotometricLaw}
+from drake_rtvs.systems import RECORD_FIELDS, CameraKinematics, VisualServoController
 
 
 @dataclass
@@ -38,7 +39,7 @@ class ServoOptions:
     law_kwargs: dict = field(default_factory=dict)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class ServoRun:
     X_WC: np.ndarray  # (K+1, 4, 4)
     photometric_error: np.ndarray  # (K+1,)
@@ -59,18 +60,12 @@ class ServoRun:
 
     @property
     def trajectory_length(self) -> float:
-        return float(np.sum(np.linalg.norm(np.diff(self.X_WC[:, :3, 3], axis=0), axis=1)))
+        return path_length(self.X_WC[:, :3, 3])
 
     def save(self, path) -> None:
         save_npz(path, X_WC=self.X_WC, photometric_error=self.photometric_error,
                  velocity=self.velocity, t_control=self.t_control, t_flow=self.t_flow,
                  status=np.array(self.status), meta=np.array(json.dumps(self.meta)))
-
-
-def make_law(name: str, *args, **kwargs):
-    if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
-    return CONTROLLERS[name](*args, **kwargs)
 
 
 def render_goal(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
@@ -85,9 +80,6 @@ def render_at(scene: Scene, X_WC: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     sg_context = scene_graph.GetMyMutableContextFromRoot(context)
-    scene_graph.get_source_pose_port(plant.get_source_id())
-    from pydrake.geometry import FramePoseVector
-    from pydrake.math import RigidTransform
 
     poses = FramePoseVector()
     poses.set_value(plant.GetBodyFrameIdOrThrow(plant.GetBodyByName("camera").index()),
@@ -101,13 +93,24 @@ def render_at(scene: Scene, X_WC: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndarray,
                         goal_depth: np.ndarray | None = None):
+    """The servo loop as a Diagram with named subsystems (``scene_graph``,
+    ``camera_sensor``, ``camera_kinematics``, ``controller``, ``noise`` when
+    ``options.noise > 0``, and the logs ``pose_log``, ``twist_log``, ``step_log``) and the
+    exported outputs ``X_WC``, ``twist`` and ``status``; reach parts with
+    ``GetSubsystemByName``."""
+    from pydrake.common import RandomDistribution
+    from pydrake.systems.primitives import RandomSource
     from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
     builder = DiagramBuilder()
     plant, scene_graph, _, sensor = add_scene(builder, scene)
-    kinematics = builder.AddSystem(CameraKinematics(scene.X_WC_initial, options.dt,
-                                                    options.noise, options.seed))
-    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+    kinematics = builder.AddNamedSystem("camera_kinematics", CameraKinematics(
+        X_WC0=scene.X_WC_initial, dt=options.dt, noise_sigma=options.noise))
+    if options.noise > 0:
+        noise = builder.AddNamedSystem("noise", RandomSource(RandomDistribution.kGaussian, 6,
+                                                              options.dt))
+        builder.Connect(noise.get_output_port(), kinematics.GetInputPort("noise"))
+    to_pose = builder.AddNamedSystem("camera_pose", MultibodyPositionToGeometryPose(plant))
     builder.Connect(kinematics.GetOutputPort("positions"), to_pose.get_input_port())
     builder.Connect(to_pose.get_output_port(),
                     scene_graph.get_source_pose_port(plant.get_source_id()))
@@ -119,53 +122,90 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
     law = make_law(options.controller, intrinsics(scene), goal_image, step_scale,
                    LawOptions(depth=options.depth, flow=options.flow, seed=options.seed),
                    **kwargs)
-    controller = builder.AddSystem(VisualServoController(
-        law, goal_image, options.dt, step_scale / options.dt, options.max_steps, c.width,
-        c.height))
+    controller = builder.AddNamedSystem("controller", VisualServoController(
+        law=law, goal_image=goal_image, dt=options.dt, velocity_scale=step_scale / options.dt,
+        max_steps=options.max_steps, width=c.width, height=c.height))
     builder.Connect(sensor.color_image_output_port(), controller.GetInputPort("color_image"))
     builder.Connect(sensor.depth_image_32F_output_port(), controller.GetInputPort("depth_image"))
     builder.Connect(controller.GetOutputPort("twist"), kinematics.GetInputPort("twist"))
-    pose_log = builder.AddSystem(VectorLogSink(16, publish_period=options.dt))
-    builder.Connect(kinematics.GetOutputPort("X_WC"), pose_log.get_input_port())
-    diagram = builder.Build()
-    return diagram, {"controller": controller, "kinematics": kinematics, "law": law,
-                     "pose_log": pose_log,
-                     "plant": plant, "scene_graph": scene_graph, "sensor": sensor}
+    for name, port in (("pose_log", kinematics.GetOutputPort("X_WC")),
+                       ("twist_log", controller.GetOutputPort("twist")),
+                       ("step_log", controller.GetOutputPort("step_record"))):
+        log = builder.AddNamedSystem(name, VectorLogSink(port.size(), publish_period=options.dt))
+        builder.Connect(port, log.get_input_port())
+    builder.ExportOutput(kinematics.GetOutputPort("X_WC"), "X_WC")
+    builder.ExportOutput(controller.GetOutputPort("twist"), "twist")
+    builder.ExportOutput(controller.GetOutputPort("status"), "status")
+    return builder.Build()
 
 
 def run_servo(scene: Scene, options: ServoOptions | None = None, progress=None) -> ServoRun:
+    """Servos the camera of ``scene`` from its initial pose toward the goal image.
+
+    ``progress(step, photometric_error)`` is called after every control step."""
+    from pydrake.common import RandomGenerator
+
     options = options or ServoOptions()
     start = time.perf_counter()
     goal_image, goal_depth = render_goal(scene)
-    diagram, parts = build_servo_diagram(scene, options, goal_image, goal_depth)
-    controller = parts["controller"]
+    diagram = build_servo_diagram(scene, options, goal_image, goal_depth)
+    controller = diagram.GetSubsystemByName("controller")
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
+    if options.noise > 0:
+        noise = diagram.GetSubsystemByName("noise")
+        noise.SetRandomContext(noise.GetMyMutableContextFromRoot(context),
+                               RandomGenerator(options.seed))
+    step_field = RECORD_FIELDS.index("step")
+    error_field = RECORD_FIELDS.index("photometric_error")
     seen = [0]
 
     def monitor(root_context):
-        n = len(controller.log["photometric_error"])
-        if progress is not None and n > seen[0]:
-            seen[0] = n
-            progress(n, controller.log["photometric_error"][-1])
-        if controller.status is not None:
-            return EventStatus.ReachedTermination(controller, controller.status)
+        own = controller.GetMyContextFromRoot(root_context)
+        record = controller.GetOutputPort("step_record").Eval(own)
+        if progress is not None and record[step_field] > seen[0]:
+            seen[0] = int(record[step_field])
+            progress(seen[0], float(record[error_field]))
+        status = controller.status(own)
+        if status != ServoStatus.RUNNING:
+            return EventStatus.ReachedTermination(controller, status.label)
         return EventStatus.DidNothing()
 
     simulator.set_monitor(monitor)
     simulator.Initialize()
     simulator.AdvanceTo(options.dt * (options.max_steps + 3))
-    log = controller.log
-    K = len(log["velocity"])
+
+    def logged(name):
+        return diagram.GetSubsystemByName(name).FindLog(context).data().T
+
+    # The logs publish every period after the controller's tick (the terminating tick ends the
+    # simulation before its publish, so the last record is read from the context): one row a step.
+    own = controller.GetMyContextFromRoot(context)
+    last = controller.GetOutputPort("step_record").Eval(own)
+    records = np.vstack([logged("step_log"), last[None]])
+    twists = np.vstack([logged("twist_log"), controller.GetOutputPort("twist").Eval(own)[None]])
+    steps = records[:, step_field]
+    rows = np.flatnonzero((steps >= 1) & (np.diff(np.r_[0.0, steps]) > 0))
+    records, twists = records[rows], twists[rows]
+    running = records[:, RECORD_FIELDS.index("status")] == ServoStatus.RUNNING
+    status = controller.status(own)
+    if status == ServoStatus.RUNNING:  # the simulation ended first (it runs a few spare periods)
+        status = ServoStatus.BUDGET
+    K = int(running.sum())
     # The pose log publishes at k dt, between the camera's mid-period moves: X_k, k = 0..K.
-    samples = parts["pose_log"].FindLog(context).data().T.reshape(-1, 4, 4)
-    X = samples[: K + 1]
-    errors = np.array(log["photometric_error"][: K + 1])
+    X = logged("pose_log").reshape(-1, 4, 4)[: K + 1]
     final_t, final_r = pose_error(X[-1], scene.X_WC_goal)
     init_t, init_r = pose_error(X[0], scene.X_WC_goal)
     meta = {"scene": scene.name, "options": asdict(options), "versions": package_versions(),
             "goal_positions": free_body_positions(scene.X_WC_goal).tolist()}
-    return ServoRun(X, errors, np.array(log["velocity"]).reshape(-1, 6),
-                    np.array(log["t_control"]), np.array(log["t_flow"]),
-                    controller.status or "budget", final_t, final_r, init_t, init_r,
-                    time.perf_counter() - start, meta)
+
+    def column(name, count):
+        return records[:count, RECORD_FIELDS.index(name)]
+
+    return ServoRun(
+        X_WC=X, photometric_error=column("photometric_error", K + 1),
+        velocity=twists[:K].reshape(-1, 6), t_control=column("t_control", K),
+        t_flow=column("t_flow", K), status=status.label,
+        final_translation_error=final_t, final_rotation_error_deg=final_r,
+        initial_translation_error=init_t, initial_rotation_error_deg=init_r,
+        wall_time=time.perf_counter() - start, meta=meta)

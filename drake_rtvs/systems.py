@@ -1,37 +1,51 @@
-"""Drake systems of the servo loop: the camera's kinematics and the visual-servo controller."""
+"""Drake systems of the servo loop: the camera's kinematics and the visual-servo controller.
+
+Everything a run changes lives in the Context: the camera pose, the held twist, the step record
+and the status are discrete state, the control law (its network, optimiser and previous image) is
+abstract state, and the actuation noise comes from a ``RandomSource`` seeded through the context.
+Two contexts of one diagram share nothing.
+"""
 
 from __future__ import annotations
+
+import copy
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
-from drake_rtvs.perception.photometric import photometric_error, run_status
+from drake_rtvs.perception.photometric import ServoStatus, photometric_error, run_status
 from drake_rtvs.scenes.scene_builder import free_body_positions
 from drake_rtvs.se3 import apply_twist
 
+#: Entries of the controller's ``step_record`` output, in order.
+RECORD_FIELDS = ("step", "photometric_error", "initial_error", "t_control", "t_flow", "loss",
+                 "status")
+
 
 class CameraKinematics(LeafSystem):
-    """Moves the free camera body: X_WC <- X_WC exp(twist dt) once per period (at mid-period,
-    after the controller's tick), with optional Gaussian actuation noise on the twist.
+    """Moves the free camera body: X_WC <- X_WC exp((twist + sigma n) dt) once per period (at
+    mid-period, after the controller's tick); ``noise`` n is a unit Gaussian 6-vector, e.g. from
+    a ``RandomSource`` (left unconnected, it is zero).
 
     .. pydrake_system::
 
         name: CameraKinematics
         input_ports:
         - twist
+        - noise (optional)
         output_ports:
         - positions
         - X_WC
     """
 
-    def __init__(self, X_WC0: np.ndarray, dt: float, noise: float = 0.0, seed: int = 0):
+    def __init__(self, *, X_WC0: np.ndarray, dt: float, noise_sigma: float = 0.0):
         super().__init__()
         self._dt = dt
-        self._noise = noise
-        self._rng = np.random.default_rng(seed)
+        self._sigma = noise_sigma
         self._twist = self.DeclareVectorInputPort("twist", 6)
+        self._noise = self.DeclareVectorInputPort("noise", 6)
         state = self.DeclareDiscreteState(np.asarray(X_WC0, float).ravel())
         self.DeclarePeriodicDiscreteUpdateEvent(dt, dt / 2, self._update)
         self.DeclareVectorOutputPort("positions", 7, self._calc_positions,
@@ -41,8 +55,8 @@ class CameraKinematics(LeafSystem):
     def _update(self, context, discrete_state):
         X = context.get_discrete_state_vector().CopyToVector().reshape(4, 4)
         twist = self._twist.Eval(context).copy()
-        if self._noise > 0:
-            twist += self._rng.normal(0.0, self._noise, 6)
+        if self._sigma > 0 and self._noise.HasValue(context):
+            twist += self._sigma * self._noise.Eval(context)
         X_new = apply_twist(X, twist, self._dt)
         # Re-orthonormalise to keep the rotation exact over thousands of steps.
         u, _, vt = np.linalg.svd(X_new[:3, :3])
@@ -65,47 +79,70 @@ class VisualServoController(LeafSystem):
         - depth_image (used only by oracle-depth laws)
         output_ports:
         - twist
+        - step_record
+        - status
 
-    At each tick it computes the photometric error to the goal image and, until the run is
-    ``converged``, ``diverged`` or out of ``budget``, the law's velocity in [-1, 1]^6, scaled by
-    ``velocity_scale`` to the twist (m/s, rad/s). It logs per-step figures in ``log``.
+    At each tick it computes the photometric error to the goal image and, while the run is
+    ``RUNNING`` (not converged, diverged or out of budget), the law's velocity in [-1, 1]^6,
+    scaled by ``velocity_scale`` to the twist (m/s, rad/s). ``step_record`` holds the latest
+    step's figures (:data:`RECORD_FIELDS`), for a ``VectorLogSink``; ``status`` is the
+    :class:`ServoStatus` as a number.
+
+    ``law`` is a prototype: each context holds its own deep copy in abstract state, which the
+    tick advances in place (the law's network and previous image are too large to copy twice a
+    step, as a functional update would).
     """
 
-    def __init__(self, law, goal_image: np.ndarray, dt: float, velocity_scale: np.ndarray,
+    def __init__(self, *, law, goal_image: np.ndarray, dt: float, velocity_scale: np.ndarray,
                  max_steps: int, width: int, height: int):
         super().__init__()
-        self._law = law
         self._goal = goal_image
         self._scale = np.asarray(velocity_scale, float)
         self._max_steps = max_steps
+        self._uses_depth = law.options.depth == "true"
         self._color = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U(width, height)))
         self._depth = self.DeclareAbstractInputPort(
             "depth_image", AbstractValue.Make(ImageDepth32F(width, height)))
-        state = self.DeclareDiscreteState(6)
+        self._twist_index = self.DeclareDiscreteState(6)
+        self._record_index = self.DeclareDiscreteState(len(RECORD_FIELDS))
+        self._law_index = self.DeclareAbstractState(AbstractValue.Make(copy.deepcopy(law)))
         self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._update)
-        self.DeclareStateOutputPort("twist", state)
-        self.log = {"photometric_error": [], "velocity": [], "t_control": [], "t_flow": [],
-                    "loss": []}
-        self.status: str | None = None
+        self.DeclareStateOutputPort("twist", self._twist_index)
+        self.DeclareStateOutputPort("step_record", self._record_index)
+        self.DeclareVectorOutputPort("status", 1, self._calc_status,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    def law(self, context):
+        """The control law of this context (its state after the latest tick)."""
+        return context.get_abstract_state(self._law_index).get_value()
+
+    def status(self, context) -> ServoStatus:
+        record = context.get_discrete_state(self._record_index).value()
+        return ServoStatus(int(record[RECORD_FIELDS.index("status")]))
+
+    def _calc_status(self, context, output):
+        output.SetAtIndex(0, float(self.status(context)))
 
     def _update(self, context, discrete_state):
-        if self.status is not None:
-            discrete_state.get_mutable_vector().SetFromVector(np.zeros(6))
+        twist = discrete_state.get_mutable_vector(self._twist_index)
+        record = discrete_state.get_mutable_vector(self._record_index)
+        if self.status(context) != ServoStatus.RUNNING:
+            twist.SetFromVector(np.zeros(6))
             return
+        old = context.get_discrete_state(self._record_index).value()
         image = np.array(self._color.Eval(context).data[..., :3])  # a copy: the cache is reused
-        log = self.log
-        log["photometric_error"].append(photometric_error(image, self._goal))
-        self.status = run_status(log["photometric_error"], self._max_steps)
-        if self.status is not None:
-            discrete_state.get_mutable_vector().SetFromVector(np.zeros(6))
-            return
-        depth = None
-        if self._law.options.depth == "true":
-            depth = np.array(self._depth.Eval(context).data[..., 0])
-        v, info = self._law(image, depth)
-        twist = np.clip(v, -1.0, 1.0) * self._scale
-        log["velocity"].append(twist)
-        for key in ("t_control", "t_flow", "loss"):
-            log[key].append(info[key])
-        discrete_state.get_mutable_vector().SetFromVector(twist)
+        error = photometric_error(image, self._goal)
+        step = int(old[0]) + 1
+        initial = error if step == 1 else float(old[2])
+        status = run_status(error, initial, step, self._max_steps)
+        values = dict(step=step, photometric_error=error, initial_error=initial, t_control=0.0,
+                      t_flow=0.0, loss=np.nan, status=float(status))
+        if status != ServoStatus.RUNNING:
+            twist.SetFromVector(np.zeros(6))
+        else:
+            depth = np.array(self._depth.Eval(context).data[..., 0]) if self._uses_depth else None
+            v, info = self.law(context)(image, depth)
+            twist.SetFromVector(np.clip(v, -1.0, 1.0) * self._scale)
+            values.update({key: info[key] for key in ("t_control", "t_flow", "loss")})
+        record.SetFromVector(np.array([values[key] for key in RECORD_FIELDS], float))

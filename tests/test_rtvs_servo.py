@@ -7,11 +7,12 @@ import torch
 
 from drake_base.config import ConfigError
 from drake_rtvs.control.laws import LawOptions
+from drake_rtvs.control.registry import CONTROLLER_NAMES, make_law
 from drake_rtvs.perception.flow import make_flow
 from drake_rtvs.scenes.scene import SCENES_DIR, load_scene, shipped_scenes
 from drake_rtvs.scenes.scene_builder import intrinsics
 from drake_rtvs.se3 import apply_twist, pose_error
-from drake_rtvs.servo import CONTROLLERS, ServoOptions, make_law, render_at, run_servo
+from drake_rtvs.servo import ServoOptions, render_at, run_servo
 
 torch.set_num_threads(1)
 
@@ -65,7 +66,7 @@ def _flow_error(scene, X_WC, goal):
     return float(np.mean(np.linalg.norm(make_flow("dis")(image, goal), axis=-1))), image
 
 
-@pytest.mark.parametrize("controller", sorted(CONTROLLERS))
+@pytest.mark.parametrize("controller", sorted(CONTROLLER_NAMES))
 def test_every_controller_reduces_flow_error(near_scene, controller):
     goal, goal_depth = render_at(near_scene, near_scene.X_WC_goal)
     options = ServoOptions(controller=controller)
@@ -116,16 +117,19 @@ def test_controller_holds_its_twist_between_ticks():
     scene = load_scene("gallery_easy")
     goal, depth = render_at(scene, scene.X_WC_goal)
     options = ServoOptions(controller="dfvs")
-    diagram, parts = build_servo_diagram(scene, options, goal, depth)
+    diagram = build_servo_diagram(scene, options, goal, depth)
     simulator = Simulator(diagram)
-    controller = parts["controller"]
+    controller = diagram.GetSubsystemByName("controller")
     context = controller.GetMyContextFromRoot(simulator.get_mutable_context())
     simulator.AdvanceTo(0.15)
     held = controller.GetOutputPort("twist").Eval(context).copy()
+    assert np.any(held != 0)
     simulator.AdvanceTo(0.19)
     np.testing.assert_array_equal(controller.GetOutputPort("twist").Eval(context), held)
-    np.testing.assert_allclose(held, controller.log["velocity"][-1])
-    assert len(controller.log["velocity"]) == 2  # ticks at t = 0 and 0.1
+    np.testing.assert_array_equal(diagram.GetOutputPort("twist").Eval(
+        simulator.get_context()), held)
+    record = controller.GetOutputPort("step_record").Eval(context)
+    assert record[0] == 2  # ticks at t = 0 and 0.1
 
 
 def test_benchmark_on_two_scenes(tmp_path):

@@ -21,7 +21,12 @@ import torch
 from torch import nn
 
 from drake_rtvs.control.dcem import FlowQuadratic
-from drake_rtvs.control.laws import FlowLaw, LawOptions
+from drake_rtvs.control.laws import (
+    FlowLaw,
+    LawOptions,
+    clamp_velocity,
+    levenberg_marquardt_matrix,
+)
 from drake_rtvs.perception.interaction import interaction_matrix
 
 
@@ -107,8 +112,7 @@ class PhotometricLaw:
         g = np.stack([gx[self.rows, self.cols], gy[self.rows, self.cols]], axis=1)
         self.L = -np.einsum("pi,pij->pj", g, Lp)  # (P, 6): d(grey)/d(v) per step
         self.goal_grey = grey[self.rows, self.cols]
-        H = self.L.T @ self.L
-        self.solve = np.linalg.inv(H + mu * np.diag(np.diag(H)))
+        self.law_matrix = levenberg_marquardt_matrix(self.L, mu)
         self.gain = gain
 
     def __call__(self, image, depth=None):
@@ -116,7 +120,6 @@ class PhotometricLaw:
         grey = cv2.GaussianBlur(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float64),
                                 (5, 5), 1.0)[self.rows, self.cols]
         error = grey - self.goal_grey
-        v = -self.gain * self.solve @ (self.L.T @ error)
-        v = v / max(1.0, np.max(np.abs(v)))
+        v = clamp_velocity(-self.gain * self.law_matrix @ error)
         return v, {"t_flow": 0.0, "t_control": time.perf_counter() - start,
                    "loss": float(np.mean(error**2))}

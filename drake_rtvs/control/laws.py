@@ -14,15 +14,18 @@ import numpy as np
 
 from drake_rtvs.control.dcem import DcemController, DcemOptions
 from drake_rtvs.perception.flow import make_flow
-from drake_rtvs.perception.flow_depth import normalise, two_view_inverse_depth
+from drake_rtvs.perception.flow_depth import (
+    DEPTH_MODES,
+    inverse_depth_from_image,
+    normalise,
+    two_view_inverse_depth,
+)
 from drake_rtvs.perception.interaction import (
     Intrinsics,
     interaction_matrix,
     pixel_grid,
     sample_flow,
 )
-
-DEPTH_MODES = ("flow-normalised", "flow", "true")
 
 
 @dataclass
@@ -34,6 +37,20 @@ class LawOptions:
     seed: int = 0
     #: Inverse depth (1/m) assumed before the camera has moved (no two views yet).
     initial_inverse_depth: float = 0.5
+
+
+def levenberg_marquardt_matrix(L: np.ndarray, mu: float) -> np.ndarray:
+    """(H + mu diag(H))^-1 L^T with H = L^T L: the Levenberg-Marquardt law of DFVS and
+    photometric servoing is v = gain times this times the error (a trace-relative ridge keeps
+    it solvable when H is singular)."""
+    H = L.T @ L
+    damped = H + mu * np.diag(np.diag(H)) + 1e-9 * np.trace(H) * np.eye(L.shape[1])
+    return np.linalg.solve(damped, L.T)
+
+
+def clamp_velocity(v: np.ndarray) -> np.ndarray:
+    """``v`` scaled down uniformly (direction kept) until it lies within [-1, 1]^6."""
+    return v / max(1.0, float(np.max(np.abs(v))))
 
 
 class FlowLaw:
@@ -62,8 +79,9 @@ class FlowLaw:
         """Inverse-depth proxy on the grid (1/m) and the flow seconds it took."""
         o = self.options
         if o.depth == "true":
-            z = np.asarray(depth, float)[self.rows, self.cols]
-            return 1.0 / np.clip(np.nan_to_num(z, nan=30.0, posinf=30.0), 0.05, 30.0), 0.0
+            k = self.intrinsics
+            return inverse_depth_from_image(np.asarray(depth)[self.rows, self.cols], k.near,
+                                            k.far), 0.0
         moved = self.last_step is not None and np.linalg.norm(self.last_step[:3]) > 1e-6
         if self.previous is None or not moved:
             if self.last_inverse_depth is not None:
@@ -124,9 +142,7 @@ class DfvsLaw(FlowLaw):
     def __call__(self, image, depth=None) -> tuple[np.ndarray, dict]:
         L, target, t_flow = self.prepare(image, depth)
         start = time.perf_counter()
-        H = L.T @ L
-        damped = H + self.mu * np.diag(np.diag(H)) + 1e-9 * np.trace(H) * np.eye(6)
-        v = self.gain * np.linalg.solve(damped, L.T @ target)
-        v = self.record_step(v / max(1.0, np.max(np.abs(v))))  # within the velocity limits
+        v = self.gain * levenberg_marquardt_matrix(L, self.mu) @ target
+        v = self.record_step(clamp_velocity(v))
         return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start,
                    "loss": float(np.mean((L @ v - target) ** 2))}

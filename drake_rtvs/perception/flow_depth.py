@@ -20,6 +20,10 @@ import numpy as np
 
 NU = 0.4
 
+#: Depth sources of the flow laws: the method (two-view flow depth with eq. 3.7), the raw proxy
+#: without eq. 3.7, and the true depth image (an oracle ablation).
+DEPTH_MODES = ("flow-normalised", "flow", "true")
+
 
 def sigmoid_squash(z: np.ndarray, nu: float = NU) -> np.ndarray:
     """Eq. 3.7: nu * (sigmoid(Z) - 0.5), in [0, nu / 2) for Z >= 0."""
@@ -62,3 +66,10 @@ def scale_aligned_mse(proxy: np.ndarray, truth: np.ndarray) -> float:
     proxy, truth = proxy[ok], truth[ok]
     scale = float(proxy @ truth / max(proxy @ proxy, 1e-12))
     return float(np.mean((scale * proxy - truth) ** 2))
+
+
+def inverse_depth_from_image(depth: np.ndarray, near: float, far: float) -> np.ndarray:
+    """Inverse depth (1/m) of depth-image samples (m), clipped to the camera's range; points
+    beyond it (inf, nan) count as ``far``."""
+    z = np.nan_to_num(np.asarray(depth, float), nan=far, posinf=far)
+    return 1.0 / np.clip(z, near, far)

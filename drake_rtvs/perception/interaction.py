@@ -26,11 +26,13 @@ class Intrinsics:
     fy: float
     cx: float
     cy: float
+    near: float = 0.05  # the depth camera's range (m)
+    far: float = 30.0
 
     @classmethod
-    def from_camera_info(cls, info) -> Intrinsics:
+    def from_camera_info(cls, info, near: float = 0.05, far: float = 30.0) -> Intrinsics:
         return cls(info.width(), info.height(), info.focal_x(), info.focal_y(),
-                   info.center_x(), info.center_y())
+                   info.center_x(), info.center_y(), near, far)
 
 
 def pixel_grid(intrinsics: Intrinsics, stride: int = 7) -> tuple[np.ndarray, np.ndarray]:

@@ -15,11 +15,8 @@ import numpy as np
 from drake_base.parallel import run_parallel
 from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
-
-VARIANTS = {"rtvs": ("rtvs", "flow-normalised"), "rtvs-raw": ("rtvs", "flow"),
-            "rtvs-true": ("rtvs", "true"), "dfvs": ("dfvs", "flow-normalised"),
-            "deepmpcvs": ("deepmpcvs", "flow-normalised"), "mpcnn": ("mpcnn", "flow-normalised"),
-            "photovs": ("photovs", "flow-normalised")}
+from drake_rtvs.control.registry import VARIANTS
+from drake_rtvs.perception.photometric import CONVERGED
 
 
 def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed: int) -> dict:
@@ -48,6 +45,7 @@ def depth_mse_job(scene_name: str) -> dict:
     and normalised, for a small known step from the scene's initial pose."""
     from drake_rtvs.perception.flow import make_flow
     from drake_rtvs.perception.flow_depth import (
+        inverse_depth_from_image,
         normalise,
         scale_aligned_mse,
         two_view_inverse_depth,
@@ -67,7 +65,7 @@ def depth_mse_job(scene_name: str) -> dict:
     flow = sample_flow(make_flow("dis")(first, second), rows, cols)
     rho = two_view_inverse_depth(flow, interaction_matrix(k, rows, cols, np.ones(len(rows))),
                                  step)
-    truth = 1.0 / np.clip(depth[rows, cols], 0.05, 30.0)
+    truth = inverse_depth_from_image(depth[rows, cols], k.near, k.far)
     return {"scene": scene_name, "raw": scale_aligned_mse(rho, truth),
             "normalised": scale_aligned_mse(normalise(rho), truth)}
 
@@ -163,7 +161,7 @@ def _figures(runs, controllers, scenes, out: Path) -> None:
             t = np.concatenate([[0.0], np.cumsum(r["t_control"] + r["t_flow"])])
             e = r["photometric_error"][: len(t)]
             ax.plot(t[: len(e)], e, label=f"{r['controller']} ({r['status']})")
-        ax.axhline(500, color="k", ls="--", lw=0.8)
+        ax.axhline(CONVERGED, color="k", ls="--", lw=0.8)
         ax.set_xlabel("controller + flow time (s)")
         ax.set_ylabel("photometric error")
         ax.set_yscale("log")

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_base.tables import to_markdown, write_table
+from drake_rtvs.perception.photometric import CONVERGED
 from drake_rtvs.reports.replay import write_run_html
 from drake_rtvs.scenes.scene import load_scene
 from drake_rtvs.servo import ServoOptions, run_servo
@@ -41,7 +42,7 @@ def run_demo(out_dir, scene: str = "gallery_easy", max_steps: int = 800) -> dict
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, run in runs.items():
         ax.plot(run.photometric_error, label=f"{name} ({run.status})")
-    ax.axhline(500, color="k", ls="--", lw=0.8, label="convergence (500)")
+    ax.axhline(CONVERGED, color="k", ls="--", lw=0.8, label=f"convergence ({CONVERGED:g})")
     ax.set_yscale("log")
     ax.set_xlabel("MPC step")
     ax.set_ylabel("photometric error")

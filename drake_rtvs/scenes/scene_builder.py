@@ -60,7 +60,7 @@ def add_scene(builder, scene: Scene):
 
     The plant is not simulated (the camera is moved kinematically): returns
     (plant, scene_graph, camera_body, sensor)."""
-    scene_graph = builder.AddSystem(SceneGraph())
+    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     params = RenderEngineVtkParams()
     params.backend = os.environ.get(BACKEND_ENV, "EGL")
     params.lights = WORLD_LIGHTS
@@ -88,7 +88,7 @@ def add_scene(builder, scene: Scene):
     c = scene.config.camera
     core = RenderCameraCore(RENDERER, camera_info(scene), ClippingRange(c.near, c.far),
                             RigidTransform())
-    sensor = builder.AddSystem(RgbdSensor(
+    sensor = builder.AddNamedSystem("camera_sensor", RgbdSensor(
         plant.GetBodyFrameIdOrThrow(camera.index()), RigidTransform(),
         ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(c.near, c.far * 0.99))))
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
@@ -96,7 +96,8 @@ def add_scene(builder, scene: Scene):
 
 
 def intrinsics(scene: Scene) -> Intrinsics:
-    return Intrinsics.from_camera_info(camera_info(scene))
+    c = scene.config.camera
+    return Intrinsics.from_camera_info(camera_info(scene), c.near, c.far)
 
 
 def free_body_positions(X_WC: np.ndarray) -> np.ndarray:
