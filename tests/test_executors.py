@@ -67,14 +67,12 @@ def test_metric_ik_tolerance_and_budget(panda):
 def test_metric_ik_controller_under_simulator(panda):
     delan = get_cost("panda", "delan")
     goal = np.array([0.4, -0.2, 0.4])
-    diagram, parts = build_metric_ik_diagram(panda, delan, goal, panda.nominal_q)
-    context = diagram.CreateDefaultContext()
-    parts["integrator"].set_integral_value(
-        parts["integrator"].GetMyMutableContextFromRoot(context), panda.nominal_q)
-    simulator = Simulator(diagram, context)
+    diagram = build_metric_ik_diagram(panda, delan, goal, q0=panda.nominal_q)
+    simulator = Simulator(diagram)
+    q_start = diagram.GetOutputPort("q").Eval(simulator.get_context())
+    np.testing.assert_array_equal(q_start, panda.nominal_q)
     simulator.AdvanceTo(4.0)
-    q = parts["integrator"].get_output_port().Eval(
-        parts["integrator"].GetMyContextFromRoot(context))
+    q = diagram.GetOutputPort("q").Eval(simulator.get_context())
     assert np.linalg.norm(panda.fk(q) - goal) < 2e-3
     assert np.all(q >= panda.position_lower) and np.all(q <= panda.position_upper)
 

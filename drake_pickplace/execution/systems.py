@@ -97,42 +97,45 @@ class MetricIKController(LeafSystem):
         discrete_state.get_mutable_vector().SetFromVector(qd)
 
 
-def build_metric_ik_diagram(robot, cost, goal: np.ndarray, q0: np.ndarray, options=None,
-                            meshcat=None):
-    """Plant + kinematic integrator + MetricIKController + ValueFunction, wired together.
-
-    Returns (diagram, parts) where parts maps names to the subsystems."""
+def build_metric_ik_diagram(robot, cost, goal: np.ndarray, *, q0: np.ndarray | None = None,
+                            options=None, meshcat=None):
+    """The metric-IK loop as a Diagram: ``controller`` (:class:`MetricIKController`), ``value``
+    (:class:`ValueFunction` feeding H), ``joint_integrator`` (a velocity-controlled arm starting
+    at ``q0``, the robot's nominal configuration by default) and ``goal``; with ``meshcat``
+    also ``scene_graph``, ``plant`` and a visualiser. Exported outputs: ``q`` (joint positions)
+    and ``flange_position``; reach parts with ``GetSubsystemByName``."""
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
     builder = DiagramBuilder()
-    controller = builder.AddSystem(MetricIKController(robot, options))
-    value = builder.AddSystem(ValueFunction(cost))
-    integrator = builder.AddSystem(Integrator(robot.num_positions))
-    integrator.set_name("joint_integrator")
-    goal_source = builder.AddSystem(ConstantVectorSource(np.asarray(goal, float)))
+    controller = builder.AddNamedSystem("controller", MetricIKController(robot, options))
+    value = builder.AddNamedSystem("value", ValueFunction(cost))
+    integrator = builder.AddNamedSystem("joint_integrator", Integrator(robot.num_positions))
+    integrator.set_default_integral_value(robot.nominal_q if q0 is None
+                                          else np.asarray(q0, float))
+    goal_source = builder.AddNamedSystem("goal", ConstantVectorSource(np.asarray(goal, float)))
     builder.Connect(controller.GetOutputPort("commanded_velocity"), integrator.get_input_port())
     builder.Connect(integrator.get_output_port(), controller.GetInputPort("measured_position"))
     builder.Connect(goal_source.get_output_port(), controller.GetInputPort("goal"))
     builder.Connect(goal_source.get_output_port(), value.GetInputPort("goal"))
     builder.Connect(controller.GetOutputPort("flange_position"), value.GetInputPort("position"))
     builder.Connect(value.GetOutputPort("metric"), controller.GetInputPort("metric"))
-    parts = {"controller": controller, "value": value, "integrator": integrator}
+    builder.ExportOutput(integrator.get_output_port(), "q")
+    builder.ExportOutput(controller.GetOutputPort("flange_position"), "flange_position")
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, SceneGraph
         from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-        scene_graph = builder.AddSystem(SceneGraph())
+        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
         plant = MultibodyPlant(0.0)
+        plant.set_name("plant")
         plant.RegisterAsSourceForSceneGraph(scene_graph)
         robot.add_to_plant(plant, scene_graph)
         plant.Finalize()
-        to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+        to_pose = builder.AddNamedSystem("arm_pose", MultibodyPositionToGeometryPose(plant))
         builder.Connect(integrator.get_output_port(), to_pose.get_input_port())
         builder.Connect(to_pose.get_output_port(),
                         scene_graph.get_source_pose_port(plant.get_source_id()))
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
-        parts["plant"] = plant
-    diagram = builder.Build()
-    return diagram, parts
+    return builder.Build()
