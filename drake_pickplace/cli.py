@@ -287,7 +287,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--objects", required=True, help="objects YAML file")
     p.add_argument("--cost", choices=["euclidean", "mlp", "delan", "exact"], default="delan")
     p.add_argument("--time-limit", type=positive_float, default=None,
-                   help="routing search seconds (default: 0.1 to 0.2 by size)")
+                   help="backstop on the OR-Tools search above 12 objects (s; default: "
+                        "max(2, 0.1 x objects)); the search ends at its solution limit first, "
+                        "the JSON's 'termination' says what ended it")
     p.add_argument("--out", required=True, help="JSON file to write")
     p.set_defaults(func=_cmd_sequence)
 

@@ -1,6 +1,8 @@
 import json
+import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -8,10 +10,13 @@ import pytest
 from drake_pickplace.ground_truth.task_space import TABLETOP_BOX
 from drake_pickplace.sequencing.layout import load_layout, random_layout
 from drake_pickplace.sequencing.routing import (
+    EXACT_MAX_OBJECTS,
+    TERMINATIONS,
     check_route,
     solve_brute_force,
     solve_exact,
     solve_routing,
+    solve_sequence,
     tour_cost,
     tour_nodes,
 )
@@ -25,9 +30,34 @@ def _asymmetric_costs(M, rng):
 
 def test_exact_dp_matches_brute_force():
     rng = np.random.default_rng(0)
-    for M in (1, 2, 3, 5):
-        C = _asymmetric_costs(M, rng)
-        assert solve_exact(C).cost == pytest.approx(solve_brute_force(C).cost)
+    for M in (1, 2, 3, 4, 5, 6, 7):
+        for _ in range(3):
+            C = _asymmetric_costs(M, rng)
+            exact = solve_exact(C)
+            assert exact.cost == pytest.approx(solve_brute_force(C).cost)
+            assert exact.cost == pytest.approx(tour_cost(C, exact.order))
+            assert exact.termination == "exact" and sorted(exact.order) == list(range(M))
+
+
+def test_exact_is_vectorised_and_deterministic():
+    C = _asymmetric_costs(EXACT_MAX_OBJECTS, np.random.default_rng(3))
+    first = solve_exact(C)
+    assert first.solve_time_s < 1.0  # O(2^M M^2) in numpy: milliseconds (Table 4.3 reports it)
+    assert solve_exact(C).order == first.order
+    with pytest.raises(ValueError, match="at most"):
+        solve_exact(_asymmetric_costs(17, np.random.default_rng(0)))
+    with pytest.raises(ValueError, match="2M\\+1"):
+        solve_exact(np.ones((4, 4)))
+
+
+def test_sequence_is_exact_up_to_the_threshold_then_ortools():
+    rng = np.random.default_rng(5)
+    small = _asymmetric_costs(EXACT_MAX_OBJECTS, rng)
+    assert solve_sequence(small).termination == "exact"
+    large = solve_sequence(_asymmetric_costs(EXACT_MAX_OBJECTS + 1, rng))
+    assert large.termination == "solution-limit" and large.termination in TERMINATIONS
+    backstop = solve_routing(_asymmetric_costs(40, rng), time_limit=0.01, solution_limit=10**6)
+    assert backstop.termination == "time-limit"
 
 
 @pytest.mark.parametrize("M", [1, 3, 5, 7])
@@ -42,6 +72,28 @@ def test_routing_order_is_valid_and_near_optimal(M):
         assert seq.cost == pytest.approx(tour_cost(C, seq.order))
         gaps.append(seq.cost / solve_exact(C).cost - 1)
     assert max(gaps) < 0.01
+
+
+def _busy_loops(count):
+    code = "import time\nend = time.time() + 60\nwhile time.time() < end: pass\n"
+    return [subprocess.Popen([sys.executable, "-c", code]) for _ in range(count)]
+
+
+def test_fifty_objects_same_order_idle_and_busy():
+    """The OR-Tools search ends at its solution limit, not at a clock: cores kept busy by other
+    processes change its time, never its order."""
+    C = _asymmetric_costs(50, np.random.default_rng(50))
+    idle = solve_routing(C)
+    loops = _busy_loops(min(os.cpu_count() or 1, 4))
+    try:
+        time.sleep(0.2)
+        busy = solve_routing(C)
+    finally:
+        for loop in loops:
+            loop.kill()
+            loop.wait()
+    assert idle.termination == busy.termination == "solution-limit"
+    assert busy.order == idle.order and busy.objective == idle.objective
 
 
 def test_objective_equals_recomputed_scaled_cost():
@@ -109,7 +161,8 @@ def test_sequence_cli_euclidean(tmp_path, panda):
                    check=True, capture_output=True)
     result = json.loads(out.read_text())
     assert sorted(result["order"]) == list(range(5))
-    assert {"cost", "solve_time_s", "cost_time_s"} <= set(result)
+    assert {"cost", "solve_time_s", "cost_time_s", "termination"} <= set(result)
+    assert result["termination"] == "exact"
     bad = subprocess.run([sys.executable, "-m", "drake_pickplace", "sequence", "--robot", "panda",
                           "--objects", str(tmp_path / "missing.yaml"), "--cost", "euclidean",
                           "--out", str(out)], capture_output=True, text=True)
