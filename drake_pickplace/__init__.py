@@ -1,0 +1,36 @@
+"""Learned arc-length value functions for pick-and-place (the thesis's chapter 4).
+
+Public API (stable; each name loads its module on first use)::
+
+    from drake_pickplace import (
+        get_cost,            # edge cost by kind: .arc_length, .cost_matrix, .metric
+        load_layout, random_layout, make_layout, Layout, get_box,
+        sequence_layout,     # the pick-and-place order (capacity-1 routing)
+        plan_layout, Plan, EXECUTORS, ExecutorSettings, ExecutionError,
+        ValueFunction, MetricIKController, build_metric_ik_diagram,   # Drake systems
+        write_plan_html,     # Meshcat replay of a plan
+    )
+"""
+
+from drake_base._lazy import lazy_api
+
+_API = {
+    "get_cost": "drake_pickplace.learning.value_functions",
+    "load_layout": "drake_pickplace.sequencing.layout",
+    "random_layout": "drake_pickplace.sequencing.layout",
+    "make_layout": "drake_pickplace.sequencing.layout",
+    "Layout": "drake_pickplace.sequencing.layout",
+    "get_box": "drake_pickplace.ground_truth.task_space",
+    "sequence_layout": "drake_pickplace.sequencing.sequence",
+    "plan_layout": "drake_pickplace.execution.planning",
+    "Plan": "drake_pickplace.execution.planning",
+    "EXECUTORS": "drake_pickplace.execution.executors",
+    "ExecutorSettings": "drake_pickplace.execution.legs",
+    "ExecutionError": "drake_pickplace.execution.legs",
+    "ValueFunction": "drake_pickplace.execution.systems",
+    "MetricIKController": "drake_pickplace.execution.systems",
+    "build_metric_ik_diagram": "drake_pickplace.execution.systems",
+    "write_plan_html": "drake_pickplace.reports.replay",
+}
+__all__ = sorted(_API)
+__getattr__, __dir__ = lazy_api(__name__, _API)

@@ -1,0 +1,33 @@
+"""RTVS: real-time flow-based visual servoing in Drake (the thesis's chapter 3).
+
+Public API (stable; each name loads its module on first use)::
+
+    from drake_rtvs import (
+        load_scene, shipped_scenes, Scene,
+        ServoOptions, ServoRun, run_servo, render_at, build_servo_diagram,
+        CameraKinematics, VisualServoController,     # Drake systems
+        CONTROLLER_NAMES, CONVERGED, ServoStatus,
+        write_run_html,                              # Meshcat replay of a run
+    )
+"""
+
+from drake_base._lazy import lazy_api
+
+_API = {
+    "load_scene": "drake_rtvs.scenes.scene",
+    "shipped_scenes": "drake_rtvs.scenes.scene",
+    "Scene": "drake_rtvs.scenes.scene",
+    "ServoOptions": "drake_rtvs.servo",
+    "ServoRun": "drake_rtvs.servo",
+    "run_servo": "drake_rtvs.servo",
+    "render_at": "drake_rtvs.servo",
+    "build_servo_diagram": "drake_rtvs.servo",
+    "CameraKinematics": "drake_rtvs.systems",
+    "VisualServoController": "drake_rtvs.systems",
+    "CONTROLLER_NAMES": "drake_rtvs.control.registry",
+    "CONVERGED": "drake_rtvs.perception.photometric",
+    "ServoStatus": "drake_rtvs.perception.photometric",
+    "write_run_html": "drake_rtvs.reports.replay",
+}
+__all__ = sorted(_API)
+__getattr__, __dir__ = lazy_api(__name__, _API)

@@ -20,21 +20,17 @@ PICK_AND_PLACE = [
     new_code_cell(
         "import os\n"
         "import numpy as np\n"
-        "from drake_base.robots import get_robot\n"
-        "from drake_base.tables import to_markdown\n"
-        "from drake_pickplace.sequencing.layout import random_layout\n"
-        "from drake_pickplace.execution.planning import plan_layout\n"
-        "from drake_pickplace.reports.replay import write_plan_html\n"
-        "from drake_pickplace.sequencing.sequence import sequence_layout\n"
-        "from drake_pickplace.ground_truth.task_space import SEED_BOX\n"
-        "from drake_pickplace.learning.value_functions import get_cost\n"
+        "from drake_base import get_robot, to_markdown\n"
+        "from drake_pickplace import (build_metric_ik_diagram, get_box, get_cost, plan_layout,\n"
+        "                             random_layout, sequence_layout, write_plan_html)\n"
         "QUICK = os.environ.get('DRAKE_PLANNING_QUICK') == '1'\n"
         "robot = get_robot('panda')\n"
         "print(robot.describe())"),
     new_markdown_cell("## A layout\nPicks and places drawn uniformly among the reachable points "
                       "of x in [-0.8, 0.8], y in [-0.3, 0.3], z in [0.2, 0.8] m."),
     new_code_cell(
-        "layout = random_layout(robot, 3 if QUICK else 10, SEED_BOX, np.random.default_rng(0))\n"
+        "layout = random_layout(robot, 3 if QUICK else 10, get_box('seed'),\n"
+        "                       np.random.default_rng(0))\n"
         "print(layout.to_yaml())"),
     new_markdown_cell("## Sequencers\nThe same routing problem with four edge costs; the "
                       "arc-length costs are in radians of joint travel."),
@@ -68,6 +64,22 @@ PICK_AND_PLACE = [
         "shown = 'metric-ik' if 'metric-ik' in plans else next(iter(plans))\n"
         "write_plan_html(robot, plans[shown], 'out/pick_and_place_replay.html')\n"
         "print('wrote out/pick_and_place_replay.html, the', shown, 'plan')"),
+    new_markdown_cell(
+        "## The metric-IK loop as a Drake Diagram\n"
+        "The same executor as Drake systems: `MetricIKController` holds a joint-velocity command "
+        "between ticks, a `ValueFunction` feeds it the DeLaN metric H at the flange, and an "
+        "integrator plays a velocity-controlled arm. Parts are named subsystems."),
+    new_code_cell(
+        "from pydrake.systems.analysis import Simulator\n"
+        "goal = np.array([0.4, -0.2, 0.4])\n"
+        "diagram = build_metric_ik_diagram(robot, get_cost('panda', 'delan'), goal,\n"
+        "                                  q0=robot.nominal_q)\n"
+        "simulator = Simulator(diagram)\n"
+        "simulator.AdvanceTo(2.0 if QUICK else 4.0)\n"
+        "q = diagram.GetOutputPort('q').Eval(simulator.get_context())\n"
+        "print('flange', robot.fk(q).round(4), 'goal', goal, 'distance (mm)',\n"
+        "      round(1e3 * float(np.linalg.norm(robot.fk(q) - goal)), 2))\n"
+        "print([s.get_name() for s in diagram.GetSystems()])"),
 ]
 
 
@@ -87,9 +99,8 @@ VISUAL_SERVOING = [
         "import matplotlib.pyplot as plt\n"
         "import torch\n"
         "torch.set_num_threads(1)\n"
-        "from drake_rtvs.scenes.scene import load_scene, shipped_scenes\n"
-        "from drake_rtvs.servo import ServoOptions, render_at, run_servo\n"
-        "from drake_rtvs.reports.replay import write_run_html\n"
+        "from drake_rtvs import (CONVERGED, ServoOptions, build_servo_diagram, load_scene,\n"
+        "                        render_at, run_servo, shipped_scenes, write_run_html)\n"
         "QUICK = os.environ.get('DRAKE_PLANNING_QUICK') == '1'\n"
         "print(shipped_scenes())\n"
         "scene = load_scene('gallery_easy')"),
@@ -121,11 +132,26 @@ VISUAL_SERVOING = [
         "for name, run in (('rtvs', rtvs), ('dfvs', dfvs)):\n"
         "    t = np.concatenate([[0], np.cumsum(run.t_control + run.t_flow)])\n"
         "    ax.plot(t, run.photometric_error, label=f'{name} ({run.status}, {run.steps} steps)')\n"
-        "ax.axhline(500, color='k', ls='--')\n"
+        "ax.axhline(CONVERGED, color='k', ls='--')\n"
         "ax.set_yscale('log'); ax.set_xlabel('compute time (s)'); ax.legend()\n"
         "fig.savefig('out/error_vs_time.png')\n"
         "write_run_html(scene, rtvs.X_WC, 'out/rtvs_replay.html', 0.1)\n"
         "print('wrote out/rtvs_replay.html')"),
+    new_markdown_cell(
+        "## The Diagram itself\n"
+        "`run_servo` builds this Diagram and simulates it; a script can build it directly and "
+        "reach the parts by name. The controller keeps its status, its per-step record and its "
+        "law in the Context."),
+    new_code_cell(
+        "from pydrake.systems.analysis import Simulator\n"
+        "diagram = build_servo_diagram(scene, ServoOptions(controller='dfvs'), goal, goal_depth)\n"
+        "print([s.get_name() for s in diagram.GetSystems()])\n"
+        "simulator = Simulator(diagram)\n"
+        "simulator.AdvanceTo(1.0)\n"
+        "controller = diagram.GetSubsystemByName('controller')\n"
+        "context = controller.GetMyContextFromRoot(simulator.get_context())\n"
+        "print('status', controller.status(context).label, 'twist',\n"
+        "      diagram.GetOutputPort('twist').Eval(simulator.get_context()).round(3))"),
 ]
 
 
