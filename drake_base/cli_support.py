@@ -40,6 +40,22 @@ def positive_float(text: str) -> float:
     return value
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """Appends each option's default to its help line (unless it has none or says it already)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if ("%(default)" in text or "default" in text or action.default in (None, False)
+                or action.default is argparse.SUPPRESS or action.required):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def add_subcommand(subparsers, name: str, help: str) -> argparse.ArgumentParser:
+    """A subcommand parser that shows every option's default."""
+    return subparsers.add_parser(name, help=help, description=help, formatter_class=HelpFormatter)
+
+
 def run_main(parser: argparse.ArgumentParser, argv=None) -> int:
     """Parses and dispatches to ``args.func``; input errors exit 2 with one clear line."""
     args = parser.parse_args(argv)

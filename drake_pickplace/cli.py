@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from drake_base.atomic_io import check_writable
-from drake_base.cli_support import positive_float, positive_int, run_main
+from drake_base.cli_support import add_subcommand, positive_float, positive_int, run_main
 from drake_base.robots import get_robot
 
 
@@ -189,7 +189,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.demo import run_demo
 
-    run_demo(args.out_dir, objects=args.objects, seed=args.seed)
+    result = run_demo(args.out_dir, objects=args.objects, seed=args.seed)
+    failed = [row for row in result["rows"] if row[-1] != "ok"]
+    if failed:
+        print(f"drake-pickplace demo: {len(failed)} plan(s) failed", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -206,86 +210,123 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_arrival_benchmark(args: argparse.Namespace) -> int:
+    from drake_pickplace.reports.arrival_benchmark import ArrivalConfig, run_arrival_benchmark
+
+    config = ArrivalConfig(robots=args.robots, layouts=args.layouts, objects=args.objects,
+                           box=args.box, seed=args.seed, workers=args.workers)
+    summary = run_arrival_benchmark(config, args.out_dir)
+    return 1 if any(row[4] for row in summary) else 0  # column 4: failed metric-IK plans
+
+
 def _add_executor_options(p) -> None:
-    p.add_argument("--tolerance", type=positive_float, default=1e-3, help="target tolerance (m)")
+    p.add_argument("--tolerance", type=positive_float, default=1e-3,
+                   help="distance to each target that counts as reached (m)")
     p.add_argument("--max-steps", type=positive_int, default=3000,
                    help="step budget per leg of the reactive executors")
     p.add_argument("--keep-pointing-down", action="store_true",
-                   help="metric-ik: keep the flange z axis pointing down (soft)")
-    p.add_argument("--seed", type=int, default=0)
+                   help="metric-ik: keep the flange z axis pointing down (a soft cost)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the IK starts")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from drake_base.robots import known_robots
+    from drake_pickplace.execution.executors import EXECUTORS
+    from drake_pickplace.ground_truth.arc_length import SOLVERS
+    from drake_pickplace.ground_truth.dataset import ENGINES
+    from drake_pickplace.ground_truth.task_space import BOXES
+    from drake_pickplace.learning.value_functions import COSTS, NETWORKS
+
+    robots, boxes = known_robots(), list(BOXES)
     parser = argparse.ArgumentParser(prog="drake-pickplace", description=__doc__)
     sub = parser.add_subparsers(title="subcommands", metavar="COMMAND")
-    p = sub.add_parser("robots", help="print each robot's joints and limits")
-    p.add_argument("--robot", help="only this robot")
+
+    def robot_option(p, many: bool = False) -> None:
+        if many:
+            p.add_argument("--robots", nargs="+", choices=robots, default=robots,
+                           help="robots from models/robots.yaml")
+        else:
+            p.add_argument("--robot", required=True, choices=robots,
+                           help="a robot from models/robots.yaml")
+
+    def out_dir_option(p, default: str) -> None:
+        p.add_argument("--out-dir", default=default, help="folder for the tables and figures")
+
+    p = add_subcommand(sub, "robots", "print each robot's joints and limits")
+    p.add_argument("--robot", choices=robots, help="only this robot (default: all)")
     p.set_defaults(func=_cmd_robots)
 
-    p = sub.add_parser("dataset", help="ground-truth arc lengths between end-effector positions")
-    p.add_argument("--robot", required=True)
-    p.add_argument("--pairs", type=positive_int, required=True)
+    p = add_subcommand(sub, "dataset", "ground-truth arc lengths between end-effector positions")
+    robot_option(p)
+    p.add_argument("--pairs", type=positive_int, required=True,
+                   help="number of start-goal pairs to solve")
     p.add_argument("--out", required=True, help="the .npz file to write")
-    p.add_argument("--box", default="seed", help="task-space box: seed or tabletop")
+    p.add_argument("--box", default="seed", choices=boxes,
+                   help="task-space box the end points are drawn from")
     p.add_argument("--starts", type=positive_int, default=4, help="solver starts per pair")
     p.add_argument("--ik-seeds", type=positive_int, default=128,
                    help="random IK seeds per end point that the starts are drawn from")
-    p.add_argument("--solver", default="snopt", help="snopt or ipopt")
-    p.add_argument("--workers", type=positive_int, default=None, help="default: all cores")
-    p.add_argument("--engine", default="local", help="local or dask")
+    p.add_argument("--solver", default="snopt", choices=SOLVERS, help="nonlinear solver")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="worker processes (default: all cores)")
+    p.add_argument("--engine", default="local", choices=ENGINES,
+                   help="local process pool or a dask.distributed cluster")
     p.add_argument("--scheduler", default=None,
                    help="dask scheduler address (default: $DASK_SCHEDULER_ADDRESS or a local "
                         "cluster)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the sampled points and starts")
     p.add_argument("--chunk-size", type=positive_int, default=50,
                    help="pairs per resumable unit of work")
     p.set_defaults(func=_cmd_dataset)
 
-    p = sub.add_parser("dataset-benchmark",
-                       help="throughput, success rate, starts-vs-value and eq. 4.1 agreement")
-    p.add_argument("--robots", nargs="+", default=["panda", "ur5e"])
-    p.add_argument("--pairs", type=positive_int, default=200)
-    p.add_argument("--starts", type=positive_int, nargs="+", default=[1, 4, 16, 64])
+    p = add_subcommand(sub, "dataset-benchmark",
+                       "throughput, success rate, starts-vs-value and eq. 4.1 agreement")
+    robot_option(p, many=True)
+    p.add_argument("--pairs", type=positive_int, default=200, help="pairs per robot")
+    p.add_argument("--starts", type=positive_int, nargs="+", default=[1, 4, 16, 64],
+                   help="solver starts per pair to compare")
     p.add_argument("--trajectory-pairs", type=positive_int, default=20,
-                   help="pairs also solved with the full trajectory optimisation")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--out-dir", default="out/dataset_benchmark")
+                   help="pairs also solved with the full trajectory optimisation (eq. 4.1)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the sampled pairs")
+    out_dir_option(p, "out/dataset_benchmark")
     p.set_defaults(func=_cmd_dataset_benchmark)
 
-    p = sub.add_parser("train", help="train a value network on a ground-truth dataset")
-    p.add_argument("--robot", required=True)
+    p = add_subcommand(sub, "train", "train a value network on a ground-truth dataset")
+    robot_option(p)
     p.add_argument("--data", required=True, help="dataset .npz from `dataset`")
-    p.add_argument("--model", choices=["delan", "mlp"], required=True)
+    p.add_argument("--model", choices=NETWORKS, required=True, help="network kind")
     p.add_argument("--out", required=True, help="checkpoint (.pt) to write")
-    p.add_argument("--epochs", type=positive_int, default=5000, help="at most this many")
+    p.add_argument("--epochs", type=positive_int, default=5000, help="at most this many epochs")
     p.add_argument("--patience", type=positive_int, default=150,
                    help="stop after this many epochs without validation improvement")
     p.add_argument("--no-early-stopping", action="store_true",
                    help="train all --epochs (the method's 5000)")
     p.add_argument("--diagonal", choices=["softplus", "relu"], default="softplus",
                    help="DeLaN diagonal activation (relu as in the method)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the weights and batches")
     p.set_defaults(func=_cmd_train)
 
-    p = sub.add_parser("value", help="evaluate an arc-length cost on query pairs")
-    p.add_argument("--robot", required=True)
-    p.add_argument("--model", choices=["delan", "mlp", "euclidean", "exact"], required=True)
-    p.add_argument("--query", required=True, help=".npz with x_start (N,3), x_goal (N,3)")
-    p.add_argument("--out", required=True)
-    p.add_argument("--checkpoint", default=None, help="default: the model shipped in models/")
+    p = add_subcommand(sub, "value", "evaluate an arc-length cost on query pairs")
+    robot_option(p)
+    p.add_argument("--model", choices=COSTS, required=True, help="edge cost kind")
+    p.add_argument("--query", required=True, help=".npz with x_start (N,3), x_goal (N,3) in m")
+    p.add_argument("--out", required=True, help=".npz to write (the query plus value, rad)")
+    p.add_argument("--checkpoint", default=None,
+                   help="network checkpoint (default: the model shipped in models/)")
     p.set_defaults(func=_cmd_value)
 
-    p = sub.add_parser("value-benchmark",
-                       help="Table 4.4, cost-matrix inference time and the gradient-flow figure")
-    p.add_argument("--robots", nargs="+", default=["panda", "ur5e"])
-    p.add_argument("--objects", type=positive_int, default=50)
-    p.add_argument("--out-dir", default="out/value_benchmark")
+    p = add_subcommand(sub, "value-benchmark",
+                       "Table 4.4, cost-matrix inference time and the gradient-flow figure")
+    robot_option(p, many=True)
+    p.add_argument("--objects", type=positive_int, default=50,
+                   help="objects of the timed cost matrix (2 x objects + 1 points)")
+    out_dir_option(p, "out/value_benchmark")
     p.set_defaults(func=_cmd_value_benchmark)
 
-    p = sub.add_parser("sequence", help="pick-and-place order by capacity-1 vehicle routing")
-    p.add_argument("--robot", required=True)
+    p = add_subcommand(sub, "sequence", "pick-and-place order by capacity-1 vehicle routing")
+    robot_option(p)
     p.add_argument("--objects", required=True, help="objects YAML file")
-    p.add_argument("--cost", choices=["euclidean", "mlp", "delan", "exact"], default="delan")
+    p.add_argument("--cost", choices=COSTS, default="delan", help="edge cost")
     p.add_argument("--time-limit", type=positive_float, default=None,
                    help="backstop on the OR-Tools search above 12 objects (s; default: "
                         "max(2, 0.1 x objects)); the search ends at its solution limit first, "
@@ -293,46 +334,71 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="JSON file to write")
     p.set_defaults(func=_cmd_sequence)
 
-    p = sub.add_parser("sequence-benchmark", help="Table 4.3: cost-matrix and routing time")
-    p.add_argument("--robots", nargs="+", default=["panda", "ur5e"])
-    p.add_argument("--sizes", type=positive_int, nargs="+", default=[4, 6, 10, 20, 50])
-    p.add_argument("--cost", choices=["euclidean", "mlp", "delan"], default="delan")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out-dir", default="out/sequence_benchmark")
+    p = add_subcommand(sub, "sequence-benchmark", "Table 4.3: cost-matrix and routing time")
+    robot_option(p, many=True)
+    p.add_argument("--sizes", type=positive_int, nargs="+", default=[4, 6, 10, 20, 50],
+                   help="numbers of objects")
+    p.add_argument("--cost", choices=[c for c in COSTS if c != "exact"], default="delan",
+                   help="edge cost")
+    p.add_argument("--seed", type=int, default=0, help="seed of the layouts")
+    out_dir_option(p, "out/sequence_benchmark")
     p.set_defaults(func=_cmd_sequence_benchmark)
 
-    from drake_pickplace.execution.executors import EXECUTORS
-
-    p = sub.add_parser("plan", help="sequence and execute a layout; a retimed joint trajectory")
-    p.add_argument("--robot", required=True)
+    p = add_subcommand(sub, "plan", "sequence and execute a layout; a retimed joint trajectory")
+    robot_option(p)
     p.add_argument("--objects", required=True, help="objects YAML file")
-    p.add_argument("--sequencer", choices=["euclidean", "mlp", "delan", "exact"], default="delan")
-    p.add_argument("--executor", choices=EXECUTORS, default="metric-ik")
+    p.add_argument("--sequencer", choices=COSTS, default="delan",
+                   help="edge cost of the routing")
+    p.add_argument("--executor", choices=EXECUTORS, default="metric-ik",
+                   help="how each leg is executed")
     p.add_argument("--out", required=True, help="PLAN.npz to write")
     p.add_argument("--html", default=None, help="also write a Meshcat replay (StaticHtml)")
     _add_executor_options(p)
     p.set_defaults(func=_cmd_plan)
 
-    p = sub.add_parser("demo", help="10-object Panda task: tables and a replay (the main demo)")
-    p.add_argument("--objects", type=positive_int, default=10)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out-dir", default="out/demo")
+    p = add_subcommand(sub, "demo", "10-object Panda task: tables and a replay (the main demo)")
+    p.add_argument("--objects", type=positive_int, default=10, help="objects in the layout")
+    p.add_argument("--seed", type=int, default=0, help="seed of the layout")
+    out_dir_option(p, "out/demo")
     p.set_defaults(func=_cmd_demo)
 
-    p = sub.add_parser("benchmark", help="Tables 4.1, 4.2 and Figs. 4.5/4.6 for both robots")
-    p.add_argument("--robots", nargs="+", default=["panda", "ur5e"])
-    p.add_argument("--pairs", type=int, default=1000, help="start-goal pairs for Fig. 4.5/4.6")
-    p.add_argument("--layouts", type=positive_int, default=10)
-    p.add_argument("--sizes", type=positive_int, nargs="+", default=[4, 6, 10, 20, 50])
-    p.add_argument("--sequencers", nargs="+", default=["euclidean", "mlp", "delan", "exact"])
-    p.add_argument("--executors", nargs="+", choices=EXECUTORS, default=list(EXECUTORS))
-    p.add_argument("--boxes", nargs="+", default=["seed", "tabletop"])
+    p = add_subcommand(sub, "benchmark", "Tables 4.1, 4.2 and Figs. 4.5/4.6 for every robot")
+    robot_option(p, many=True)
+    p.add_argument("--pairs", type=int, default=1000,
+                   help="start-goal pairs for Figs. 4.5/4.6 (0: none)")
+    p.add_argument("--layouts", type=positive_int, default=10, help="layouts per size and box")
+    p.add_argument("--sizes", type=positive_int, nargs="+", default=[4, 6, 10, 20, 50],
+                   help="numbers of objects")
+    p.add_argument("--sequencers", nargs="+", choices=COSTS, default=list(COSTS),
+                   help="edge costs of the routing")
+    p.add_argument("--executors", nargs="+", choices=EXECUTORS, default=list(EXECUTORS),
+                   help="executors to compare")
+    p.add_argument("--boxes", nargs="+", choices=boxes, default=boxes,
+                   help="task-space boxes of the layouts")
     p.add_argument("--exact-max-objects", type=positive_int, default=10,
                    help="the exact sequencer only up to this many objects (it is slow)")
-    p.add_argument("--workers", type=positive_int, default=None, help="default: all cores")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out-dir", default="out/benchmark")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="worker processes (default: all cores)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the layouts and pairs")
+    out_dir_option(p, "out/benchmark")
     p.set_defaults(func=_cmd_benchmark)
+
+    p = add_subcommand(sub, "arrival-benchmark",
+                       "metric IK's failed legs, stall recoveries and arc length vs the oracle "
+                       "over random layouts (exit 1 if a plan fails)")
+    robot_option(p, many=True)
+    p.add_argument("--layouts", type=positive_int, default=100,
+                   help="random layouts per robot (default: 100)")
+    p.add_argument("--objects", type=positive_int, default=10,
+                   help="objects per layout (default: 10)")
+    p.add_argument("--box", choices=boxes, default="seed",
+                   help="task-space box of the layouts (default: seed)")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="worker processes (default: all cores)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the layouts, as in `benchmark` (default: 0)")
+    out_dir_option(p, "out/arrival_benchmark")
+    p.set_defaults(func=_cmd_arrival_benchmark)
     return parser
 
 

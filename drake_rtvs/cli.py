@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from drake_base.atomic_io import check_writable
-from drake_base.cli_support import nonnegative_float, positive_int, run_main
+from drake_base.cli_support import add_subcommand, nonnegative_float, positive_int, run_main
 
 
 def _quiet_torch() -> None:
@@ -97,47 +97,54 @@ def _cmd_demo(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from drake_rtvs.control.registry import CONTROLLER_NAMES, VARIANTS
     from drake_rtvs.perception.flow_depth import DEPTH_MODES
+    from drake_rtvs.servo import ServoOptions
 
+    defaults = ServoOptions()
     parser = argparse.ArgumentParser(prog="drake-rtvs", description=__doc__)
     sub = parser.add_subparsers(title="subcommands", metavar="COMMAND")
-    p = sub.add_parser("scenes", help="list the shipped scenes")
+    p = add_subcommand(sub, "scenes", "list the shipped scenes")
     p.set_defaults(func=_cmd_scenes)
 
-    p = sub.add_parser("make-scenes", help="regenerate the shipped scenes and their textures")
-    p.add_argument("--out-dir", default="models/scenes")
+    p = add_subcommand(sub, "make-scenes", "regenerate the shipped scenes and their textures")
+    p.add_argument("--out-dir", default="models/scenes", help="folder for the scene files")
     p.set_defaults(func=_cmd_make_scenes)
 
-    p = sub.add_parser("servo", help="servo the camera to a scene's goal image")
+    p = add_subcommand(sub, "servo", "servo the camera to a scene's goal image")
     p.add_argument("--scene", required=True, help="a shipped scene's name or a YAML path")
-    p.add_argument("--controller", default="rtvs",
-                   choices=CONTROLLER_NAMES)
+    p.add_argument("--controller", default="rtvs", choices=CONTROLLER_NAMES,
+                   help="control law (rtvs is the method)")
     p.add_argument("--depth", choices=DEPTH_MODES, default="flow-normalised",
                    help="flow depth with eq. 3.7 (the method), raw flow depth, or true depth")
-    p.add_argument("--flow", default="dis", help="dis, dis-ultrafast, dis-medium, farneback, "
-                                                 "or module:function")
+    p.add_argument("--flow", default="dis", help="optical flow: dis, dis-ultrafast, dis-medium, "
+                                                 "farneback, or module:function")
     p.add_argument("--out", required=True, help="RUN.npz to write")
     p.add_argument("--html", default=None, help="also write a Meshcat replay")
-    p.add_argument("--max-steps", type=positive_int, default=1500)
+    p.add_argument("--max-steps", type=positive_int, default=defaults.max_steps,
+                   help="control-step budget")
     p.add_argument("--noise", type=nonnegative_float, default=0.0,
-                   help="actuation noise sigma (m/s, rad/s)")
-    p.add_argument("--seed", type=int, default=0)
+                   help="actuation noise sigma per axis (m/s, rad/s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the controller and the noise")
     p.set_defaults(func=_cmd_servo)
 
-    p = sub.add_parser("benchmark", help="Tables 3.1-3.4 and Figs. 3.3, 3.6")
-    p.add_argument("--scenes", nargs="+", default=None, help="default: every shipped scene")
-    p.add_argument("--controllers", nargs="+",
-                   default=list(VARIANTS), choices=list(VARIANTS))
-    p.add_argument("--out-dir", default="out/rtvs_benchmark")
+    p = add_subcommand(sub, "benchmark", "Tables 3.1-3.4 and Figs. 3.3, 3.6")
+    p.add_argument("--scenes", nargs="+", default=None,
+                   help="scene names or YAML paths (default: every shipped scene)")
+    p.add_argument("--controllers", nargs="+", default=list(VARIANTS), choices=list(VARIANTS),
+                   help="benchmark rows (rtvs-raw / rtvs-true: depth ablations)")
+    p.add_argument("--out-dir", default="out/rtvs_benchmark",
+                   help="folder for the tables and figures")
     p.add_argument("--noise", type=nonnegative_float, default=0.1,
-                   help="sigma of the Table 3.4 noisy RTVS runs")
-    p.add_argument("--max-steps", type=positive_int, default=1500)
-    p.add_argument("--workers", type=positive_int, default=None)
-    p.add_argument("--seed", type=int, default=0)
+                   help="sigma of the Table 3.4 noisy RTVS runs (m/s, rad/s)")
+    p.add_argument("--max-steps", type=positive_int, default=defaults.max_steps,
+                   help="control-step budget per run")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="parallel processes (default: all cores)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the controllers and the noise")
     p.set_defaults(func=_cmd_benchmark)
 
-    p = sub.add_parser("demo", help="RTVS and DFVS on one scene: comparison, replay, error plot")
-    p.add_argument("--scene", default="gallery_easy")
-    p.add_argument("--out-dir", default="out/rtvs_demo")
+    p = add_subcommand(sub, "demo", "RTVS and DFVS on one scene: comparison, replay, error plot")
+    p.add_argument("--scene", default="gallery_easy", help="a shipped scene's name or YAML path")
+    p.add_argument("--out-dir", default="out/rtvs_demo", help="folder for the outputs")
     p.set_defaults(func=_cmd_demo)
     return parser
 

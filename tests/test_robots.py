@@ -82,4 +82,4 @@ def test_robots_subcommand():
     assert "panda_joint7" in out and "joint6" in out
     bad = subprocess.run([sys.executable, "-m", "drake_pickplace", "robots", "--robot", "x"],
                          capture_output=True, text=True)
-    assert bad.returncode == 2 and "known robots" in bad.stderr
+    assert bad.returncode == 2 and "'x'" in bad.stderr and "panda" in bad.stderr

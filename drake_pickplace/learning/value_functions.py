@@ -12,7 +12,9 @@ import torch
 from drake_base.robots import Robot, get_robot
 from drake_pickplace.learning.checkpoints import load_checkpoint, shipped_checkpoint
 
+#: Every edge cost, and those that are learned networks.
 COSTS = ("euclidean", "mlp", "delan", "exact")
+NETWORKS = ("delan", "mlp")
 
 
 class EuclideanCost:

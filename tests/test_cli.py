@@ -1,0 +1,48 @@
+"""Both command lines: every option of every subcommand explains itself, known sets are choices."""
+
+import argparse
+
+import pytest
+
+#: Options whose values come from a known set.
+KNOWN_SETS = {"--robot", "--robots", "--box", "--boxes", "--solver", "--engine", "--model",
+              "--cost", "--sequencer", "--sequencers", "--executor", "--executors",
+              "--controller", "--controllers", "--depth"}
+
+
+def _subcommands(parser: argparse.ArgumentParser):
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            yield from action.choices.items()
+
+
+@pytest.mark.parametrize("module", ["drake_pickplace.cli", "drake_rtvs.cli"])
+def test_every_option_has_help_and_known_sets_are_choices(module):
+    import importlib
+
+    parser = importlib.import_module(module).build_parser()
+    missing, free = [], []
+    for name, sub in _subcommands(parser):
+        for action in sub._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            flag = action.option_strings[0]
+            if not action.help:
+                missing.append(f"{name} {flag}")
+            if flag in KNOWN_SETS and not action.choices:
+                free.append(f"{name} {flag}")
+        sub.format_help()  # every help line renders (the formatter fills in the defaults)
+    assert not missing, f"options without help: {missing}"
+    assert not free, f"options that take a known set as a free string: {free}"
+
+
+def test_robot_choices_come_from_the_registry():
+    from drake_base.robots import known_robots
+    from drake_pickplace.cli import build_parser
+
+    parser = build_parser()
+    choices = dict(_subcommands(parser))["dataset"]._option_string_actions["--robot"].choices
+    assert list(choices) == known_robots()
+    with pytest.raises(SystemExit) as stop:
+        parser.parse_args(["dataset", "--robot", "kuka", "--pairs", "1", "--out", "x.npz"])
+    assert stop.value.code == 2
