@@ -7,7 +7,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 
-from tqdm import tqdm
+from drake_base.progress import progress_bar
 
 
 def run_parallel(jobs: Sequence[tuple[Callable, tuple]], workers: int | None = None,
@@ -16,10 +16,10 @@ def run_parallel(jobs: Sequence[tuple[Callable, tuple]], workers: int | None = N
     bar advances as jobs finish, whatever their order."""
     workers = workers or os.cpu_count() or 1
     if workers == 1:
-        return [fn(*args) for fn, args in tqdm(jobs, desc=desc)]
+        return [fn(*args) for fn, args in progress_bar(jobs, desc=desc)]
     results: list = [None] * len(jobs)
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
         futures = {pool.submit(fn, *args): k for k, (fn, args) in enumerate(jobs)}
-        for future in tqdm(as_completed(futures), total=len(jobs), desc=desc):
+        for future in progress_bar(as_completed(futures), total=len(jobs), desc=desc):
             results[futures[future]] = future.result()
     return results

@@ -6,6 +6,7 @@ import argparse
 
 from drake_base.atomic_io import check_writable
 from drake_base.cli_support import add_subcommand, nonnegative_float, positive_int, run_main
+from drake_base.progress import progress_bar
 
 
 def _quiet_torch() -> None:
@@ -36,8 +37,6 @@ def _cmd_make_scenes(args) -> int:
 
 
 def _cmd_servo(args) -> int:
-    from tqdm import tqdm
-
     from drake_rtvs.scenes.scene import load_scene
     from drake_rtvs.servo import ServoOptions, run_servo
 
@@ -48,12 +47,12 @@ def _cmd_servo(args) -> int:
         check_writable(args.html, "--html")
     options = ServoOptions(controller=args.controller, depth=args.depth, flow=args.flow,
                            max_steps=args.max_steps, noise=args.noise, seed=args.seed)
-    bar = tqdm(total=args.max_steps, desc=f"{args.controller} on {scene.name}", unit="step")
+    bar = progress_bar(total=args.max_steps, desc=f"{args.controller} on {scene.name}",
+                       unit="step")
 
     def progress(n, error):
-        bar.n = n
-        bar.set_postfix(photometric=f"{error:.0f}")
-        bar.refresh()
+        bar.set_postfix(photometric=f"{error:.0f}", refresh=False)
+        bar.update(n - bar.n)  # redraws no more often than the bar's interval
 
     run = run_servo(scene, options, progress)
     bar.close()

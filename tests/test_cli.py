@@ -46,3 +46,18 @@ def test_robot_choices_come_from_the_registry():
     with pytest.raises(SystemExit) as stop:
         parser.parse_args(["dataset", "--robot", "kuka", "--pairs", "1", "--out", "x.npz"])
     assert stop.value.code == 2
+
+
+def test_progress_to_a_log_is_a_few_lines(tmp_path):
+    """A bar written to a file redraws every few seconds at most, not once per step."""
+    from drake_base.progress import LOG_INTERVAL_S, progress_bar
+
+    with open(tmp_path / "log.txt", "w") as log:
+        bar = progress_bar(total=2000, file=log, desc="steps")
+        for _ in range(2000):
+            bar.set_postfix(error="1", refresh=False)
+            bar.update(1)
+        bar.close()
+    lines = (tmp_path / "log.txt").read_text().replace("\r", "\n").strip().splitlines()
+    assert bar.mininterval == LOG_INTERVAL_S
+    assert len(lines) <= 3, lines

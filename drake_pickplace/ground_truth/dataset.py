@@ -25,9 +25,9 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from drake_base.atomic_io import check_writable, save_npz
+from drake_base.progress import progress_bar
 from drake_base.robots import get_robot, known_robots
 from drake_base.versions import package_versions
 from drake_pickplace.ground_truth.arc_length import SOLVERS, ArcLengthSolver
@@ -165,7 +165,7 @@ class DatasetWriter:
         self._prepare_parts()
         pending = self.pending()
         done = self.config.pairs - sum(self.config.chunk_pairs(c) for c in pending)
-        bar = tqdm(total=self.config.pairs, initial=done, unit="pair", disable=not progress,
+        bar = progress_bar(total=self.config.pairs, initial=done, unit="pair", disable=not progress,
                    desc=f"{self.config.robot} arc lengths", smoothing=0.1)
         try:
             if engine == "local":

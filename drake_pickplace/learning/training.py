@@ -12,8 +12,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
+from drake_base.progress import progress_bar
 from drake_pickplace.learning.networks import make_model
 
 TEST_FRACTION = 0.15
@@ -81,7 +81,7 @@ def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = Tru
     best_state, best_loss, best_epoch = None, np.inf, 0
     history = []
     start = time.perf_counter()
-    bar = tqdm(range(config.max_epochs), desc=f"train {config.model}", disable=not progress)
+    bar = progress_bar(range(config.max_epochs), desc=f"train {config.model}", disable=not progress)
     for epoch in bar:
         model.train()
         order = torch.as_tensor(rng.permutation(len(y)))
@@ -98,7 +98,7 @@ def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = Tru
         if val_loss < best_loss:
             best_loss, best_epoch = val_loss, epoch
             best_state = {k: v.clone() for k, v in model.state_dict().items()}
-        bar.set_postfix(val_mse=f"{val_loss:.4g}", best=best_epoch)
+        bar.set_postfix(val_mse=f"{val_loss:.4g}", best=best_epoch, refresh=False)
         if config.patience is not None and epoch - best_epoch >= config.patience:
             break
     model.load_state_dict(best_state)

@@ -11,9 +11,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from drake_base.paths import linear_path
+from drake_base.progress import progress_bar
 from drake_base.robots import get_robot
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.ground_truth.arc_length import ArcLengthSolver
@@ -54,8 +54,8 @@ def run_dataset_benchmark(robots, pairs: int, out_dir, seed: int = 1,
         for starts in starts_list:
             solver = ArcLengthSolver(robot, starts=starts, ik_seeds=ik_seeds_for(starts), seed=seed)
             start = time.perf_counter()
-            results[starts] = [solver.solve_pair(a, b) for a, b in
-                               tqdm(zip(x_i, x_j), total=pairs, desc=f"{name} {starts} starts")]
+            bar = progress_bar(zip(x_i, x_j), total=pairs, desc=f"{name} {starts} starts")
+            results[starts] = [solver.solve_pair(a, b) for a, b in bar]
             results[starts + 0.5] = time.perf_counter() - start
         reference_starts = max(starts_list)
         ref = np.array([r.arc_length for r in results[reference_starts]])
@@ -70,7 +70,7 @@ def run_dataset_benchmark(robots, pairs: int, out_dir, seed: int = 1,
         # The full trajectory optimisation (eq. 4.1) from the default's starts, best kept.
         solver = ArcLengthSolver(robot, starts=DEFAULT_STARTS, seed=seed)
         diffs = []
-        for a, b in tqdm(list(zip(x_i, x_j))[:trajectory_pairs], desc=f"{name} eq. 4.1"):
+        for a, b in progress_bar(list(zip(x_i, x_j))[:trajectory_pairs], desc=f"{name} eq. 4.1"):
             seeds, _ = solver.seed_pairs(a, b)  # the same starts for both formulations
             pair = solver.solve_pair_from(a, b, seeds)
             arcs = [solver.solve_trajectory(a, b, linear_path(qa, qb, 11)) for qa, qb in seeds]
