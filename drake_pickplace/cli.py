@@ -388,15 +388,15 @@ def build_parser() -> argparse.ArgumentParser:
                        "over random layouts (exit 1 if a plan fails)")
     robot_option(p, many=True)
     p.add_argument("--layouts", type=positive_int, default=100,
-                   help="random layouts per robot (default: 100)")
+                   help="random layouts per robot")
     p.add_argument("--objects", type=positive_int, default=10,
-                   help="objects per layout (default: 10)")
+                   help="objects per layout")
     p.add_argument("--box", choices=boxes, default="seed",
-                   help="task-space box of the layouts (default: seed)")
+                   help="task-space box of the layouts")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: all cores)")
     p.add_argument("--seed", type=int, default=0,
-                   help="seed of the layouts, as in `benchmark` (default: 0)")
+                   help="seed of the layouts, as in `benchmark`")
     out_dir_option(p, "out/arrival_benchmark")
     p.set_defaults(func=_cmd_arrival_benchmark)
     return parser

@@ -16,7 +16,7 @@ from drake_pickplace.execution.legs import (
     joint_line,
     path_arc_length,
 )
-from drake_pickplace.ground_truth.arc_length import nearest_equivalent, periodic_equivalents
+from drake_pickplace.ground_truth.arc_length import nearest_solution, periodic_equivalents
 from drake_pickplace.ground_truth.ik_solutions import IkSolutions
 
 _IK_CACHE: dict = {}
@@ -55,8 +55,7 @@ def _solutions(robot, targets, settings) -> list[np.ndarray]:
 def multi_ik(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
     legs, q = [], np.asarray(q0, float)
     for sols in _solutions(robot, targets, settings):
-        near = nearest_equivalent(sols, q, robot.position_lower, robot.position_upper)
-        best = near[np.argmin(np.linalg.norm(near - q, axis=1))]
+        best = nearest_solution(sols, q, robot.position_lower, robot.position_upper)
         legs.append(joint_line(q, best))
         q = best
     return legs

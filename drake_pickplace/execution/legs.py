@@ -24,6 +24,15 @@ class ExecutionError(RuntimeError):
         self.target = target
 
 
+class Legs(list):
+    """An executor's legs (one (L, n) waypoint array per target) and its counts, ``stats``
+    (for metric IK: the legs and steps that used the stall recovery); plans copy them to meta."""
+
+    def __init__(self, legs=(), stats: dict | None = None):
+        super().__init__(legs)
+        self.stats = dict(stats or {})
+
+
 @dataclass
 class ExecutorSettings:
     tolerance: float = 1e-3

@@ -13,21 +13,34 @@ QP in n variables solved by OSQP in a program built once and updated in place.
 w is relative: w = w_rel * lambda_max(dt^2 J^T H J), so the step blends the H-weighted
 Gauss-Newton step (w_rel -> 0, an end-effector straight line like differential IK) with the
 joint-space gradient of the learned value, -J^T H (x - x_f) (w_rel large), which is what moves the
-arm along the learned metric. A leg that stalls (no 1% progress in ``STALL_STEPS`` steps, e.g. a
-joint pressed into its limit) lowers its w_rel, leaning towards the Gauss-Newton step.
+arm along the learned metric.
+
+Recovery. A leg stalls when it gains no 1% in distance over ``STALL_STEPS`` steps: the metric has
+led into a joint limit, a singular configuration or past the base, where no step of the linearised
+program makes progress. Given the target's IK solutions (``ik_solutions``), the stalled leg then
+finishes on the straight joint-space line to the solution nearest the stalled configuration
+(2 pi equivalents included), or, when that is shorter, the stalled part is dropped and the whole
+leg is the line from its start to the solution nearest there (legs are planned before they are
+executed; the plan is retimed afterwards). The line runs as fast as the velocity limits allow,
+braking within the acceleration limits, clipped to the position limits, and ends on that exact
+solution, so the target is reached to the IK tolerance. Without IK solutions a stall lowers w_rel
+instead (by 0.3x, leaning towards the Gauss-Newton step). A leg that never stalls is the method
+unchanged.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
 from drake_base.robots import Robot
+from drake_pickplace.ground_truth.arc_length import nearest_solution
 
-#: Steps without a 1% gain in distance after which a leg lowers w_rel (by 0.3x).
+#: Steps without a 1% gain in distance after which a leg counts as stalled.
 STALL_STEPS = 40
 
 
@@ -47,6 +60,7 @@ class LegResult:
     reached: bool
     steps: int
     step_times: list[float] = field(default_factory=list)
+    recovery_steps: int = 0  # steps on the joint-space line after a stall (0: the method alone)
 
 
 class MetricIkStep:
@@ -105,12 +119,29 @@ class MetricIkStep:
             return np.zeros_like(q)
         return np.clip(result.GetSolution(self._qd), lower, upper)
 
+    def joint_step(self, q: np.ndarray, qd_prev: np.ndarray, q_target: np.ndarray) -> np.ndarray:
+        """The joint velocity along the straight line to ``q_target``: the fastest speed the
+        velocity limits allow that can still brake at half the acceleration limits, clipped to
+        this period's position, velocity and acceleration bounds; lands on the target."""
+        r, dt = self.robot, self.options.dt
+        error = np.asarray(q_target, float) - q
+        distance = float(np.linalg.norm(error))
+        if distance == 0.0:
+            return np.zeros_like(q)
+        direction = np.maximum(np.abs(error) / distance, 1e-12)
+        speed = min(distance / dt, float(np.min(r.velocity_limit / direction)),
+                    float(np.min(np.sqrt(r.acceleration_limit * distance / direction))))
+        lower, upper = self.bounds(q, qd_prev)
+        return np.clip(speed * error / distance, lower, upper)
+
 
 def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
-            qd_start: np.ndarray | None = None) -> LegResult:
+            qd_start: np.ndarray | None = None,
+            ik_solutions: Callable[[np.ndarray], np.ndarray] | None = None) -> LegResult:
     """Steps from ``q_start`` until FK is within tolerance of ``x_goal`` or the budget ends.
 
-    ``metric(x, x_goal) -> H`` (3x3) is evaluated at the current position every step."""
+    ``metric(x, x_goal) -> H`` (3x3) is evaluated at the current position every step;
+    ``ik_solutions(x_goal) -> (K, n)`` (optional) enables the recovery from a stall."""
     o = step.options
     robot = step.robot
     q = np.array(q_start, float)
@@ -118,23 +149,39 @@ def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
     path = [q.copy()]
     times = []
     w_rel, best, since_best = o.w_rel, np.inf, 0
+    q_target, recovery = None, 0  # the IK solution a stalled leg heads for
     for k in range(o.max_steps):
         x = robot.fk(q)
         distance = float(np.linalg.norm(x - x_goal))
         if distance <= o.tolerance:
-            return LegResult(np.array(path), True, k, times)
-        # Stalled (e.g. pushed into a joint limit): lean towards the Gauss-Newton step.
+            return LegResult(np.array(path), True, k, times, recovery)
         if distance < 0.99 * best:
             best, since_best = distance, 0
         else:
             since_best += 1
-            if since_best >= STALL_STEPS:
-                w_rel, since_best = max(w_rel * 0.3, 1e-3), 0
+        if since_best >= STALL_STEPS and q_target is None:
+            since_best = 0
+            solutions = np.empty((0, len(q))) if ik_solutions is None else ik_solutions(x_goal)
+            if len(solutions):
+                lower, upper = robot.position_lower, robot.position_upper
+                q_target = nearest_solution(solutions, q, lower, upper)
+                from_start = nearest_solution(solutions, path[0], lower, upper)
+                travelled = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+                if (np.linalg.norm(from_start - path[0])
+                        < travelled + np.linalg.norm(q_target - q)):
+                    # the line from the leg's start is shorter: the stalled part is dropped
+                    q_target, q, path = from_start, path[0].copy(), path[:1]
+                    qd = np.zeros_like(q) if qd_start is None else np.array(qd_start, float)
+            else:  # no recovery available: lean towards the Gauss-Newton step
+                w_rel = max(w_rel * 0.3, 1e-3)
         start = time.perf_counter()
-        H = metric(x, x_goal)
-        qd = step.solve(q, qd, x_goal, H, w_rel)
+        if q_target is None:
+            qd = step.solve(q, qd, x_goal, metric(x, x_goal), w_rel)
+        else:
+            qd = step.joint_step(q, qd, q_target)
+            recovery += 1
         times.append(time.perf_counter() - start)
         q = np.clip(q + qd * o.dt, robot.position_lower, robot.position_upper)
         path.append(q.copy())
     reached = np.linalg.norm(robot.fk(q) - x_goal) <= o.tolerance
-    return LegResult(np.array(path), bool(reached), o.max_steps, times)
+    return LegResult(np.array(path), bool(reached), o.max_steps, times, recovery)

@@ -90,7 +90,8 @@ def plan_layout(robot: Robot, layout: Layout, sequencer: str, executor: str,
     meta = {"robot": robot.name, "sequencer": sequencer, "executor": executor,
             "settings": asdict(settings), "arc_length_rad": path_arc_length(legs),
             "duration_s": float(t_all[-1]), "sequence_time_s": sequence_time,
-            "execute_time_s": execute_time, "versions": package_versions()}
+            "execute_time_s": execute_time, "executor_stats": dict(getattr(legs, "stats", {})),
+            "versions": package_versions()}
     plan = Plan(q_all, t_all, targets, np.array(index), list(order), meta["arc_length_rad"], meta)
     check_plan(robot, plan, settings.tolerance)
     return plan

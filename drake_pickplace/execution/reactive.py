@@ -15,26 +15,38 @@ from pydrake.multibody.inverse_kinematics import (
 )
 
 from drake_base.robots import Robot
-from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings
+from drake_pickplace.execution.ik_based import ik_solutions_for
+from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, Legs
 from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep, run_leg
 
 #: Differential IK's commanded flange speed is capped here (m/s).
 MAX_FLANGE_SPEED = 1.0
 
 
-def metric_ik(robot: Robot, q0, targets, settings: ExecutorSettings, metric) -> list[np.ndarray]:
-    """``metric(x, x_goal) -> H``: the DeLaN metric (or any other, e.g. identity)."""
+def metric_ik(robot: Robot, q0, targets, settings: ExecutorSettings, metric) -> Legs:
+    """``metric(x, x_goal) -> H``: the DeLaN metric (or any other, e.g. identity). A stalled leg
+    recovers on the joint line to the target's nearest IK solution (memoised, as the IK-based
+    executors use them); ``stats`` counts the legs and steps that did."""
     step = MetricIkStep(robot, MetricIkOptions(dt=settings.dt, w_rel=settings.w_rel,
                                                tolerance=settings.tolerance,
                                                max_steps=settings.max_steps,
                                                keep_pointing_down=settings.keep_pointing_down))
-    legs, q = [], np.asarray(q0, float)
+    legs = Legs(stats={"steps": 0, "recovery_legs": 0, "recovery_steps": 0})
+    q = np.asarray(q0, float)
+
+    def solutions(goal: np.ndarray) -> np.ndarray:
+        return ik_solutions_for(robot, goal, settings)
+
     for k, x in enumerate(targets):
-        leg = run_leg(step, metric, q, x)
+        leg = run_leg(step, metric, q, x, ik_solutions=solutions)
         if not leg.reached:
             raise ExecutionError(k, f"metric IK did not reach {np.round(x, 4).tolist()} within "
-                                    f"{settings.max_steps} steps")
+                                    f"{settings.max_steps} steps ({leg.recovery_steps} of them "
+                                    "recovering from a stall)")
         legs.append(leg.q)
+        legs.stats["steps"] += leg.steps
+        legs.stats["recovery_legs"] += int(leg.recovery_steps > 0)
+        legs.stats["recovery_steps"] += leg.recovery_steps
         q = leg.q[-1]
     return legs
 

@@ -41,7 +41,12 @@ class PairResult:
     q_goal: np.ndarray
     arc_length: float
     success: bool
-    status: str
+    status: str  # the solver's result name, or UnreachableStart/Goal (saved in datasets)
+    unreachable: tuple[bool, bool] = (False, False)  # (start, goal) have no IK solution
+
+    @property
+    def reachable(self) -> bool:
+        return not any(self.unreachable)
 
 
 def _make_solver(name: str):
@@ -164,7 +169,7 @@ class ArcLengthSolver:
             n = self.robot.num_positions
             which = "".join(name for name, bad in zip(("Start", "Goal"), unreachable) if bad)
             return PairResult(np.full(n, np.nan), np.full(n, np.nan), np.nan, False,
-                              f"Unreachable{which}")
+                              f"Unreachable{which}", tuple(bool(u) for u in unreachable))
         return self.solve_pair_from(x_i, x_j, seeds)
 
     def solve_pair_from(self, x_i, x_j, seeds) -> PairResult:
@@ -240,6 +245,14 @@ def nearest_equivalent(q: np.ndarray, reference: np.ndarray, lower: np.ndarray,
     shifted = np.where(shifted < lower, shifted + two_pi, shifted)
     inside = (shifted >= lower) & (shifted <= upper)
     return np.where(inside, shifted, np.broadcast_to(q, shifted.shape))
+
+
+def nearest_solution(solutions: np.ndarray, q: np.ndarray, lower: np.ndarray,
+                     upper: np.ndarray) -> np.ndarray:
+    """The row of ``solutions`` (K, n), shifted by 2 pi multiples within the limits, nearest to
+    ``q`` in joint distance."""
+    near = nearest_equivalent(np.atleast_2d(solutions), q, lower, upper)
+    return near[np.argmin(np.linalg.norm(near - q, axis=1))]
 
 
 def periodic_equivalents(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,

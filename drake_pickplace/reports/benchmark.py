@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_base.parallel import run_parallel
+from drake_base.robots import known_robots
 from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.execution.executors import EXECUTORS, make_executor
@@ -24,7 +25,7 @@ BOX_NAMES = ("seed", "tabletop")
 
 @dataclass
 class BenchmarkConfig:
-    robots: list[str] = field(default_factory=lambda: ["panda", "ur5e"])
+    robots: list[str] = field(default_factory=known_robots)
     pairs: int = 1000
     layouts: int = 10
     sizes: list[int] = field(default_factory=lambda: [4, 6, 10, 20, 50])
@@ -47,19 +48,25 @@ def _costs(robot_name: str):
     return _CACHE[robot_name]
 
 
+def benchmark_layout(robot, box: str, size: int, index: int, seed: int):
+    """Layout ``index`` of ``size`` objects in ``box``: the same for every benchmark and run."""
+    from drake_pickplace.ground_truth.task_space import get_box
+    from drake_pickplace.sequencing.layout import random_layout
+
+    rng = np.random.default_rng([seed, size, index, BOX_NAMES.index(box)])
+    return random_layout(robot, size, get_box(box), rng)
+
+
 def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequencers,
                executors, exact_max_objects: int) -> list[dict]:
     """Every sequencer x executor on one layout: rows of arc length, duration, status."""
     from drake_base.robots import get_robot
     from drake_pickplace.execution.planning import plan_layout
-    from drake_pickplace.ground_truth.task_space import get_box
     from drake_pickplace.learning.value_functions import get_cost
-    from drake_pickplace.sequencing.layout import random_layout
     from drake_pickplace.sequencing.sequence import sequence_layout
 
     robot = get_robot(robot_name)
-    rng = np.random.default_rng([seed, size, index, BOX_NAMES.index(box)])
-    layout = random_layout(robot, size, get_box(box), rng)
+    layout = benchmark_layout(robot, box, size, index, seed)
     rows = []
     for sequencer in sequencers:
         if sequencer == "exact" and size > exact_max_objects:
@@ -71,9 +78,13 @@ def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequ
             try:
                 plan = plan_layout(robot, layout, sequencer, executor, ExecutorSettings(seed=index),
                                    order=order, metric_cost=_costs(robot_name)["delan"])
-                row.update(arc_length=plan.arc_length, duration=plan.duration, status="ok")
+                stats = plan.meta["executor_stats"]
+                row.update(arc_length=plan.arc_length, duration=plan.duration, status="ok",
+                           recovery_legs=stats.get("recovery_legs", 0),
+                           recovery_steps=stats.get("recovery_steps", 0))
             except Exception as e:  # noqa: BLE001 - one failed plan must not end the benchmark
-                row.update(arc_length=np.nan, duration=np.nan, status=f"failed: {e}")
+                row.update(arc_length=np.nan, duration=np.nan, status=f"failed: {e}",
+                           recovery_legs=np.nan, recovery_steps=np.nan)
             rows.append(row)
     return rows
 
