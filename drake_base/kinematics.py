@@ -96,12 +96,6 @@ class SerialChainKinematics:
         _, p, _ = self._frames(q)
         return p[0] if single else p
 
-    def pose(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """(R_WE, p_WE) of the end-effector frame, batched like :meth:`position`."""
-        q, single = self._as_batch(q)
-        _, p, R = self._frames(q)
-        return (R[0], p[0]) if single else (R, p)
-
     def pose_and_jacobians(self, q):
         """(R_WE (B,3,3), p_WE (B,3), J_v (B,3,n), J_w (B,3,n)): translational and angular."""
         q, single = self._as_batch(q)

@@ -60,6 +60,7 @@ def test_pair_result_reaches_points_within_limits(panda_pairs, panda):
 def test_unreachable_point_is_reported(panda):
     result = ArcLengthSolver(panda, starts=1).solve_pair([0.4, 0, 0.5], [3.0, 0.0, 0.5])
     assert not result.success and result.status == "UnreachableGoal"
+    assert result.unreachable == (False, True) and not result.reachable
 
 
 def test_nearest_equivalent_keeps_limits():

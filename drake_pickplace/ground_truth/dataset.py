@@ -95,8 +95,8 @@ def generate_chunk(config: DatasetConfig, chunk: int) -> dict[str, np.ndarray]:
         sampled += 2
         neighbour = _nearest_solved(rows, x_i, x_j)
         result = solver.solve_pair(x_i, x_j, neighbour)
-        if result.status.startswith("Unreachable"):
-            unreachable += ("Start" in result.status) + ("Goal" in result.status)
+        if not result.reachable:
+            unreachable += sum(result.unreachable)
             continue
         for name, value in (("x_start", x_i), ("x_goal", x_j), ("q_start", result.q_start),
                             ("q_goal", result.q_goal), ("arc_length", result.arc_length),

@@ -18,10 +18,6 @@ class TaskBox:
     def sample(self, count: int, rng: np.random.Generator) -> np.ndarray:
         return rng.uniform(self.lower, self.upper, (count, 3))
 
-    def contains(self, p: np.ndarray) -> np.ndarray:
-        p = np.asarray(p)
-        return np.all((p >= self.lower) & (p <= self.upper), axis=-1)
-
 
 #: The method's box (thesis section 4.2.3): objects on both sides of the robot.
 SEED_BOX = TaskBox("seed", (-0.8, -0.3, 0.2), (0.8, 0.3, 0.8))
