@@ -46,7 +46,9 @@ def _cmd_servo(args) -> int:
     if args.html:
         check_writable(args.html, "--html")
     options = ServoOptions(controller=args.controller, depth=args.depth, flow=args.flow,
-                           max_steps=args.max_steps, noise=args.noise, seed=args.seed)
+                           max_steps=args.max_steps, noise=args.noise, seed=args.seed,
+                           front_end=args.front_end, dcem_velocity=args.dcem_velocity,
+                           settle_steps=args.settle_steps)
     bar = progress_bar(total=args.max_steps, desc=f"{args.controller} on {scene.name}",
                        unit="step")
 
@@ -68,6 +70,10 @@ def _cmd_servo(args) -> int:
           f"(from {run.initial_translation_error:.2f} m, {run.initial_rotation_error_deg:.1f} deg);"
           f" controller median {control_ms:.2f} ms, flow {flow_ms:.1f} ms; wrote {args.out}")
     return 0 if run.status == "converged" else 3
+
+
+def _nonnegative_int(text: str) -> int:
+    return 0 if text.strip() == "0" else positive_int(text)
 
 
 def _median(values):
@@ -94,6 +100,8 @@ def _cmd_demo(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from drake_rtvs.control.dcem import APPLY_MODES
+    from drake_rtvs.control.laws import FRONT_ENDS
     from drake_rtvs.control.registry import CONTROLLER_NAMES, VARIANTS
     from drake_rtvs.perception.flow_depth import DEPTH_MODES
     from drake_rtvs.servo import ServoOptions
@@ -123,6 +131,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", type=nonnegative_float, default=0.0,
                    help="actuation noise sigma per axis (m/s, rad/s)")
     p.add_argument("--seed", type=int, default=0, help="seed of the controller and the noise")
+    p.add_argument("--front-end", choices=FRONT_ENDS, default=defaults.front_end,
+                   help="flow: dense flow alone (the thesis); sift-coarse / orb-coarse: a "
+                        "pose-based phase on feature matches first, handing over to the flow "
+                        "near the goal")
+    p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
+                   help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
+                        "flow loss's minimum) or best (the best sample, the thesis)")
+    p.add_argument("--settle-steps", type=_nonnegative_int, default=defaults.settle_steps,
+                   help="stop below the photometric threshold once the error has not improved "
+                        "by 10%% for this many steps; 0 stops at the first crossing, the "
+                        "thesis (steps)")
     p.set_defaults(func=_cmd_servo)
 
     p = add_subcommand(sub, "benchmark", "Tables 3.1-3.4 and Figs. 3.3, 3.6")
@@ -132,8 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="benchmark rows (rtvs-raw / rtvs-true: depth ablations)")
     p.add_argument("--out-dir", default="out/rtvs_benchmark",
                    help="folder for the tables and figures")
-    p.add_argument("--noise", type=nonnegative_float, default=0.1,
-                   help="sigma of the Table 3.4 noisy RTVS runs (m/s, rad/s)")
+    p.add_argument("--noise", type=nonnegative_float, nargs="+", default=[0.05, 0.1],
+                   help="sigmas of the Table 3.4 noisy RTVS runs, one row each (m/s, rad/s "
+                        "per axis)")
     p.add_argument("--max-steps", type=positive_int, default=defaults.max_steps,
                    help="control-step budget per run")
     p.add_argument("--workers", type=positive_int, default=None,

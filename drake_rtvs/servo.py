@@ -16,6 +16,7 @@ from pydrake.systems.primitives import VectorLogSink
 from drake_base.atomic_io import save_npz
 from drake_base.paths import path_length
 from drake_base.versions import package_versions
+from drake_rtvs.control.dcem import DcemOptions
 from drake_rtvs.control.laws import LawOptions
 from drake_rtvs.control.registry import make_law
 from drake_rtvs.perception.photometric import ServoStatus
@@ -33,10 +34,17 @@ class ServoOptions:
     dt: float = 0.1  # control period (s)
     max_speed: float = 0.5  # m/s at |v| = 1
     max_rate: float = 0.5  # rad/s at |v| = 1
-    max_steps: int = 1500
+    max_steps: int = 3000
     noise: float = 0.0  # actuation noise sigma (m/s and rad/s)
     seed: int = 0
     law_kwargs: dict = field(default_factory=dict)
+    #: "flow" (dense flow alone, the thesis) or a coarse phase on sparse matches first.
+    front_end: str = "sift-coarse"
+    #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
+    dcem_velocity: str = "mean"
+    #: Converged once below the threshold and no 10% gain over this many steps (0: at the first
+    #: crossing, the thesis).
+    settle_steps: int = 30
 
 
 @dataclass(kw_only=True)
@@ -119,12 +127,15 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
     kwargs = dict(options.law_kwargs)
     if options.controller == "photovs" and goal_depth is not None:
         kwargs.setdefault("goal_depth", float(np.median(goal_depth[np.isfinite(goal_depth)])))
-    law = make_law(options.controller, intrinsics(scene), goal_image, step_scale,
-                   LawOptions(depth=options.depth, flow=options.flow, seed=options.seed),
+    law_options = LawOptions(depth=options.depth, flow=options.flow, seed=options.seed,
+                             front_end=options.front_end,
+                             dcem=DcemOptions(seed=options.seed, apply=options.dcem_velocity))
+    law = make_law(options.controller, intrinsics(scene), goal_image, step_scale, law_options,
                    **kwargs)
     controller = builder.AddNamedSystem("controller", VisualServoController(
         law=law, goal_image=goal_image, dt=options.dt, velocity_scale=step_scale / options.dt,
-        max_steps=options.max_steps, width=c.width, height=c.height))
+        max_steps=options.max_steps, width=c.width, height=c.height,
+        settle_steps=options.settle_steps))
     builder.Connect(sensor.color_image_output_port(), controller.GetInputPort("color_image"))
     builder.Connect(sensor.depth_image_32F_output_port(), controller.GetInputPort("depth_image"))
     builder.Connect(controller.GetOutputPort("twist"), kinematics.GetInputPort("twist"))

@@ -15,13 +15,19 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
-from drake_rtvs.perception.photometric import ServoStatus, photometric_error, run_status
+from drake_rtvs.perception.photometric import (
+    ServoStatus,
+    photometric_error,
+    run_status,
+    settle_update,
+)
 from drake_rtvs.scenes.scene_builder import free_body_positions
 from drake_rtvs.se3 import apply_twist
 
 #: Entries of the controller's ``step_record`` output, in order.
 RECORD_FIELDS = ("step", "photometric_error", "initial_error", "t_control", "t_flow", "loss",
-                 "status")
+                 "status", "motion_px", "initial_motion_px", "lost_steps", "reference_error",
+                 "stall_steps")
 
 
 class CameraKinematics(LeafSystem):
@@ -83,7 +89,8 @@ class VisualServoController(LeafSystem):
         - status
 
     At each tick it computes the photometric error to the goal image and, while the run is
-    ``RUNNING`` (not converged, diverged or out of budget), the law's velocity in [-1, 1]^6,
+    ``RUNNING`` (not converged, diverged or out of budget; see :func:`run_status`, converged
+    waits ``settle_steps`` without improvement), the law's velocity in [-1, 1]^6,
     scaled by ``velocity_scale`` to the twist (m/s, rad/s). ``step_record`` holds the latest
     step's figures (:data:`RECORD_FIELDS`), for a ``VectorLogSink``; ``status`` is the
     :class:`ServoStatus` as a number.
@@ -94,9 +101,10 @@ class VisualServoController(LeafSystem):
     """
 
     def __init__(self, *, law, goal_image: np.ndarray, dt: float, velocity_scale: np.ndarray,
-                 max_steps: int, width: int, height: int):
+                 max_steps: int, width: int, height: int, settle_steps: int = 0):
         super().__init__()
         self._goal = goal_image
+        self._settle_steps = settle_steps
         self._scale = np.asarray(velocity_scale, float)
         self._max_steps = max_steps
         self._uses_depth = law.options.depth == "true"
@@ -130,14 +138,20 @@ class VisualServoController(LeafSystem):
         if self.status(context) != ServoStatus.RUNNING:
             twist.SetFromVector(np.zeros(6))
             return
-        old = context.get_discrete_state(self._record_index).value()
+        old = dict(zip(RECORD_FIELDS, context.get_discrete_state(self._record_index).value()))
         image = np.array(self._color.Eval(context).data[..., :3])  # a copy: the cache is reused
         error = photometric_error(image, self._goal)
-        step = int(old[0]) + 1
-        initial = error if step == 1 else float(old[2])
-        status = run_status(error, initial, step, self._max_steps)
-        values = dict(step=step, photometric_error=error, initial_error=initial, t_control=0.0,
-                      t_flow=0.0, loss=np.nan, status=float(status))
+        step = int(old["step"]) + 1
+        first = step == 1
+        initial = error if first else float(old["initial_error"])
+        reference, stall = settle_update(error, np.nan if first else old["reference_error"],
+                                         int(old["stall_steps"]))
+        status = run_status(error, initial, step, self._max_steps, stall=stall,
+                            settle_steps=self._settle_steps, lost_steps=int(old["lost_steps"]),
+                            motion=old["motion_px"], initial_motion=old["initial_motion_px"])
+        values = dict(old, step=step, photometric_error=error, initial_error=initial,
+                      t_control=0.0, t_flow=0.0, loss=np.nan, status=float(status),
+                      reference_error=reference, stall_steps=stall)
         if status != ServoStatus.RUNNING:
             twist.SetFromVector(np.zeros(6))
         else:
@@ -145,4 +159,8 @@ class VisualServoController(LeafSystem):
             v, info = self.law(context)(image, depth)
             twist.SetFromVector(np.clip(v, -1.0, 1.0) * self._scale)
             values.update({key: info[key] for key in ("t_control", "t_flow", "loss")})
+            motion = float(info.get("motion_px", np.nan))
+            values.update(motion_px=motion,
+                          initial_motion_px=motion if first else old["initial_motion_px"],
+                          lost_steps=old["lost_steps"] + 1 if info.get("lost") else 0)
         record.SetFromVector(np.array([values[key] for key in RECORD_FIELDS], float))

@@ -112,3 +112,56 @@ def test_flow_plugins():
     assert callable(custom)
     with pytest.raises(ValueError, match="unknown flow"):
         make_flow("flownet")
+
+
+def test_coarse_pose_from_matches():
+    from drake_rtvs.perception.coarse import coarse_step, goal_distance, relative_pose
+
+    rng = np.random.default_rng(3)
+    rows, cols, Z, p_C = _points(rng, 150)
+    X_CG = pose_from_xyz_rpy([0.6, -0.3, 0.9], [8, -15, 5])  # the goal camera, current frame
+    current, goal = project(np.eye(4), p_C, K), project(X_CG, p_C, K)
+    pose = relative_pose(current, goal, K, threshold_px=0.5)
+    assert pose is not None and pose.inliers > 140
+    np.testing.assert_allclose(pose.rotation, X_CG[:3, :3], atol=1e-3)
+    distance = np.linalg.norm(X_CG[:3, 3])
+    np.testing.assert_allclose(pose.direction, X_CG[:3, 3] / distance, atol=1e-3)
+    depth = dict(zip(map(tuple, np.round(current, 6)), Z))
+    d = goal_distance(pose, lambda px: np.array([depth[tuple(p)] for p in np.round(px, 6)]))
+    assert d == pytest.approx(distance, rel=1e-3)
+    step = coarse_step(pose, d, 1.0)  # the whole way: the goal's translation and rotation vector
+    np.testing.assert_allclose(step[:3], X_CG[:3, 3], atol=1e-3)
+    np.testing.assert_allclose(se3_exp(np.r_[0, 0, 0, step[3:]])[:3, :3], X_CG[:3, :3], atol=1e-3)
+    assert relative_pose(current[:10], goal[:10], K) is None  # too few matches
+
+
+def test_line_minimum_vanishes_with_the_flow():
+    rng = np.random.default_rng(4)
+    rows, cols, Z, _ = _points(rng, 100)
+    L = interaction_matrix(K, rows, cols, 1 / Z) * 0.05
+    v_true = np.array([0.1, -0.05, 0.2, 0.01, 0.02, -0.01])
+    direction = v_true + 0.02 * rng.normal(size=6)
+    v = FlowQuadratic(L, 10 * L @ v_true).line_minimum(direction, 10.0)
+    assert np.dot(v, v_true) > 0.9 * np.dot(v_true, v_true)
+    np.testing.assert_array_equal(FlowQuadratic(L, 0 * v_true[:1].repeat(len(L))).line_minimum(
+        direction, 10.0), 0.0)
+    np.testing.assert_array_equal(FlowQuadratic(L, 10 * L @ v_true).line_minimum(
+        -v_true, 10.0), 0.0)  # pointing away: no step
+
+
+def test_settling_and_divergence_status():
+    from drake_rtvs.perception.photometric import ServoStatus, run_status, settle_update
+
+    reference, stall = np.nan, 0
+    stalls = []
+    for error in (900, 450, 420, 350, 340, 335, 330):
+        reference, stall = settle_update(error, reference, stall)
+        stalls.append(stall)
+    assert stalls == [0, 0, 1, 0, 1, 2, 3]  # 10% gains reset the count below 500 only
+    assert run_status(330, 9e3, 50, 100, stall=3, settle_steps=5) == ServoStatus.RUNNING
+    assert run_status(330, 9e3, 50, 100, stall=5, settle_steps=5) == ServoStatus.CONVERGED
+    assert run_status(330, 9e3, 50, 100) == ServoStatus.CONVERGED  # the thesis: first crossing
+    assert run_status(4e3, 9e3, 50, 100, lost_steps=10) == ServoStatus.DIVERGED
+    assert run_status(4e3, 9e3, 50, 100, motion=90.0, initial_motion=40.0) == ServoStatus.DIVERGED
+    assert run_status(4e3, 9e3, 50, 100, motion=70.0, initial_motion=40.0) == ServoStatus.RUNNING
+    assert run_status(4e3, 9e3, 101, 100) == ServoStatus.BUDGET

@@ -83,13 +83,24 @@ def test_every_controller_reduces_flow_error(near_scene, controller):
     assert after < before, f"{controller}: mean flow error {before:.2f} -> {after:.2f} px"
 
 
-def test_rtvs_converges_on_easy_scene():
-    run = run_servo(load_scene("gallery_easy"), ServoOptions(controller="rtvs", max_steps=600))
+def _servo_gallery(seed: int):
+    return run_servo(load_scene("gallery_easy"), ServoOptions(seed=seed, max_steps=600))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rtvs_converges_on_easy_scene(seed):
+    """The default loop on three seeds, with a budget over twice the slowest measured (seed 1:
+    215 steps), and within 2 cm / 1 degree; the same run twice is the same, bit for bit."""
+    run = _servo_gallery(seed)
     assert run.status == "converged"
     assert run.photometric_error[-1] < 500 < run.photometric_error[0]
-    assert run.final_translation_error < 0.05 and run.final_rotation_error_deg < 1.0
+    assert run.final_translation_error < 0.02 and run.final_rotation_error_deg < 1.0
     assert run.X_WC.shape == (run.steps + 1, 4, 4) and run.velocity.shape == (run.steps, 6)
     assert np.all(np.abs(run.velocity[:, :3]) <= 0.5 + 1e-9)
+    if seed == 0:
+        again = _servo_gallery(seed)
+        for name in ("X_WC", "photometric_error", "velocity"):
+            np.testing.assert_array_equal(getattr(again, name), getattr(run, name))
 
 
 def test_servo_cli_with_replay(tmp_path):

@@ -69,9 +69,7 @@ class HorizonMpcLaw(FlowLaw):
         self.iterations = iterations
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=learning_rate)
 
-    def __call__(self, image, depth=None):
-        L, target, t_flow = self.prepare(image, depth)
-        start = time.perf_counter()
+    def fine_step(self, L, target):
         loss_of = FlowQuadratic(L, target)
         for _ in range(self.iterations):
             velocities = self.policy()
@@ -82,8 +80,7 @@ class HorizonMpcLaw(FlowLaw):
         with torch.no_grad():
             velocities = self.policy()
             loss = float(loss_of(velocities.sum(0, keepdim=True), 1.0)[0])
-        v = self.record_step(velocities[0].numpy().astype(float))
-        return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start, "loss": loss}
+        return velocities[0].numpy().astype(float), loss
 
 
 class MpcNnLaw(HorizonMpcLaw):

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_rtvs.control.dcem import DcemController, DcemOptions
+from drake_rtvs.perception import coarse
 from drake_rtvs.perception.flow import make_flow
 from drake_rtvs.perception.flow_depth import (
     DEPTH_MODES,
@@ -27,6 +28,10 @@ from drake_rtvs.perception.interaction import (
     sample_flow,
 )
 
+#: Front ends of the flow laws: dense flow alone (the thesis), or a coarse pose-based phase on
+#: sparse matches (SIFT or ORB) that hands over to the dense-flow law near the goal.
+FRONT_ENDS = ("flow", "sift-coarse", "orb-coarse")
+
 
 @dataclass
 class LawOptions:
@@ -37,6 +42,13 @@ class LawOptions:
     seed: int = 0
     #: Inverse depth (1/m) assumed before the camera has moved (no two views yet).
     initial_inverse_depth: float = 0.5
+    front_end: str = "sift-coarse"
+    #: Coarse phase: the fraction of the way to the goal commanded per step (before the clamp).
+    coarse_gain: float = 0.2
+    #: Hand over to the dense-flow law once the matches' median motion is below this (px); back
+    #: to the coarse phase when the dense flow's median exceeds twice it.
+    handover_px: float = 20.0
+    features: int = 1000
 
 
 def levenberg_marquardt_matrix(L: np.ndarray, mu: float) -> np.ndarray:
@@ -66,14 +78,81 @@ class FlowLaw:
         self.intrinsics = intrinsics
         self.goal = goal_image
         self.step_scale = np.asarray(step_scale, float)  # twist per unit velocity, times dt
+        if o.front_end not in FRONT_ENDS:
+            raise ValueError(f"unknown front end {o.front_end!r}; choose one of {FRONT_ENDS}")
         self.flow = make_flow(o.flow)
         self.rows, self.cols = pixel_grid(intrinsics, o.stride)
+        self.phase = "fine"
+        self._lost = False  # the coarse phase found no pose this step
+        if o.front_end != "flow":
+            self._detect, self._norm = coarse.make_detector(o.front_end.removesuffix("-coarse"),
+                                                            o.features)
+            self._goal_features = self._detect(goal_image)
+            self.phase = "coarse"
         self.previous: np.ndarray | None = None
         self.last_step: np.ndarray | None = None  # the commanded step (m, rad) since previous
         self.last_inverse_depth: np.ndarray | None = None
         self._raw_inverse_depth: np.ndarray | None = None  # before normalisation
         self._L_unit = interaction_matrix(intrinsics, self.rows, self.cols,
                                           np.ones(len(self.rows)))
+
+    def __call__(self, image, depth=None) -> tuple[np.ndarray, dict]:
+        """The velocity in [-1, 1]^6 for ``image`` and the step's figures (``t_flow``,
+        ``t_control``, ``loss``, ``motion_px``: the image motion to the goal the law sees,
+        ``lost``: whether it found no usable measurement)."""
+        if self.phase == "coarse":
+            step = self.coarse_step(image, depth)
+            if step is not None:
+                return step
+        L, target, t_flow = self.prepare(image, depth)
+        motion = float(np.median(np.hypot(target[0::2], target[1::2])))
+        if self.options.front_end != "flow" and motion > 2 * self.options.handover_px:
+            self.phase = "coarse"
+        start = time.perf_counter()
+        v, loss = self.fine_step(L, target)
+        v = self.record_step(v)
+        lost, self._lost = self._lost, False
+        return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start, "loss": loss,
+                   "motion_px": motion, "lost": lost}
+
+    def fine_step(self, L: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
+        """The law on the dense flow: (velocity, flow loss) from L and the target flow."""
+        raise NotImplementedError
+
+    def coarse_step(self, image, depth) -> tuple[np.ndarray, dict] | None:
+        """A pose-based step from sparse matches to the goal, or None once the image motion is
+        within the dense flow's reach (the law hands over; also when no pose is found)."""
+        start = time.perf_counter()
+        features = self._detect(image)
+        current_px, goal_px = coarse.match(features, self._goal_features, self._norm)
+        pose = coarse.relative_pose(current_px, goal_px, self.intrinsics)
+        t_match = time.perf_counter() - start
+        self._lost = pose is None
+        if pose is None or pose.displacement_px < self.options.handover_px:
+            self.phase = "fine"
+            return None
+        rho, t_depth = self.inverse_depth(image, depth)
+        self.last_inverse_depth = rho
+        self.previous = image
+        start = time.perf_counter()
+        distance = coarse.goal_distance(pose, self._depth_at(1.0 / np.maximum(rho, 1e-6)))
+        step = coarse.coarse_step(pose, distance, self.options.coarse_gain)
+        v = self.record_step(clamp_velocity(step / self.step_scale))
+        return v, {"t_flow": t_match + t_depth, "t_control": time.perf_counter() - start,
+                   "loss": np.nan, "motion_px": pose.displacement_px, "lost": False}
+
+    def _depth_at(self, grid_depth: np.ndarray):
+        """Nearest-grid-point lookup of ``grid_depth`` (on the stride grid) at pixels (M, 2)."""
+        stride = self.options.stride
+        shape = (len(np.unique(self.rows)), len(np.unique(self.cols)))
+        grid = grid_depth.reshape(shape)
+
+        def at(pixels: np.ndarray) -> np.ndarray:
+            r = np.clip(np.rint(pixels[:, 1] / stride).astype(int), 0, shape[0] - 1)
+            c = np.clip(np.rint(pixels[:, 0] / stride).astype(int), 0, shape[1] - 1)
+            return grid[r, c]
+
+        return at
 
     def inverse_depth(self, image, depth) -> tuple[np.ndarray, float]:
         """Inverse-depth proxy on the grid (1/m) and the flow seconds it took."""
@@ -122,12 +201,8 @@ class RtvsLaw(FlowLaw):
         super().__init__(*args, **kwargs)
         self.dcem = DcemController(self.options.dcem or DcemOptions(seed=self.options.seed))
 
-    def __call__(self, image, depth=None) -> tuple[np.ndarray, dict]:
-        L, target, t_flow = self.prepare(image, depth)
-        start = time.perf_counter()
-        v, loss = self.dcem.step(L, target)
-        v = self.record_step(v)
-        return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start, "loss": loss}
+    def fine_step(self, L, target):
+        return self.dcem.step(L, target)
 
 
 class DfvsLaw(FlowLaw):
@@ -139,10 +214,6 @@ class DfvsLaw(FlowLaw):
         super().__init__(*args, **kwargs)
         self.gain, self.mu = gain, mu
 
-    def __call__(self, image, depth=None) -> tuple[np.ndarray, dict]:
-        L, target, t_flow = self.prepare(image, depth)
-        start = time.perf_counter()
-        v = self.gain * levenberg_marquardt_matrix(L, self.mu) @ target
-        v = self.record_step(clamp_velocity(v))
-        return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start,
-                   "loss": float(np.mean((L @ v - target) ** 2))}
+    def fine_step(self, L, target):
+        v = clamp_velocity(self.gain * levenberg_marquardt_matrix(L, self.mu) @ target)
+        return v, float(np.mean((L @ v - target) ** 2))

@@ -5,10 +5,23 @@ from __future__ import annotations
 #: The controllers; ``rtvs`` is the method, the others the thesis's baselines (Table 3.2).
 CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
 
-#: The benchmark's rows: each controller with the method's depth proxy, plus the RTVS depth
-#: ablations (raw flow depth without eq. 3.7, and true depth as an oracle).
-VARIANTS = {name: (name, "flow-normalised") for name in CONTROLLER_NAMES}
-VARIANTS.update({"rtvs-raw": ("rtvs", "flow"), "rtvs-true": ("rtvs", "true")})
+#: The thesis's configuration of the loop: dense flow alone, the best DCEM sample applied, and
+#: stopping at the first photometric error below the threshold.
+THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0}
+
+#: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (coarse
+#: phase on SIFT matches, DCEM's mean velocity, settling), the thesis's RTVS and DFVS, one row
+#: per addition (``rtvs-no-coarse``: mean velocity, no coarse phase; ``rtvs-best``: coarse phase,
+#: best sample), and the depth ablations (raw flow depth without eq. 3.7, true depth, an oracle).
+VARIANTS = {name: {"controller": name} for name in CONTROLLER_NAMES}
+VARIANTS.update({
+    "rtvs-thesis": {"controller": "rtvs", **THESIS},
+    "rtvs-no-coarse": {"controller": "rtvs", "front_end": "flow"},
+    "rtvs-best": {"controller": "rtvs", "dcem_velocity": "best"},
+    "dfvs-thesis": {"controller": "dfvs", **THESIS},
+    "rtvs-raw": {"controller": "rtvs", "depth": "flow"},
+    "rtvs-true": {"controller": "rtvs", "depth": "true"},
+})
 
 
 def law_class(name: str) -> type:

@@ -21,7 +21,8 @@ _DIS_PRESETS = {"dis-ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
 _REGISTRY: dict[str, Callable[[], FlowFunction]] = {}
 
 
-def _grey(image: np.ndarray) -> np.ndarray:
+def grey(image: np.ndarray) -> np.ndarray:
+    """The grey image of an RGB image."""
     return cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
 
 
@@ -29,14 +30,14 @@ def _dis(preset: int) -> FlowFunction:
     dis = cv2.DISOpticalFlow_create(preset)
 
     def flow(first: np.ndarray, second: np.ndarray) -> np.ndarray:
-        return dis.calc(_grey(first), _grey(second), None)
+        return dis.calc(grey(first), grey(second), None)
 
     return flow
 
 
 def _farneback() -> FlowFunction:
     def flow(first: np.ndarray, second: np.ndarray) -> np.ndarray:
-        return cv2.calcOpticalFlowFarneback(_grey(first), _grey(second), None, 0.5, 4, 21, 4,
+        return cv2.calcOpticalFlowFarneback(grey(first), grey(second), None, 0.5, 4, 21, 4,
                                             7, 1.5, 0)
 
     return flow

@@ -12,6 +12,14 @@ CONVERGED = 500.0
 #: or the goal has left the view), checked after ``DIVERGE_AFTER`` steps.
 DIVERGE_FACTOR = 2.0
 DIVERGE_AFTER = 10
+#: Diverged, too, once the law has found no measurement of the goal (too few feature matches)
+#: for this many steps in a row, or the image motion to the goal it sees (median flow or match
+#: displacement, px) exceeds ``DIVERGE_FACTOR`` times its initial value: what the controller
+#: sees, not the pose, which it does not know.
+LOST_STEPS = 10
+#: Settling: an improvement counts when the error falls below (1 - SETTLE_GAIN) times the error
+#: at the previous improvement.
+SETTLE_GAIN = 0.1
 
 
 class ServoStatus(enum.IntEnum):
@@ -35,11 +43,30 @@ def photometric_error(image: np.ndarray, goal: np.ndarray) -> float:
     return float(np.sum((a - b) ** 2) / (a.shape[0] * a.shape[1]))
 
 
-def run_status(error: float, initial_error: float, steps: int, max_steps: int) -> ServoStatus:
-    """The status after ``steps`` control steps whose latest error is ``error``."""
-    if error < CONVERGED:
+def settle_update(error: float, reference: float, stall: int, gain: float = SETTLE_GAIN,
+                  threshold: float = CONVERGED) -> tuple[float, int]:
+    """(reference, stall) after ``error``: below ``threshold``, the error at the latest
+    improvement by ``gain`` (a fraction) and the steps since it; at or above it (or with a
+    non-finite ``reference``) the count starts again."""
+    if error >= threshold or not np.isfinite(reference) or error < (1.0 - gain) * reference:
+        return float(error), 0
+    return float(reference), stall + 1
+
+
+def run_status(error: float, initial_error: float, steps: int, max_steps: int, *,
+               stall: int = 0, settle_steps: int = 0, lost_steps: int = 0,
+               motion: float = np.nan, initial_motion: float = np.nan) -> ServoStatus:
+    """The status after ``steps`` control steps whose latest error is ``error``.
+
+    Converged below :data:`CONVERGED` once the error has stopped improving (``stall`` >=
+    ``settle_steps`` steps without a :data:`SETTLE_GAIN` gain; 0 stops at the first crossing,
+    as the thesis). Diverged as the photometric error doubles, or from the law's view of the
+    goal (``lost_steps`` without a measurement, or the image ``motion`` to the goal doubling)."""
+    if error < CONVERGED and stall >= settle_steps:
         return ServoStatus.CONVERGED
-    if steps > DIVERGE_AFTER and error > DIVERGE_FACTOR * initial_error:
+    if steps > DIVERGE_AFTER and (error > DIVERGE_FACTOR * initial_error
+                                  or lost_steps >= LOST_STEPS
+                                  or motion > DIVERGE_FACTOR * initial_motion):
         return ServoStatus.DIVERGED
     if steps > max_steps:
         return ServoStatus.BUDGET

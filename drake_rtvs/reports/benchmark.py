@@ -1,9 +1,11 @@
 """The RTVS benchmark (thesis Tables 3.1-3.4, Figs. 3.3 and 3.6): every controller on the same
 scenes, camera, flow and stopping rule, scenes in parallel processes.
 
-Controller names: ``rtvs`` (flow depth with eq. 3.7, the method), ``rtvs-raw`` (flow depth, no
-normalisation), ``rtvs-true`` (true depth, an oracle ablation), ``dfvs``, ``deepmpcvs``,
-``mpcnn``, ``photovs``. Runs that do not converge are reported with their status, never dropped.
+Rows are the :data:`VARIANTS` (``rtvs``, the default loop; ``rtvs-thesis``, the thesis's
+configuration; one row per addition and per depth ablation; the baselines). Runs that do not
+converge are reported with their status, never dropped. ``iterations`` counts the steps until
+the run stopped (settled); ``iterations_to_500`` those until the error first fell below the
+threshold, the thesis's count.
 """
 
 from __future__ import annotations
@@ -28,12 +30,14 @@ def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed:
     torch.set_num_threads(1)
     if variant not in VARIANTS:
         raise ValueError(f"unknown controller {variant!r}; choose from {', '.join(VARIANTS)}")
-    controller, depth = VARIANTS[variant]
     scene = load_scene(scene_name)
-    run = run_servo(scene, ServoOptions(controller=controller, depth=depth, noise=noise,
-                                        max_steps=max_steps, seed=seed))
+    run = run_servo(scene, ServoOptions(**VARIANTS[variant], noise=noise, max_steps=max_steps,
+                                        seed=seed))
+    below = np.flatnonzero(run.photometric_error < CONVERGED)
     return {"scene": scene_name, "controller": variant, "noise": noise, "status": run.status,
-            "steps": run.steps, "t_control": run.t_control, "t_flow": run.t_flow,
+            "steps": run.steps,
+            "steps_to_threshold": int(below[0]) if len(below) else float("nan"),
+            "t_control": run.t_control, "t_flow": run.t_flow,
             "photometric_error": run.photometric_error, "X_WC": run.X_WC,
             "initial_t": run.initial_translation_error, "initial_r": run.initial_rotation_error_deg,
             "final_t": run.final_translation_error, "final_r": run.final_rotation_error_deg,
@@ -70,8 +74,10 @@ def depth_mse_job(scene_name: str) -> dict:
             "normalised": scale_aligned_mse(normalise(rho), truth)}
 
 
-def run_benchmark(scenes, controllers, out_dir, noise: float = 0.1, max_steps: int = 1500,
-                  workers: int | None = None, seed: int = 0) -> dict:
+def run_benchmark(scenes, controllers, out_dir, noise: float | list[float] = 0.1,
+                  max_steps: int = 3000, workers: int | None = None, seed: int = 0) -> dict:
+    """Runs every controller on every scene (and ``rtvs`` with each actuation ``noise`` sigma
+    > 0, Table 3.4), writes the tables and figures into ``out_dir``."""
     from drake_rtvs.scenes.scene import load_scene, shipped_scenes
 
     scenes = list(scenes or shipped_scenes())
@@ -83,8 +89,10 @@ def run_benchmark(scenes, controllers, out_dir, noise: float = 0.1, max_steps: i
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(servo_job, (s, c, 0.0, max_steps, seed)) for c in controllers for s in scenes]
-    if "rtvs" in controllers and noise > 0:
-        jobs += [(servo_job, (s, "rtvs", noise, max_steps, seed)) for s in scenes]
+    sigmas = [sigma for sigma in np.atleast_1d(noise).tolist() if sigma > 0]
+    if "rtvs" in controllers:
+        jobs += [(servo_job, (s, "rtvs", sigma, max_steps, seed)) for sigma in sigmas
+                 for s in scenes]
     runs = run_parallel(jobs, workers, "servo runs")
     depth = run_parallel([(depth_mse_job, (s,)) for s in scenes], workers, "flow depth")
     _tables(runs, depth, controllers, scenes, noise, out)
@@ -94,8 +102,8 @@ def run_benchmark(scenes, controllers, out_dir, noise: float = 0.1, max_steps: i
 
 def _tables(runs, depth, controllers, scenes, noise, out: Path) -> None:
     clean = [r for r in runs if r["noise"] == 0.0]
-    header = ["controller", "time_wo_flow_s", "time_w_flow_s", "iterations", "total_time_s",
-              "converged"]
+    header = ["controller", "time_wo_flow_s", "time_w_flow_s", "iterations", "iterations_to_500",
+              "total_time_s", "converged"]
     rows_32, rows_33 = [], []
     for c in controllers:
         sel = [r for r in clean if r["controller"] == c]
@@ -105,6 +113,7 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path) -> None:
         rows_32.append([c, float(np.median(t_ctl)) if len(t_ctl) else float("nan"),
                         float(np.median(t_all)) if len(t_all) else float("nan"),
                         _mean([r["steps"] for r in converged]),
+                        _mean([r["steps_to_threshold"] for r in converged]),
                         _mean([np.sum(r["t_control"] + r["t_flow"]) for r in converged]),
                         f"{len(converged)}/{len(sel)}"])
         rows_33.append([c, _mean([r["initial_t"] for r in sel]),
@@ -120,27 +129,30 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path) -> None:
     write_table(out / "table_3_3", header_33, rows_33,
                 "Table 3.3: pose errors and trajectory length (mean over converged scenes)")
     per_scene = [[r["scene"], r["controller"], r["noise"], r["status"], r["steps"],
-                  r["final_t"], r["final_r"], float(np.sum(r["t_control"] + r["t_flow"]))]
+                  r["steps_to_threshold"], r["initial_t"], r["initial_r"], r["final_t"],
+                  r["final_r"], float(np.sum(r["t_control"])), float(np.sum(r["t_flow"]))]
                  for r in runs]
-    write_table(out / "runs", ["scene", "controller", "noise", "status", "steps", "final_t_m",
-                               "final_r_deg", "compute_s"], per_scene, "Every run")
+    write_table(out / "runs", ["scene", "controller", "noise", "status", "steps", "steps_to_500",
+                               "initial_t_m", "initial_r_deg", "final_t_m", "final_r_deg",
+                               "control_s", "flow_s"], per_scene, "Every run")
     rows_34 = []
     for sigma in sorted({r["noise"] for r in runs if r["controller"] == "rtvs"}):
         sel = [r for r in runs if r["controller"] == "rtvs" and r["noise"] == sigma]
         converged = [r for r in sel if r["status"] == "converged"]
         rows_34.append([sigma, _mean([r["steps"] for r in converged]),
+                        _mean([r["steps_to_threshold"] for r in converged]),
                         _mean([np.sum(r["t_control"] + r["t_flow"]) for r in converged]),
                         _mean([r["final_t"] for r in converged]),
                         _mean([r["final_r"] for r in converged]), f"{len(converged)}/{len(sel)}"])
-    write_table(out / "table_3_4", ["noise_sigma", "iterations", "total_time_s", "final_t_m",
-                                    "final_r_deg", "converged"], rows_34,
-                f"Table 3.4: RTVS without and with actuation noise (sigma = {noise})")
+    write_table(out / "table_3_4", ["noise_sigma", "iterations", "iterations_to_500",
+                                    "total_time_s", "final_t_m", "final_r_deg", "converged"],
+                rows_34, f"Table 3.4: RTVS without and with actuation noise (sigma = {noise})")
     rows_31 = [[d["scene"], d["raw"], d["normalised"]] for d in depth]
     write_table(out / "table_3_1", ["scene", "mse_flow_depth", "mse_normalised"], rows_31,
                 "Table 3.1: scale-aligned MSE of the inverse-depth proxy (1/m^2)")
     for title, head, rows in (("Table 3.2", header, rows_32), ("Table 3.3", header_33, rows_33),
-                              ("Table 3.4", ["sigma", "iters", "total_s", "t_m", "r_deg",
-                                             "converged"], rows_34),
+                              ("Table 3.4", ["sigma", "iters", "iters_500", "total_s", "t_m",
+                                             "r_deg", "converged"], rows_34),
                               ("Table 3.1", ["scene", "raw", "normalised"], rows_31)):
         print(f"\n{title}\n" + to_markdown(head, rows))
 

@@ -1,0 +1,127 @@
+"""Large-displacement front end: the relative pose to the goal from sparse feature matches.
+
+Dense flow (DIS) only reaches image motions of a fraction of the image; beyond that the flow, and
+every law on it, is wrong. Sparse features (SIFT or ORB, OpenCV main) match across any
+displacement; the essential matrix of the matches (``findEssentialMat`` + ``recoverPose``) gives
+the rotation to the goal and the direction of its position, and the matches triangulated with a
+unit baseline give depths in units of the (unknown) distance to the goal. With metric depths of
+the same pixels (the two-view flow depth of the executed steps) the distance follows as the
+median ratio: a coarse pose-based (2.5-D) step, handed over to the dense-flow law once the image
+motion is within the flow's reach.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from drake_rtvs.perception.flow import grey
+from drake_rtvs.perception.interaction import Intrinsics
+
+#: Detectors by front-end name (``*-coarse``) and the norm their descriptors are matched with.
+DETECTORS = {"sift": (lambda n: cv2.SIFT_create(n), cv2.NORM_L2),
+             "orb": (lambda n: cv2.ORB_create(n), cv2.NORM_HAMMING)}
+
+
+@dataclass(frozen=True)
+class Features:
+    points: np.ndarray  # (N, 2) pixel coordinates (u, v)
+    descriptors: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class CoarsePose:
+    """Goal relative to the current camera: ``rotation`` R_CG, ``direction`` the unit vector to
+    the goal camera's position (current camera frame), ``unit_depths`` (M,) the inliers' depths
+    in the current camera for a unit baseline, ``pixels`` (M, 2) their pixels in the current
+    image, ``displacement_px`` the inliers' median image motion to the goal."""
+
+    rotation: np.ndarray
+    direction: np.ndarray
+    unit_depths: np.ndarray
+    pixels: np.ndarray
+    matches: int
+    inliers: int
+    displacement_px: float
+
+
+def _matrix(k: Intrinsics) -> np.ndarray:
+    return np.array([[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]])
+
+
+def make_detector(name: str, features: int = 1000):
+    """``detect(rgb) -> Features`` for a detector of :data:`DETECTORS`, and its norm. (A closure:
+    copies of a law share it, as they share the flow; OpenCV's detectors cannot be copied.)"""
+    factory, norm = DETECTORS[name]
+    detector = factory(features)
+
+    def detect(image: np.ndarray) -> Features:
+        keypoints, descriptors = detector.detectAndCompute(grey(image), None)
+        return Features(np.array([kp.pt for kp in keypoints], float).reshape(-1, 2),
+                        descriptors)
+
+    return detect, norm
+
+
+def match(current: Features, goal: Features, norm: int, ratio: float = 0.75
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Matched pixels (current, goal) by brute-force kNN with Lowe's ratio test."""
+    empty = np.zeros((0, 2))
+    if current.descriptors is None or goal.descriptors is None or len(goal.points) < 2 \
+            or len(current.points) < 2:
+        return empty, empty
+    pairs = cv2.BFMatcher(norm).knnMatch(current.descriptors, goal.descriptors, k=2)
+    good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < ratio * p[1].distance]
+    if not good:
+        return empty, empty
+    return (current.points[[m.queryIdx for m in good]],
+            goal.points[[m.trainIdx for m in good]])
+
+
+def relative_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
+                  min_inliers: int = 15, threshold_px: float = 1.0) -> CoarsePose | None:
+    """The goal's pose relative to the current camera from matched pixels, or None when fewer
+    than ``min_inliers`` matches support an essential matrix."""
+    if len(current_px) < max(min_inliers, 5):
+        return None
+    K = _matrix(k)
+    E, mask = cv2.findEssentialMat(current_px, goal_px, K, cv2.RANSAC, 0.999, threshold_px)
+    if E is None or E.shape != (3, 3):
+        return None
+    count, R, t, mask, points = cv2.recoverPose(
+        E, current_px, goal_px, K, distanceThresh=1e3, mask=mask)
+    inliers = mask.ravel() > 0
+    if inliers.sum() < min_inliers:
+        return None
+    X = points[:3, inliers] / points[3, inliers]
+    # recoverPose: p_G = R p_C + t; the goal camera sits at -R^T t in the current frame.
+    direction = -R.T @ t.ravel()
+    displacement = float(np.median(np.linalg.norm(current_px[inliers] - goal_px[inliers],
+                                                  axis=1)))
+    return CoarsePose(rotation=R.T, direction=direction / np.linalg.norm(direction),
+                      unit_depths=X[2], pixels=current_px[inliers], matches=len(current_px),
+                      inliers=int(inliers.sum()), displacement_px=displacement)
+
+
+def goal_distance(pose: CoarsePose, metric_depth_at) -> float:
+    """Distance (m) to the goal: the median of metric over unit-baseline depths of the inliers,
+    ``metric_depth_at(pixels) -> (M,)`` giving metric depths (m) at current-image pixels."""
+    metric = np.asarray(metric_depth_at(pose.pixels), float)
+    ok = (pose.unit_depths > 1e-6) & np.isfinite(metric) & (metric > 0)
+    if not np.any(ok):
+        return 0.0
+    return float(np.median(metric[ok] / pose.unit_depths[ok]))
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """The axis-angle vector (rad) of a rotation matrix."""
+    return cv2.Rodrigues(np.asarray(R, float))[0].ravel()
+
+
+def coarse_step(pose: CoarsePose, distance: float, gain: float) -> np.ndarray:
+    """The camera step (m, rad; camera frame) that covers ``gain`` of the way to the goal:
+    translation along the goal's direction, rotation toward its orientation (pose-based, so
+    both vanish together at the goal)."""
+    return gain * np.r_[distance * pose.direction, rotation_vector(pose.rotation)]
