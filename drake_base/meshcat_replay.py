@@ -19,6 +19,20 @@ def write_static_html(meshcat: Meshcat, path: str | os.PathLike) -> None:
     save_text(path, meshcat.StaticHtml())
 
 
+def frame_points(meshcat: Meshcat, points, margin: float = 1.8, min_radius: float = 0.25,
+                 direction=(1.0, -1.2, 0.8)) -> None:
+    """Points the viewer's camera at the bounding box of ``points`` (N, 3), from ``direction``,
+    far enough back that the box fills most of the view."""
+    import numpy as np
+
+    points = np.asarray(points, float).reshape(-1, 3)
+    lower, upper = points.min(axis=0), points.max(axis=0)
+    centre = (lower + upper) / 2
+    radius = max(float(np.linalg.norm(upper - lower)) / 2, min_radius)
+    view = np.asarray(direction, float) / np.linalg.norm(direction)
+    meshcat.SetCameraPose(centre + margin * radius * view, centre)
+
+
 def record_frames(meshcat: Meshcat, diagram, context, frames, set_frame):
     """Records a replay: for each (time, item) in ``frames`` calls ``set_frame(context, item)``
     and publishes the diagram's visualizers at that time; then publishes the recording."""

@@ -143,11 +143,12 @@ def test_interrupted_run_with_other_settings_is_refused(tmp_path):
 
 
 @pytest.mark.parametrize("args,message", [
-    (["--robot", "kuka", "--pairs", "3"], "unknown robot 'kuka'"),
+    (["--robot", "kuka", "--pairs", "3"], "--robot: invalid choice: 'kuka'"),
     (["--robot", "panda", "--pairs", "0"], "must be at least 1"),
     (["--robot", "panda", "--pairs", "nan"], "not an integer"),
-    (["--robot", "panda", "--pairs", "3", "--box", "moon"], "unknown box"),
-    (["--robot", "panda", "--pairs", "3", "--engine", "spark"], "unknown engine"),
+    (["--robot", "panda", "--pairs", "3", "--box", "moon"], "--box: invalid choice: 'moon'"),
+    (["--robot", "panda", "--pairs", "3", "--engine", "spark"],
+     "--engine: invalid choice: 'spark'"),
 ])
 def test_dataset_bad_input(tmp_path, args, message):
     out = tmp_path / "bad.npz"

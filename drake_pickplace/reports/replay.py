@@ -3,21 +3,34 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Rgba, Sphere
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Rgba, Role, Sphere
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_base.meshcat_replay import make_meshcat, record_frames, resample, write_static_html
+from drake_base.meshcat_replay import (
+    frame_points,
+    make_meshcat,
+    record_frames,
+    resample,
+    write_static_html,
+)
 from drake_base.robots import Robot
 
 
 def write_plan_html(robot: Robot, plan, path, frame_rate: float = 30.0) -> None:
+    """A self-contained HTML replay of ``plan``: the arm (visual and collision shapes), the
+    targets (picks yellow, places green, depot red) and the flange path, framed in view."""
     meshcat = make_meshcat()
     builder = DiagramBuilder()
     plant, scene_graph, _ = robot.add_to_builder(builder)
     plant.Finalize()
     MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
                                    MeshcatVisualizerParams(delete_on_initialization_event=False))
+    # The collision shapes too, shown: primitives render offline, where a glTF mesh whose
+    # textures need a transcoder from the network (the Panda's) may not.
+    MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
+        role=Role.kProximity, prefix="collision", visible_by_default=True,
+        default_color=Rgba(0.85, 0.55, 0.2, 0.5), delete_on_initialization_event=False))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyContextFromRoot(context)
@@ -30,6 +43,7 @@ def write_plan_html(robot: Robot, plan, path, frame_rate: float = 30.0) -> None:
         meshcat.SetTransform(f"targets/{k:03d}_{kind}", RigidTransform(np.asarray(x)))
     flange = robot.fk(plan.q)
     meshcat.SetLine("path", flange.T, 2.0, Rgba(0.2, 0.4, 0.9, 1.0))
+    frame_points(meshcat, np.vstack([flange, plan.targets, np.zeros((1, 3))]))  # and the base
 
     def set_frame(ctx, q):
         plant.SetPositions(plant_context, q)

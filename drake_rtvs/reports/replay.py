@@ -8,7 +8,7 @@ from pydrake.geometry import MeshcatAnimation, MeshcatVisualizer, Rgba
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_base.meshcat_replay import make_meshcat, write_static_html
+from drake_base.meshcat_replay import frame_points, make_meshcat, write_static_html
 from drake_rtvs.scenes.scene import Scene
 from drake_rtvs.scenes.scene_builder import add_scene
 
@@ -38,6 +38,8 @@ def write_run_html(scene: Scene, X_WC: np.ndarray, path, dt: float, frame_rate: 
     meshcat.SetTransform("goal", RigidTransform(scene.X_WC_goal))
     meshcat.SetLineSegments("camera/frustum", start, end, 3.0, Rgba(0.9, 0.2, 0.1, 1))
     meshcat.SetLine("path", X_WC[:, :3, 3].T.copy(), 2.0, Rgba(0.9, 0.5, 0.1, 1))
+    frame_points(meshcat, np.vstack([X_WC[:, :3, 3], scene.X_WC_goal[:3, 3]]), margin=2.0,
+                 min_radius=1.0)
     animation = MeshcatAnimation(frame_rate)
     times = np.arange(len(X_WC)) * dt
     for frame, t in enumerate(np.arange(0.0, times[-1] + 1e-9, 1.0 / frame_rate)):

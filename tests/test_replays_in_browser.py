@@ -1,0 +1,61 @@
+"""The Meshcat replays open in a real browser (headless Chromium, software WebGL) and show the
+scene: a broken replay (a script error, geometry that never loads) renders the empty viewer."""
+
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+pytestmark = pytest.mark.skipif(CHROMIUM is None,
+                                reason="needs chromium (apt-get install chromium)")
+
+
+def screenshot(html, png, tmp_path) -> np.ndarray:
+    """The page at 800 x 600 after its scripts ran, as a BGR image."""
+    import cv2
+
+    subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--use-angle=swiftshader",
+                    "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
+                    "--disable-background-networking", "--disable-component-update",
+                    "--disable-sync", f"--user-data-dir={tmp_path / 'profile'}",
+                    "--window-size=800,600", "--virtual-time-budget=15000",
+                    f"--screenshot={png}", html.resolve().as_uri()],
+                   capture_output=True, timeout=120, check=True)
+    image = cv2.imread(str(png))
+    assert image is not None, f"chromium wrote no screenshot of {html}"
+    return image
+
+
+def content_fraction(image: np.ndarray) -> float:
+    """Share of pixels that stand out from the viewer's smooth background (deviation from their
+    row's median colour above 30 levels); the empty viewer (grid and axes) scores under 1%."""
+    image = image[20:].astype(float)  # below the controls bar
+    deviation = np.abs(image - np.median(image, axis=1, keepdims=True)).max(axis=2)
+    return float(np.mean(deviation > 30))
+
+
+def test_pick_and_place_replay_shows_the_arm(tmp_path, panda):
+    from drake_pickplace import get_box, plan_layout, random_layout, write_plan_html
+
+    layout = random_layout(panda, 2, get_box("tabletop"), np.random.default_rng(1))
+    plan = plan_layout(panda, layout, "euclidean", "multi-ik")
+    html = tmp_path / "plan.html"
+    write_plan_html(panda, plan, html)
+    image = screenshot(html, tmp_path / "plan.png", tmp_path)
+    assert content_fraction(image) > 0.03
+
+
+def test_servo_replay_shows_the_scene(tmp_path):
+    from drake_rtvs import load_scene, write_run_html
+    from drake_rtvs.se3 import apply_twist
+
+    scene = load_scene("gallery_easy")
+    X = [scene.X_WC_initial]
+    for _ in range(10):
+        X.append(apply_twist(X[-1], np.array([0.1, 0.0, 0.1, 0.0, 0.05, 0.0]), 0.1))
+    html = tmp_path / "run.html"
+    write_run_html(scene, np.array(X), html, 0.1)
+    image = screenshot(html, tmp_path / "run.png", tmp_path)
+    assert content_fraction(image) > 0.03
