@@ -123,3 +123,26 @@ def test_shortest_layered_path_matches_brute_force():
 
     best = min(itertools.product(*layers), key=length)
     assert length(shortest_layered_path(q0, layers)) == pytest.approx(length(best))
+
+
+def test_joint_step_keeps_limits_and_lands_on_the_target(panda):
+    step = MetricIkStep(panda)
+    dt = step.options.dt
+    rng = np.random.default_rng(7)
+    q, q_target = panda.random_configurations(2, rng)
+    qd = np.zeros_like(q)
+    path = [q]
+    for _ in range(2000):
+        new = step.joint_step(q, qd, q_target)
+        assert np.all(np.abs(new) <= panda.velocity_limit + 1e-9)
+        assert np.all(np.abs(new - qd) <= panda.acceleration_limit * dt + 1e-9)
+        qd, q = new, q + new * dt
+        path.append(q)
+        if np.array_equal(q, q_target) or np.linalg.norm(q - q_target) < 1e-12:
+            break
+    path = np.array(path)
+    assert np.linalg.norm(path[-1] - q_target) < 1e-9
+    assert panda.within_limits(path)
+    # straight in joint space: the path is as long as the line (up to the first steps' turn)
+    assert np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)) < 1.02 * np.linalg.norm(
+        q_target - path[0])

@@ -15,9 +15,10 @@ Gauss-Newton step (w_rel -> 0, an end-effector straight line like differential I
 joint-space gradient of the learned value, -J^T H (x - x_f) (w_rel large), which is what moves the
 arm along the learned metric.
 
-Recovery. A leg stalls when it gains no 1% in distance over ``STALL_STEPS`` steps: the metric has
-led into a joint limit, a singular configuration or past the base, where no step of the linearised
-program makes progress. Given the target's IK solutions (``ik_solutions``), the stalled leg then
+Recovery. A leg stalls when it gains no 1% in distance over ``STALL_STEPS`` steps, or does not
+halve it over ``CREEP_STEPS``: the metric has led into a joint limit, a singular configuration or
+past the base, where the steps of the linearised program make no (or hardly any) progress.
+Given the target's IK solutions (``ik_solutions``), the stalled leg then
 finishes on the straight joint-space line to the solution nearest the stalled configuration
 (2 pi equivalents included), or, when that is shorter, the stalled part is dropped and the whole
 leg is the line from its start to the solution nearest there (legs are planned before they are
@@ -42,6 +43,9 @@ from drake_pickplace.ground_truth.arc_length import nearest_solution
 
 #: Steps without a 1% gain in distance after which a leg counts as stalled.
 STALL_STEPS = 40
+#: A leg whose distance does not halve in this many steps counts as stalled too (creeping along a
+#: joint limit or near a singular configuration; legs that converge halve it within ~75).
+CREEP_STEPS = 200
 
 
 @dataclass
@@ -148,19 +152,22 @@ def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
     qd = np.zeros_like(q) if qd_start is None else np.array(qd_start, float)
     path = [q.copy()]
     times = []
-    w_rel, best, since_best = o.w_rel, np.inf, 0
+    w_rel, best, since_best, last_stall, distances = o.w_rel, np.inf, 0, 0, []
     q_target, recovery = None, 0  # the IK solution a stalled leg heads for
     for k in range(o.max_steps):
         x = robot.fk(q)
         distance = float(np.linalg.norm(x - x_goal))
+        distances.append(distance)
         if distance <= o.tolerance:
             return LegResult(np.array(path), True, k, times, recovery)
         if distance < 0.99 * best:
             best, since_best = distance, 0
         else:
             since_best += 1
-        if since_best >= STALL_STEPS and q_target is None:
-            since_best = 0
+        creeping = (k - last_stall >= CREEP_STEPS
+                    and distance > 0.5 * distances[k - CREEP_STEPS])
+        if q_target is None and (since_best >= STALL_STEPS or creeping):
+            since_best, last_stall = 0, k
             solutions = np.empty((0, len(q))) if ik_solutions is None else ik_solutions(x_goal)
             if len(solutions):
                 lower, upper = robot.position_lower, robot.position_upper
