@@ -54,6 +54,7 @@ class ServoRun:
     velocity: np.ndarray  # (K, 6)
     t_control: np.ndarray  # (K,)
     t_flow: np.ndarray  # (K,)
+    loss: np.ndarray  # (K,) the law's flow loss per step (Fig. 3.4)
     status: str
     final_translation_error: float
     final_rotation_error_deg: float
@@ -73,7 +74,7 @@ class ServoRun:
     def save(self, path) -> None:
         save_npz(path, X_WC=self.X_WC, photometric_error=self.photometric_error,
                  velocity=self.velocity, t_control=self.t_control, t_flow=self.t_flow,
-                 status=np.array(self.status), meta=np.array(json.dumps(self.meta)))
+                 loss=self.loss, status=np.array(self.status), meta=np.array(json.dumps(self.meta)))
 
 
 def render_goal(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
@@ -216,7 +217,7 @@ def run_servo(scene: Scene, options: ServoOptions | None = None, progress=None) 
     return ServoRun(
         X_WC=X, photometric_error=column("photometric_error", K + 1),
         velocity=twists[:K].reshape(-1, 6), t_control=column("t_control", K),
-        t_flow=column("t_flow", K), status=status.label,
+        t_flow=column("t_flow", K), loss=column("loss", K), status=status.label,
         final_translation_error=final_t, final_rotation_error_deg=final_r,
         initial_translation_error=init_t, initial_rotation_error_deg=init_r,
         wall_time=time.perf_counter() - start, meta=meta)
