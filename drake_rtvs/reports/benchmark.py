@@ -25,7 +25,7 @@ def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed:
     import torch
 
     from drake_rtvs.scenes.scene import load_scene
-    from drake_rtvs.servo import ServoOptions, run_servo
+    from drake_rtvs.servo import ServoOptions, render_at, run_servo
 
     torch.set_num_threads(1)
     if variant not in VARIANTS:
@@ -41,7 +41,10 @@ def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed:
             "photometric_error": run.photometric_error, "X_WC": run.X_WC,
             "initial_t": run.initial_translation_error, "initial_r": run.initial_rotation_error_deg,
             "final_t": run.final_translation_error, "final_r": run.final_rotation_error_deg,
-            "length": run.trajectory_length}
+            "length": run.trajectory_length, "velocity": run.velocity, "loss": run.loss,
+            # Fig. 3.5: the images at termination and at the goal (half resolution)
+            "final_image": render_at(scene, run.X_WC[-1])[0][::2, ::2],
+            "goal_image": render_at(scene, scene.X_WC_goal)[0][::2, ::2]}
 
 
 def depth_mse_job(scene_name: str) -> dict:
@@ -158,6 +161,19 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path) -> None:
 
 
 def _figures(runs, controllers, scenes, out: Path) -> None:
+    from drake_rtvs.reports.figures import fig_3_4, fig_3_5
+
+    clean = [r for r in runs if r["noise"] == 0.0]
+    fig_3_5({(r["scene"], r["controller"]): (r["final_image"], r["goal_image"],
+                                             float(r["photometric_error"][-1])) for r in clean},
+            out / "fig_3_5_error_images")
+    # Fig. 3.4: the method's run on the first scene where it converged (else on the first scene).
+    method = [r for r in clean if r["controller"] == "rtvs"]
+    if method:
+        shown = next((r for r in method if r["status"] == "converged"), method[0])
+        fig_3_4(shown["photometric_error"], shown["loss"], shown["velocity"],
+                out / "fig_3_4_rtvs_run", f"Fig. 3.4: RTVS on {shown['scene']} "
+                                          f"({shown['status']}, {shown['steps']} steps)")
     import matplotlib
 
     matplotlib.use("Agg")
