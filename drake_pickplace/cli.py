@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from drake_base.atomic_io import check_writable
@@ -47,21 +48,24 @@ def _cmd_dataset_benchmark(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from drake_pickplace.ground_truth.dataset import load_dataset
+    from drake_pickplace.ground_truth.dataset import load_datasets
     from drake_pickplace.learning.checkpoints import save_checkpoint
     from drake_pickplace.learning.training import TrainConfig, train
 
     get_robot(args.robot)
     check_writable(args.out)
-    data, meta = load_dataset(args.data)
-    if meta.get("robot") != args.robot:
-        raise ValueError(f"dataset {args.data!r} is for robot {meta.get('robot')!r}, "
+    data, metas = load_datasets(args.data)
+    if metas[0].get("robot") != args.robot:
+        raise ValueError(f"dataset {args.data[0]!r} is for robot {metas[0].get('robot')!r}, "
                          f"not {args.robot!r}")
     config = TrainConfig(model=args.model, max_epochs=args.epochs,
                          patience=None if args.no_early_stopping else args.patience,
-                         seed=args.seed, diagonal=args.diagonal)
+                         seed=args.seed, diagonal=args.diagonal, hidden=args.hidden,
+                         features=args.features, symmetric=args.symmetric,
+                         learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
+                         batch_size=args.batch_size)
     model, kwargs, metrics, _ = train(data, config)
-    training = {"data": str(args.data), "dataset_meta": meta,
+    training = {"data": [str(path) for path in args.data], "dataset_meta": metas,
                 "command": "drake-pickplace " + " ".join(sys.argv[1:])}
     save_checkpoint(args.out, model, args.robot, kwargs, metrics, training)
     for split in ("train", "validation", "test"):
@@ -219,6 +223,24 @@ def _cmd_arrival_benchmark(args: argparse.Namespace) -> int:
     return 1 if any(row[4] for row in summary) else 0  # column 4: failed metric-IK plans
 
 
+def _cmd_figures(args: argparse.Namespace) -> int:
+    from drake_pickplace.reports.figures import make_figures
+
+    for path in args.runs:
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"--runs: no file {path!r} (a runs_*.csv of `benchmark`)")
+    for png in make_figures(args.robot, args.out_dir, args.runs, args.objects, args.seed):
+        print(f"wrote {png} (+ .csv)")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from drake_pickplace.reports.reproduce import reproduce
+
+    out = args.out_dir or ("out/reproduce_quick" if args.quick else "results")
+    return reproduce(args.robots, out, args.quick)
+
+
 def _add_executor_options(p) -> None:
     p.add_argument("--tolerance", type=positive_float, default=1e-3,
                    help="distance to each target that counts as reached (m)")
@@ -235,6 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_pickplace.ground_truth.arc_length import SOLVERS
     from drake_pickplace.ground_truth.dataset import ENGINES
     from drake_pickplace.ground_truth.task_space import BOXES
+    from drake_pickplace.learning.networks import FEATURES
+    from drake_pickplace.learning.training import LR_SCHEDULES
     from drake_pickplace.learning.value_functions import COSTS, NETWORKS
 
     robots, boxes = known_robots(), list(BOXES)
@@ -293,7 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add_subcommand(sub, "train", "train a value network on a ground-truth dataset")
     robot_option(p)
-    p.add_argument("--data", required=True, help="dataset .npz from `dataset`")
+    p.add_argument("--data", required=True, nargs="+",
+                   help="dataset .npz file(s) from `dataset` (several are concatenated)")
     p.add_argument("--model", choices=NETWORKS, required=True, help="network kind")
     p.add_argument("--out", required=True, help="checkpoint (.pt) to write")
     p.add_argument("--epochs", type=positive_int, default=5000, help="at most this many epochs")
@@ -303,6 +328,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="train all --epochs (the method's 5000)")
     p.add_argument("--diagonal", choices=["softplus", "relu"], default="softplus",
                    help="DeLaN diagonal activation (relu as in the method)")
+    p.add_argument("--features", choices=list(FEATURES), default="xyz",
+                   help="per-point inputs: xyz (the method) or polar (xyz plus the distance "
+                        "from and cos/sin of the angle around the base) (default: xyz)")
+    p.add_argument("--symmetric", action="store_true",
+                   help="build v(a, b) = v(b, a) into the network (default: off, as the method)")
+    p.add_argument("--hidden", type=positive_int, default=64,
+                   help="width of both hidden layers (default: 64, as the method)")
+    p.add_argument("--learning-rate", type=positive_float, default=1e-4,
+                   help="Adam learning rate (default: 1e-4, as the method)")
+    p.add_argument("--lr-schedule", choices=list(LR_SCHEDULES), default="constant",
+                   help="constant, or cosine annealing to zero over --epochs (default: constant)")
+    p.add_argument("--batch-size", type=positive_int, default=256,
+                   help="pairs per Adam step (default: 256, as the method)")
     p.add_argument("--seed", type=int, default=0, help="seed of the weights and batches")
     p.set_defaults(func=_cmd_train)
 
@@ -361,6 +399,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the layout")
     out_dir_option(p, "out/demo")
     p.set_defaults(func=_cmd_demo)
+
+    p = add_subcommand(sub, "figures", "Figs. 4.4 and 4.8 (and 4.7 from benchmark runs)")
+    robot_option(p)
+    p.add_argument("--runs", nargs="*", default=[],
+                   help="runs_*.csv files of `benchmark` for Fig. 4.7 (default: none)")
+    p.add_argument("--objects", type=positive_int, default=10,
+                   help="objects of the Fig. 4.8 layout")
+    p.add_argument("--seed", type=int, default=0, help="seed of the pair and the layout")
+    out_dir_option(p, "out/figures")
+    p.set_defaults(func=_cmd_figures)
+
+    p = add_subcommand(sub, "reproduce",
+                       "every pick-and-place table and figure, stage by stage (resumes)")
+    robot_option(p, many=True)
+    p.add_argument("--quick", action="store_true",
+                   help="small sizes for a first look in minutes; every file marked QUICK_")
+    p.add_argument("--out-dir", default=None,
+                   help="results folder (default: results, or out/reproduce_quick with --quick)")
+    p.set_defaults(func=_cmd_reproduce)
 
     p = add_subcommand(sub, "benchmark", "Tables 4.1, 4.2 and Figs. 4.5/4.6 for every robot")
     robot_option(p, many=True)

@@ -99,6 +99,13 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    from drake_rtvs.reports.reproduce import reproduce
+
+    return reproduce(args.out_dir or ("out/reproduce_quick" if args.quick else "results"),
+                     args.quick)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from drake_rtvs.control.dcem import APPLY_MODES
     from drake_rtvs.control.laws import FRONT_ENDS
@@ -160,6 +167,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="parallel processes (default: all cores)")
     p.add_argument("--seed", type=int, default=0, help="seed of the controllers and the noise")
     p.set_defaults(func=_cmd_benchmark)
+
+    p = add_subcommand(sub, "reproduce", "every RTVS table and figure, stage by stage (resumes)")
+    p.add_argument("--quick", action="store_true",
+                   help="two scenes, rtvs and dfvs, a short budget; every file marked QUICK_")
+    p.add_argument("--out-dir", default=None,
+                   help="results folder (default: results, or out/reproduce_quick with --quick)")
+    p.set_defaults(func=_cmd_reproduce)
 
     p = add_subcommand(sub, "demo", "RTVS and DFVS on one scene: comparison, replay, error plot")
     p.add_argument("--scene", default="gallery_easy", help="a shipped scene's name or YAML path")

@@ -119,3 +119,64 @@ def fig_4_8(trajectories: dict[str, np.ndarray], stem, points_per_executor: int 
     fig.tight_layout()
     return save_figure(fig, stem, ["executor", "joint_arc_rad", "tsne_spread"], rows,
                        "Fig. 4.8: t-SNE cluster spread per executor")
+
+
+def read_runs(paths) -> list[dict]:
+    """Benchmark rows from ``runs_*.csv`` files (as ``drake-pickplace benchmark`` writes them)."""
+    import csv
+
+    rows = []
+    for path in paths:
+        with open(path, newline="") as f:
+            for row in csv.DictReader(f):
+                row["objects"] = int(row["objects"])
+                row["arc_length"] = float(row["arc_length"] or "nan")
+                rows.append(row)
+    return rows
+
+
+def make_figures(robot_name: str, out_dir, runs=(), objects: int = 10, seed: int = 0,
+                 executors=None) -> list[Path]:
+    """Fig. 4.4 (a seed-box start-goal pair by every executor), Fig. 4.8 (one ``objects``-object
+    layout in the DeLaN order by every executor) and, from benchmark ``runs`` CSV files, Fig.
+    4.7; executors that fail are left out of a figure and named in its title."""
+    from drake_base.robots import get_robot
+    from drake_pickplace.execution.executors import EXECUTORS, make_executor
+    from drake_pickplace.execution.legs import ExecutorSettings
+    from drake_pickplace.execution.planning import plan_layout
+    from drake_pickplace.learning.value_functions import get_cost
+    from drake_pickplace.reports.benchmark import benchmark_layout
+
+    robot = get_robot(robot_name)
+    executors = list(executors or EXECUTORS)
+    out = Path(out_dir)
+    delan = get_cost(robot_name, "delan")
+    settings = ExecutorSettings(seed=seed)
+    pair = benchmark_layout(robot, "seed", 1, 0, seed)
+    paths, failed = {}, []
+    for name in executors:
+        try:
+            paths[name] = make_executor(robot, name, settings, delan)(
+                pair.start_q, pair.picks[:1])[0]
+        except RuntimeError:
+            failed.append(name)
+    note = f" ({', '.join(failed)} failed)" if failed else ""
+    written = [fig_4_4(robot, paths, out / f"fig_4_4_{robot_name}",
+                       f"Fig. 4.4: one start-goal pair, {robot_name}{note}")]
+    layout = benchmark_layout(robot, "seed", objects, 0, seed)
+    trajectories, failed = {}, []
+    for name in executors:
+        try:
+            trajectories[name] = plan_layout(robot, layout, "delan", name, settings,
+                                             metric_cost=delan).q
+        except RuntimeError:
+            failed.append(name)
+    note = f" ({', '.join(failed)} failed)" if failed else ""
+    written.append(fig_4_8(trajectories, out / f"fig_4_8_{robot_name}", seed=seed,
+                           title=f"Fig. 4.8: t-SNE of {objects}-object trajectories, "
+                                 f"{robot_name}{note}"))
+    rows = [r for r in read_runs(runs) if r["robot"] == robot_name]
+    if rows:
+        written.append(fig_4_7(rows, out / f"fig_4_7_{robot_name}",
+                               title=f"Fig. 4.7: arc length per executor, {robot_name}"))
+    return written

@@ -1,0 +1,22 @@
+"""``drake-rtvs reproduce``: every RTVS table and figure of the thesis (Tables 3.1-3.4, Figs.
+3.3-3.6) and the demo, regenerated stage by stage into one folder."""
+
+from __future__ import annotations
+
+from drake_base.reproduce import Stage, run_stages
+
+
+def stages(quick: bool) -> list[Stage]:
+    """The stages in order; ``quick`` runs two cheap scenes, the method and DFVS, a short
+    budget, for a first look in a few minutes."""
+    bench = (["--scenes", "gallery_easy", "photo_wall", "--controllers", "rtvs", "dfvs",
+              "--max-steps", "400", "--noise", "0.05"] if quick else [])
+    return [Stage("rtvs", ("benchmark", "--out-dir", "{out}", *bench),
+                  "Tables 3.1-3.4, Figs. 3.3-3.6"),
+            Stage("rtvs_demo", ("demo", "--out-dir", "{out}"), "the RTVS demo")]
+
+
+def reproduce(out_dir, quick: bool = False) -> int:
+    from drake_rtvs.cli import main
+
+    return run_stages(main, stages(quick), out_dir, quick)
