@@ -44,9 +44,12 @@ def test_every_executor_plan_is_valid(robot_name, executor, small_layouts, reque
 
 def test_oracle_is_a_lower_bound(panda, small_layouts):
     layout = small_layouts["panda"]
-    arcs = {e: plan_layout(panda, layout, "euclidean", e).arc_length
-            for e in ("oracle", "multi-ik", "robotsp")}
+    plans = {e: plan_layout(panda, layout, "euclidean", e) for e in ("oracle", "multi-ik",
+                                                                      "robotsp")}
+    arcs = {e: plan.arc_length for e, plan in plans.items()}
     assert arcs["oracle"] <= arcs["robotsp"] + 1e-6 and arcs["robotsp"] <= arcs["multi-ik"] + 1e-6
+    # Whether the oracle kept SNOPT's solution or fell back to its RoboTSP start is recorded.
+    assert isinstance(plans["oracle"].meta["executor_stats"]["oracle_fallback"], str)
 
 
 def test_metric_ik_tolerance_and_budget(panda):
@@ -146,3 +149,31 @@ def test_joint_step_keeps_limits_and_lands_on_the_target(panda):
     # straight in joint space: the path is as long as the line (up to the first steps' turn)
     assert np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)) < 1.02 * np.linalg.norm(
         q_target - path[0])
+
+
+#: Layouts where metric IK used to miss a target (issue 13): the README demo's depot return on
+#: the Panda, and benchmark layouts (seed box, 10 objects, seed 0) that crept along a joint limit
+#: or near a singular configuration until the step budget ran out.
+USED_TO_FAIL = [("panda", "demo", 20), ("panda", 7, 3), ("ur5e", 5, 19)]
+
+
+@pytest.mark.parametrize("robot_name,layout_index,target", USED_TO_FAIL)
+def test_metric_ik_arrives_where_it_used_to_fail(robot_name, layout_index, target, request):
+    from drake_pickplace.ground_truth.task_space import SEED_BOX
+    from drake_pickplace.reports.benchmark import benchmark_layout
+
+    robot = request.getfixturevalue(robot_name)
+    if layout_index == "demo":
+        layout, settings = random_layout(robot, 10, SEED_BOX, np.random.default_rng(0)), None
+    else:
+        layout = benchmark_layout(robot, "seed", 10, layout_index, 0)
+        settings = ExecutorSettings(seed=layout_index)
+    plan = plan_layout(robot, layout, "delan", "metric-ik", settings)  # checks arrival, limits
+    error = np.linalg.norm(robot.fk(plan.q[plan.target_index]) - plan.targets, axis=1)
+    assert len(plan.targets) == 21 and np.all(error <= 1e-3 + 1e-9)
+    assert robot.within_limits(plan.q)
+    speed = np.abs(np.diff(plan.q, axis=0)) / np.diff(plan.t)[:, None]
+    assert np.all(speed <= robot.velocity_limit * 1.001)
+    stats = plan.meta["executor_stats"]
+    assert 1 <= stats["recovery_legs"] <= 2 * layout.num_objects + 1
+    assert 0 < stats["recovery_steps"] < stats["steps"]

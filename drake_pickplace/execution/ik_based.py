@@ -13,6 +13,7 @@ from drake_base.robots import Robot
 from drake_pickplace.execution.legs import (
     ExecutionError,
     ExecutorSettings,
+    Legs,
     joint_line,
     path_arc_length,
 )
@@ -123,11 +124,18 @@ def oracle(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.nda
             prog.AddCost(sqrt(d.dot(d) + eps))
     prog.SetInitialGuess(q, init)
     result = SnoptSolver().Solve(prog)
-    best = result.GetSolution(q) if result.is_success() else init
+    best = result.GetSolution(q)
     reached = np.linalg.norm(robot.fk(best) - np.asarray(targets), axis=1) <= settings.tolerance
-    if not reached.all() or not robot.within_limits(best):
+    # Every fallback to the RoboTSP path is recorded (plans copy the stats to their meta).
+    fallback = None
+    if not result.is_success():
+        fallback = f"snopt: {result.get_solution_result().name}"
+    elif not reached.all() or not robot.within_limits(best):
+        fallback = "snopt solution misses a target or a limit"
+    elif (path_arc_length([np.vstack([q0[None], best])])
+          > path_arc_length([np.vstack([q0[None], init])])):
+        fallback = "snopt solution longer than its start"
+    if fallback is not None:
         best = init
-    total = path_arc_length([np.vstack([q0[None], best])])
-    if total > path_arc_length([np.vstack([q0[None], init])]):
-        best = init
-    return [joint_line(a, b) for a, b in zip(np.vstack([q0[None], best[:-1]]), best)]
+    legs = [joint_line(a, b) for a, b in zip(np.vstack([q0[None], best[:-1]]), best)]
+    return Legs(legs, {"oracle_fallback": fallback or "none"})
