@@ -1,3 +1,4 @@
+import itertools
 import json
 import os
 import subprocess
@@ -13,13 +14,18 @@ from drake_pickplace.sequencing.routing import (
     EXACT_MAX_OBJECTS,
     TERMINATIONS,
     check_route,
-    solve_brute_force,
     solve_exact,
     solve_routing,
     solve_sequence,
     tour_cost,
     tour_nodes,
 )
+
+
+def solve_brute_force(cost: np.ndarray) -> float:
+    """The optimal tour cost over every order (M <= 7)."""
+    M = (len(cost) - 1) // 2
+    return min(tour_cost(cost, list(p)) for p in itertools.permutations(range(M)))
 
 
 def _asymmetric_costs(M, rng):
@@ -34,7 +40,7 @@ def test_exact_dp_matches_brute_force():
         for _ in range(3):
             C = _asymmetric_costs(M, rng)
             exact = solve_exact(C)
-            assert exact.cost == pytest.approx(solve_brute_force(C).cost)
+            assert exact.cost == pytest.approx(solve_brute_force(C))
             assert exact.cost == pytest.approx(tour_cost(C, exact.order))
             assert exact.termination == "exact" and sorted(exact.order) == list(range(M))
 

@@ -23,7 +23,6 @@ the full matrix first, so the solver's objective equals the recomputed scaled to
 
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import dataclass
 
@@ -243,10 +242,3 @@ def solve_sequence(cost: np.ndarray, time_limit: float | None = None,
     if num_objects_of(cost) <= min(exact_max_objects, EXACT_LIMIT):
         return solve_exact(cost)
     return solve_routing(cost, time_limit)
-
-
-def solve_brute_force(cost: np.ndarray) -> Sequence:
-    """Every permutation (tests only, M <= 7)."""
-    M = (len(cost) - 1) // 2
-    best = min(itertools.permutations(range(M)), key=lambda p: tour_cost(cost, list(p)))
-    return Sequence(list(best), tour_cost(cost, list(best)), 0.0, -1)
