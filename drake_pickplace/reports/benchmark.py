@@ -19,8 +19,10 @@ from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.execution.executors import EXECUTORS, make_executor
 from drake_pickplace.execution.legs import ExecutorSettings, path_arc_length
+from drake_pickplace.ground_truth.task_space import BOXES
 
-BOX_NAMES = ("seed", "tabletop")
+#: The task-space boxes in a fixed order (a box's index seeds its layouts).
+BOX_NAMES = tuple(BOXES)
 
 
 @dataclass
