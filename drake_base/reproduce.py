@@ -29,6 +29,20 @@ class Stage:
     what: str
 
 
+def add_reproduce_arguments(parser, quick_help: str) -> None:
+    """``--quick`` and ``--out-dir`` of a ``reproduce`` subcommand."""
+    parser.add_argument("--quick", action="store_true",
+                        help=f"{quick_help}; every file marked {QUICK_PREFIX}")
+    parser.add_argument("--out-dir", default=None,
+                        help="results folder (default: results, or out/reproduce_quick with "
+                             "--quick)")
+
+
+def results_folder(out_dir, quick: bool) -> Path:
+    """``out_dir``, or the default results folder of the mode."""
+    return Path(out_dir or ("out/reproduce_quick" if quick else "results"))
+
+
 def stage_done(folder: Path, argv: Sequence[str], quick: bool) -> bool:
     """True when ``folder`` holds a stage finished with these arguments and mode."""
     marker = folder / MARKER

@@ -8,6 +8,7 @@ import sys
 
 from drake_base.atomic_io import check_writable
 from drake_base.cli_support import add_subcommand, positive_float, positive_int, run_main
+from drake_base.reproduce import add_reproduce_arguments, results_folder
 from drake_base.robots import get_robot
 
 
@@ -237,8 +238,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.reproduce import reproduce
 
-    out = args.out_dir or ("out/reproduce_quick" if args.quick else "results")
-    return reproduce(args.robots, out, args.quick)
+    return reproduce(args.robots, results_folder(args.out_dir, args.quick), args.quick)
 
 
 def _add_executor_options(p) -> None:
@@ -413,10 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = add_subcommand(sub, "reproduce",
                        "every pick-and-place table and figure, stage by stage (resumes)")
     robot_option(p, many=True)
-    p.add_argument("--quick", action="store_true",
-                   help="small sizes for a first look in minutes; every file marked QUICK_")
-    p.add_argument("--out-dir", default=None,
-                   help="results folder (default: results, or out/reproduce_quick with --quick)")
+    add_reproduce_arguments(p, "small sizes for a first look in minutes")
     p.set_defaults(func=_cmd_reproduce)
 
     p = add_subcommand(sub, "benchmark", "Tables 4.1, 4.2 and Figs. 4.5/4.6 for every robot")

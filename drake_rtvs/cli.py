@@ -7,6 +7,7 @@ import argparse
 from drake_base.atomic_io import check_writable
 from drake_base.cli_support import add_subcommand, nonnegative_float, positive_int, run_main
 from drake_base.progress import progress_bar
+from drake_base.reproduce import add_reproduce_arguments, results_folder
 
 
 def _quiet_torch() -> None:
@@ -102,8 +103,7 @@ def _cmd_demo(args) -> int:
 def _cmd_reproduce(args) -> int:
     from drake_rtvs.reports.reproduce import reproduce
 
-    return reproduce(args.out_dir or ("out/reproduce_quick" if args.quick else "results"),
-                     args.quick)
+    return reproduce(results_folder(args.out_dir, args.quick), args.quick)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -169,10 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_benchmark)
 
     p = add_subcommand(sub, "reproduce", "every RTVS table and figure, stage by stage (resumes)")
-    p.add_argument("--quick", action="store_true",
-                   help="two scenes, rtvs and dfvs, a short budget; every file marked QUICK_")
-    p.add_argument("--out-dir", default=None,
-                   help="results folder (default: results, or out/reproduce_quick with --quick)")
+    add_reproduce_arguments(p, "two scenes, rtvs and dfvs, a short budget")
     p.set_defaults(func=_cmd_reproduce)
 
     p = add_subcommand(sub, "demo", "RTVS and DFVS on one scene: comparison, replay, error plot")
