@@ -8,6 +8,7 @@ Public API (stable; each name loads its module on first use)::
         sequence_layout,     # the pick-and-place order (capacity-1 routing)
         plan_layout, Plan, EXECUTORS, ExecutorSettings, ExecutionError,
         ValueFunction, MetricIKController, build_metric_ik_diagram,   # Drake systems
+        get_cost_to_go, CostToGoSolver, ValueIkController,   # V(q, x): beyond the thesis
         write_plan_html,     # Meshcat replay of a plan
     )
 """
@@ -31,6 +32,9 @@ _API = {
     "MetricIKController": "drake_pickplace.execution.systems",
     "build_metric_ik_diagram": "drake_pickplace.execution.systems",
     "write_plan_html": "drake_pickplace.reports.replay",
+    "get_cost_to_go": "drake_pickplace.learning.cost_to_go",
+    "CostToGoSolver": "drake_pickplace.ground_truth.cost_to_go",
+    "ValueIkController": "drake_pickplace.execution.systems",
 }
 __all__ = sorted(_API)
 __getattr__, __dir__ = lazy_api(__name__, _API)

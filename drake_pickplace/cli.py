@@ -40,6 +40,24 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_cost_to_go_dataset(args: argparse.Namespace) -> int:
+    from drake_pickplace.ground_truth.cost_to_go import (
+        CostToGoConfig,
+        CostToGoWriter,
+        load_cost_to_go_dataset,
+        summarize,
+    )
+
+    config = CostToGoConfig(robot=args.robot, samples=args.samples, box=args.box, seed=args.seed,
+                            configurations_per_target=args.configurations_per_target,
+                            ik_starts=args.ik_starts, refine_starts=args.refine_starts,
+                            chunk_size=args.chunk_size)
+    path = CostToGoWriter(config, args.out).run(workers=args.workers)  # validates first
+    print(summarize(*load_cost_to_go_dataset(path)))
+    print(f"wrote {path}")
+    return 0
+
+
 def _cmd_dataset_benchmark(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.dataset_benchmark import run_dataset_benchmark
 
@@ -70,6 +88,40 @@ def _cmd_train(args: argparse.Namespace) -> int:
         m = metrics[split]
         print(f"{split:>10}: mse {m['mse']:.5f} rad^2, median relative error "
               f"{100 * m['median_relative']:.2f}%")
+    print(f"wrote {args.out} ({metrics['epochs']} epochs, {metrics['train_seconds']:.0f} s)")
+    return 0
+
+
+def _cmd_train_cost_to_go(args: argparse.Namespace) -> int:
+    from drake_pickplace.ground_truth.cost_to_go import load_cost_to_go_dataset
+    from drake_pickplace.learning.cost_to_go import (
+        CostToGoTrainConfig,
+        save_cost_to_go,
+        train_cost_to_go,
+    )
+
+    get_robot(args.robot)
+    check_writable(args.out)
+    data, meta = load_cost_to_go_dataset(args.data)
+    heldout, heldout_meta = (None, None) if args.heldout is None else \
+        load_cost_to_go_dataset(args.heldout)
+    for path, m in ((args.data, meta), (args.heldout, heldout_meta)):
+        if m is not None and m.get("robot") != args.robot:
+            raise ValueError(f"dataset {path!r} is for robot {m.get('robot')!r}, "
+                             f"not {args.robot!r}")
+    config = CostToGoTrainConfig(hidden=args.hidden, layers=args.layers,
+                                 learning_rate=args.learning_rate, batch_size=args.batch_size,
+                                 max_epochs=args.epochs, patience=args.patience, seed=args.seed)
+    cost, metrics = train_cost_to_go(data, args.robot, config, heldout)
+    training = {"data": args.data, "heldout": args.heldout, "dataset_meta": meta,
+                "command": "drake-pickplace " + " ".join(sys.argv[1:])}
+    save_cost_to_go(args.out, cost, training)
+    for split in ("train", "validation", "heldout"):
+        if split in metrics:
+            m = metrics[split]
+            print(f"{split:>10}: V median relative error {100 * m['median_relative']:.2f}% "
+                  f"(p90 {100 * m['p90_relative']:.2f}%), MAE {m['mae']:.4f} rad, q* median "
+                  f"error {m['q_star_median_error']:.4f} rad")
     print(f"wrote {args.out} ({metrics['epochs']} epochs, {metrics['train_seconds']:.0f} s)")
     return 0
 
@@ -232,6 +284,15 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_value_ik_figure(args: argparse.Namespace) -> int:
+    from drake_pickplace.reports.value_ik_figure import value_ik_figure
+
+    png = value_ik_figure(args.robot, args.out_dir, objects=args.objects, seed=args.seed,
+                          box=args.box, sequencer=args.sequencer)
+    print(f"wrote {png} (+ .csv)")
+    return 0
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.reproduce import reproduce
 
@@ -251,6 +312,7 @@ def _add_executor_options(p) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from drake_base.robots import known_robots
     from drake_pickplace.execution.executors import EXECUTORS
+    from drake_pickplace.execution.planning import SEQUENCERS
     from drake_pickplace.ground_truth.arc_length import SOLVERS
     from drake_pickplace.ground_truth.dataset import ENGINES
     from drake_pickplace.ground_truth.task_space import BOXES
@@ -298,6 +360,28 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pairs per resumable unit of work")
     p.set_defaults(func=_cmd_dataset)
 
+    p = add_subcommand(sub, "cost-to-go-dataset",
+                       "ground-truth V(q, x) = min ||q - q'|| s.t. FK(q') = x, and q*")
+    robot_option(p)
+    p.add_argument("--samples", type=positive_int, required=True,
+                   help="number of (configuration, target) samples")
+    p.add_argument("--out", required=True, help="the .npz file to write")
+    p.add_argument("--box", default="seed", choices=boxes,
+                   help="task-space box the targets are drawn from")
+    p.add_argument("--configurations-per-target", type=positive_int, default=16,
+                   help="configurations paired with each target")
+    p.add_argument("--ik-starts", type=positive_int, default=24,
+                   help="IK starts per target whose solutions are the candidates")
+    p.add_argument("--refine-starts", type=positive_int, default=2,
+                   help="nearest candidates each sample's program starts from")
+    p.add_argument("--chunk-size", type=positive_int, default=256,
+                   help="samples per resumable unit of work")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="worker processes (default: all cores)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the targets, configurations and IK starts")
+    p.set_defaults(func=_cmd_cost_to_go_dataset)
+
     p = add_subcommand(sub, "dataset-benchmark",
                        "throughput, success rate, starts-vs-value and eq. 4.1 agreement")
     robot_option(p, many=True)
@@ -324,6 +408,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="DeLaN diagonal activation (relu as in the method)")
     p.add_argument("--seed", type=int, default=0, help="seed of the weights and batches")
     p.set_defaults(func=_cmd_train)
+
+    p = add_subcommand(sub, "train-cost-to-go",
+                       "train the V(q, x) and q*(q, x) network on a cost-to-go dataset")
+    robot_option(p)
+    p.add_argument("--data", required=True, help="dataset .npz from `cost-to-go-dataset`")
+    p.add_argument("--heldout", default=None,
+                   help="independent dataset .npz to report errors on (default: none)")
+    p.add_argument("--out", required=True, help="checkpoint (.pt) to write")
+    p.add_argument("--epochs", type=positive_int, default=400, help="at most this many epochs")
+    p.add_argument("--patience", type=positive_int, default=40,
+                   help="stop after this many epochs without validation improvement")
+    p.add_argument("--hidden", type=positive_int, default=256, help="width of the hidden layers")
+    p.add_argument("--layers", type=positive_int, default=3, help="number of hidden layers")
+    p.add_argument("--learning-rate", type=positive_float, default=1e-3,
+                   help="Adam learning rate, cosine-annealed to zero over --epochs")
+    p.add_argument("--batch-size", type=positive_int, default=256, help="samples per Adam step")
+    p.add_argument("--seed", type=int, default=0, help="seed of the weights and batches")
+    p.set_defaults(func=_cmd_train_cost_to_go)
 
     p = add_subcommand(sub, "value", "evaluate an arc-length cost on query pairs")
     robot_option(p)
@@ -366,8 +468,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = add_subcommand(sub, "plan", "sequence and execute a layout; a retimed joint trajectory")
     robot_option(p)
     p.add_argument("--objects", required=True, help="objects YAML file")
-    p.add_argument("--sequencer", choices=COSTS, default="delan",
-                   help="edge cost of the routing")
+    p.add_argument("--sequencer", choices=SEQUENCERS, default="delan",
+                   help="edge cost of the routing, or value (the cost-to-go rolled along the "
+                        "chain)")
     p.add_argument("--executor", choices=EXECUTORS, default="metric-ik",
                    help="how each leg is executed")
     p.add_argument("--out", required=True, help="PLAN.npz to write")
@@ -391,6 +494,17 @@ def build_parser() -> argparse.ArgumentParser:
     out_dir_option(p, "out/figures")
     p.set_defaults(func=_cmd_figures)
 
+    p = add_subcommand(sub, "value-ik-figure",
+                       "one task executed by metric-ik and by value-ik: joint paths side by side")
+    robot_option(p)
+    p.add_argument("--objects", type=positive_int, default=6, help="objects in the layout")
+    p.add_argument("--box", choices=boxes, default="seed", help="task-space box of the layout")
+    p.add_argument("--sequencer", choices=SEQUENCERS, default="delan",
+                   help="the order both executors follow")
+    p.add_argument("--seed", type=int, default=0, help="seed of the layout, as in `benchmark`")
+    out_dir_option(p, "out/figures")
+    p.set_defaults(func=_cmd_value_ik_figure)
+
     p = add_subcommand(sub, "reproduce",
                        "every pick-and-place table and figure, stage by stage (resumes)")
     robot_option(p, many=True)
@@ -404,8 +518,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--layouts", type=positive_int, default=10, help="layouts per size and box")
     p.add_argument("--sizes", type=positive_int, nargs="+", default=[4, 6, 10, 20, 50],
                    help="numbers of objects")
-    p.add_argument("--sequencers", nargs="+", choices=COSTS, default=list(COSTS),
-                   help="edge costs of the routing")
+    p.add_argument("--sequencers", nargs="+", choices=SEQUENCERS, default=list(COSTS),
+                   help="edge costs of the routing, or value (the cost-to-go rolled along the "
+                        "chain)")
     p.add_argument("--executors", nargs="+", choices=EXECUTORS, default=list(EXECUTORS),
                    help="executors to compare")
     p.add_argument("--boxes", nargs="+", choices=boxes, default=boxes,

@@ -15,8 +15,9 @@ from drake_base.robots import Robot
 from drake_pickplace.execution import ik_based, reactive
 from drake_pickplace.execution.legs import ExecutorSettings
 
-#: Every executor, in the order of the method's tables; ``metric-ik`` is the method.
-EXECUTORS = ("metric-ik", "jac-ik", "pybullet-ik", "multi-ik", "robotsp", "oracle")
+#: Every executor, in the order of the method's tables; ``metric-ik`` is the method, ``value-ik``
+#: rides the configuration-aware cost-to-go (beyond the thesis).
+EXECUTORS = ("metric-ik", "value-ik", "jac-ik", "pybullet-ik", "multi-ik", "robotsp", "oracle")
 
 Executor = Callable[[np.ndarray, np.ndarray], list[np.ndarray]]
 
@@ -35,6 +36,10 @@ def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = N
             metric_cost = get_cost(robot.name, "delan")
         return lambda q0, targets: reactive.metric_ik(robot, q0, targets, settings,
                                                       metric_cost.metric)
+    if name == "value-ik":
+        from drake_pickplace.execution.value_ik import value_ik
+
+        return lambda q0, targets: value_ik(robot, q0, targets, settings)
     function = {"jac-ik": reactive.jac_ik, "pybullet-ik": reactive.pybullet_ik,
                 "multi-ik": ik_based.multi_ik, "robotsp": ik_based.robotsp,
                 "oracle": ik_based.oracle}[name]

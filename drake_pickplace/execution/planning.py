@@ -18,9 +18,22 @@ from drake_base.versions import package_versions
 from drake_pickplace.execution.executors import make_executor
 from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, path_arc_length
 from drake_pickplace.execution.retiming import retime_leg
-from drake_pickplace.learning.value_functions import get_cost
+from drake_pickplace.learning.value_functions import COSTS, get_cost
 from drake_pickplace.sequencing.layout import Layout
 from drake_pickplace.sequencing.sequence import sequence_layout
+
+#: Every sequencer: an edge cost of the routing, or ``value`` (the learned cost-to-go rolled
+#: along the chain, :mod:`~drake_pickplace.sequencing.value_order`).
+SEQUENCERS = (*COSTS, "value")
+
+
+def layout_order(robot: Robot, layout: Layout, sequencer: str) -> list[int]:
+    """The object order of ``layout`` under ``sequencer`` (one of :data:`SEQUENCERS`)."""
+    if sequencer == "value":
+        from drake_pickplace.sequencing.value_order import value_sequence
+
+        return value_sequence(robot, layout)["order"]
+    return sequence_layout(layout, get_cost(robot.name, sequencer))["order"]
 
 
 @dataclass
@@ -72,7 +85,7 @@ def plan_layout(robot: Robot, layout: Layout, sequencer: str, executor: str,
     settings = settings or ExecutorSettings()
     start = time.perf_counter()
     if order is None:
-        order = sequence_layout(layout, get_cost(robot.name, sequencer))["order"]
+        order = layout_order(robot, layout, sequencer)
     sequence_time = time.perf_counter() - start
     targets = ordered_targets(layout, order)
     run = make_executor(robot, executor, settings, metric_cost)

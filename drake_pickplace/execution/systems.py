@@ -97,6 +97,70 @@ class MetricIKController(LeafSystem):
         discrete_state.get_mutable_vector().SetFromVector(qd)
 
 
+class ValueIkController(LeafSystem):
+    """The ``value-ik`` executor as a controller (beyond the thesis).
+
+    .. pydrake_system::
+
+        name: ValueIkController
+        input_ports:
+        - measured_position
+        - goal
+        output_ports:
+        - commanded_velocity
+
+    Every ``dt`` it moves toward the cost-to-go network's predicted nearest solution q*(q, goal)
+    (:func:`~drake_pickplace.execution.value_ik.value_ik_velocity`); once the prediction is
+    within ``HANDOVER`` rad it solves the exact refine program once and heads for that solution
+    (held in a second discrete state group: the solution, its goal and a flag). The joint
+    velocity is the first discrete state group; zero once the flange is within tolerance of
+    ``goal``.
+    """
+
+    def __init__(self, robot, cost_to_go=None, settings=None):
+        from drake_pickplace.execution.legs import ExecutorSettings
+        from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep
+
+        super().__init__()
+        if cost_to_go is None:
+            from drake_pickplace.learning.cost_to_go import get_cost_to_go
+
+            cost_to_go = get_cost_to_go(robot.name)
+        self._robot = robot
+        self._cost_to_go = cost_to_go
+        self._settings = settings or ExecutorSettings()
+        self._step = MetricIkStep(robot, MetricIkOptions(dt=self._settings.dt,
+                                                         tolerance=self._settings.tolerance))
+        n = robot.num_positions
+        self._q = self.DeclareVectorInputPort("measured_position", n)
+        self._goal = self.DeclareVectorInputPort("goal", 3)
+        velocity = self.DeclareDiscreteState(n)
+        self.DeclareDiscreteState(n + 4)  # the corrected solution, its goal, whether it is set
+        self.DeclarePeriodicDiscreteUpdateEvent(self._settings.dt, 0.0, self._update)
+        self.DeclareStateOutputPort("commanded_velocity", velocity)
+
+    def _update(self, context, discrete_state):
+        from drake_pickplace.execution.value_ik import HANDOVER, exact_solution, value_ik_velocity
+
+        q = self._q.Eval(context)
+        goal = self._goal.Eval(context)
+        qd_prev = context.get_discrete_state(0).CopyToVector()
+        held = context.get_discrete_state(1).CopyToVector()
+        n = len(q)
+        if np.linalg.norm(self._robot.fk(q) - goal) <= self._settings.tolerance:
+            qd = np.zeros(n)
+        elif held[-1] > 0.5 and np.array_equal(held[n:n + 3], goal):
+            qd = self._step.joint_step(q, qd_prev, held[:n])
+        else:
+            qd, q_star = value_ik_velocity(self._step, self._cost_to_go, q, qd_prev, goal)
+            if np.linalg.norm(q_star - q) <= HANDOVER:
+                target, _ = exact_solution(self._robot, q, goal, q_star, self._settings)
+                held = np.concatenate([target, goal, [1.0]])
+                qd = self._step.joint_step(q, qd_prev, target)
+        discrete_state.get_mutable_vector(0).SetFromVector(qd)
+        discrete_state.get_mutable_vector(1).SetFromVector(held)
+
+
 def build_metric_ik_diagram(robot, cost, goal: np.ndarray, *, q0: np.ndarray | None = None,
                             options=None, meshcat=None):
     """The metric-IK loop as a Diagram: ``controller`` (:class:`MetricIKController`), ``value``

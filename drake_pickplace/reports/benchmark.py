@@ -63,9 +63,7 @@ def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequ
                executors, exact_max_objects: int) -> list[dict]:
     """Every sequencer x executor on one layout: rows of arc length, duration, status."""
     from drake_base.robots import get_robot
-    from drake_pickplace.execution.planning import plan_layout
-    from drake_pickplace.learning.value_functions import get_cost
-    from drake_pickplace.sequencing.sequence import sequence_layout
+    from drake_pickplace.execution.planning import layout_order, plan_layout
 
     robot = get_robot(robot_name)
     layout = benchmark_layout(robot, box, size, index, seed)
@@ -73,7 +71,7 @@ def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequ
     for sequencer in sequencers:
         if sequencer == "exact" and size > exact_max_objects:
             continue
-        order = sequence_layout(layout, get_cost(robot_name, sequencer))["order"]
+        order = layout_order(robot, layout, sequencer)
         for executor in executors:
             row = {"robot": robot_name, "box": box, "objects": size, "layout": index,
                    "sequencer": sequencer, "executor": executor}

@@ -1,0 +1,41 @@
+"""value-ik step time: ``python benchmarks/value_ik_step_time.py``.
+
+Times each step (the cost-to-go network in numpy + the joint step under the limits) along the
+legs of a 10-object seed-box layout per robot, single-threaded; the exact correction (one SNOPT
+refine program per leg) is timed apart.
+"""
+
+import time
+
+import numpy as np
+
+from drake_base.robots import get_robot
+from drake_pickplace.execution.legs import ExecutorSettings
+from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep
+from drake_pickplace.execution.value_ik import exact_solution, run_value_leg
+from drake_pickplace.ground_truth.task_space import SEED_BOX
+from drake_pickplace.learning.cost_to_go import get_cost_to_go
+from drake_pickplace.sequencing.layout import random_layout
+
+
+def main() -> None:
+    settings = ExecutorSettings()
+    for name in ("panda", "ur5e"):
+        robot, cost = get_robot(name), get_cost_to_go(name)
+        layout = random_layout(robot, 10, SEED_BOX, np.random.default_rng(0))
+        step = MetricIkStep(robot, MetricIkOptions(dt=settings.dt))
+        q, times, corrections = layout.start_q, [], []
+        for x in np.concatenate([layout.picks, layout.places]):
+            path, counts = run_value_leg(step, cost, q, x, settings)
+            times += counts["step_times"]
+            start = time.perf_counter()
+            exact_solution(robot, q, x, path[-1], settings)
+            corrections.append(time.perf_counter() - start)
+            q = path[-1]
+        print(f"{name}: value-ik step (network + joint step) median {1e3 * np.median(times):.3f}"
+              f" ms, p90 {1e3 * np.percentile(times, 90):.3f} ms over {len(times)} steps; exact "
+              f"correction (once per leg) median {1e3 * np.median(corrections):.2f} ms")
+
+
+if __name__ == "__main__":
+    main()

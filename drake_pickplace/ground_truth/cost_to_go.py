@@ -1,0 +1,293 @@
+"""Ground truth of the configuration-aware cost-to-go V(q, x) and its minimiser q*(q, x).
+
+    V(q, x) = min_{q'} ||q - q'||  s.t.  FK(q') = x,  lower <= q' <= upper,
+
+the exact obstacle-free shortest joint arc length from ``q`` to any configuration that puts the
+flange at ``x`` (the straight joint line to q* stays in the limit box). Per target, the distinct
+IK solutions of :class:`~drake_pickplace.ground_truth.ik_solutions.IkSolutions` and their 2 pi
+equivalents are the candidates; each configuration paired with that target starts from its
+``refine_starts`` nearest candidates (and from q itself moved onto x) one small Drake program
+(n variables, the quadratic cost ||q' - q||^2 updated in place, one re-targeted
+``PositionConstraint``, the bounds; SNOPT) and keeps the best of the refined and the unrefined
+candidates.
+
+Datasets: configurations "the executors actually meet", half uniform in the limit box and half
+IK solutions of other box points perturbed by a little noise (where an arm stands after a leg).
+Work is split into chunks; chunk ``c`` draws from the generator seeded with ``(seed, c)``, is
+stored atomically in ``OUT.parts/``, skipped on a rerun and refused under other settings; the
+finished chunks are merged into ``OUT`` in one atomic write.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.inverse_kinematics import PositionConstraint
+from pydrake.solvers import MathematicalProgram
+
+from drake_base.atomic_io import check_writable, save_npz
+from drake_base.parallel import run_parallel
+from drake_base.robots import Robot, get_robot, known_robots
+from drake_base.versions import package_versions
+from drake_pickplace.ground_truth.arc_length import (
+    POSITION_TOLERANCE,
+    _make_solver,
+    nearest_equivalent,
+    periodic_equivalents,
+)
+from drake_pickplace.ground_truth.ik_seeds import project_to_point
+from drake_pickplace.ground_truth.ik_solutions import IkSolutions
+from drake_pickplace.ground_truth.task_space import BOXES, get_box
+
+ARRAYS = ("q", "x", "value", "q_star", "success", "near_ik")
+#: Standard deviation (rad) of the noise on the IK solutions used as "met" configurations.
+PERTURBATION = 0.1
+
+
+def rank_candidates(candidates: np.ndarray, q: np.ndarray, lower: np.ndarray,
+                    upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Candidates (K, n) moved to the 2 pi equivalent nearest ``q`` within the limits, sorted by
+    joint distance to ``q``: (candidates (K, n), distances (K,))."""
+    near = nearest_equivalent(np.atleast_2d(candidates), q, lower, upper)
+    distance = np.linalg.norm(near - q, axis=1)
+    order = np.argsort(distance, kind="stable")
+    return near[order], distance[order]
+
+
+class CostToGoSolver:
+    """The refine program min ||q' - q||^2 s.t. FK(q') = x and the bounds, built once."""
+
+    def __init__(self, robot: Robot, ik_starts: int = 24, refine_starts: int = 2, seed: int = 0):
+        if refine_starts < 1:
+            raise ValueError(f"refine_starts must be at least 1, got {refine_starts}")
+        self.robot = robot
+        self.refine_starts = refine_starts
+        self.ik = IkSolutions(robot, starts=ik_starts, seed=seed)
+        self._solver, self._options = _make_solver("snopt")
+        plant = robot.plant
+        n = robot.num_positions
+        prog = MathematicalProgram()
+        self._q = prog.NewContinuousVariables(n, "q")
+        self._cost = prog.AddQuadraticCost(2 * np.eye(n), np.zeros(n), self._q, is_convex=True)
+        self._context = plant.CreateDefaultContext()
+        self._position = PositionConstraint(plant, plant.world_frame(), np.zeros(3), np.zeros(3),
+                                            robot.end_effector_frame(), np.zeros(3),
+                                            self._context)
+        prog.AddConstraint(self._position, self._q)
+        prog.AddBoundingBoxConstraint(robot.position_lower, robot.position_upper, self._q)
+        self._prog = prog
+
+    def candidates(self, x: np.ndarray) -> np.ndarray:
+        """IK solutions of ``x`` and their 2 pi equivalents within the limits (K, n)."""
+        robot = self.robot
+        solutions = self.ik.solve(np.asarray(x, float))
+        if len(solutions) == 0:
+            return solutions
+        return periodic_equivalents(solutions, robot.position_lower, robot.position_upper)
+
+    def refine(self, q: np.ndarray, x: np.ndarray, q_init: np.ndarray
+               ) -> tuple[np.ndarray, bool]:
+        """The program from ``q_init``: (q', whether it is feasible to the position tolerance)."""
+        q = np.asarray(q, float)
+        self._cost.evaluator().UpdateCoefficients(2 * np.eye(len(q)), -2 * q, float(q @ q),
+                                                  is_convex=True)
+        self._position.set_bounds(np.asarray(x, float), np.asarray(x, float))
+        result = self._solver.Solve(self._prog, np.asarray(q_init, float), self._options)
+        q_opt = result.GetSolution(self._q)
+        robot = self.robot
+        ok = bool(np.all(np.isfinite(q_opt)) and robot.within_limits(q_opt)
+                  and np.linalg.norm(robot.fk(q_opt) - x) <= POSITION_TOLERANCE)
+        return q_opt, ok
+
+    def solve(self, q: np.ndarray, x: np.ndarray, candidates: np.ndarray
+              ) -> tuple[float, np.ndarray, bool]:
+        """V(q, x), q*(q, x) and success, from the ``refine_starts`` nearest ``candidates``."""
+        robot = self.robot
+        q = np.asarray(q, float)
+        if len(candidates) == 0:
+            return math.nan, np.full(len(q), np.nan), False
+        ranked, distance = rank_candidates(candidates, q, robot.position_lower,
+                                           robot.position_upper)
+        best_q, best = ranked[0], float(distance[0])
+        # q itself moved onto x (damped least squares) often lies in the best basin too.
+        projected, _ = project_to_point(robot, q[None], x)
+        for start in np.concatenate([projected, ranked[: self.refine_starts]]):
+            q_opt, ok = self.refine(q, x, start)
+            value = float(np.linalg.norm(q_opt - q)) if ok else math.inf
+            if value < best:
+                best_q, best = q_opt, value
+        return best, best_q, True
+
+
+@dataclass(frozen=True)
+class CostToGoConfig:
+    robot: str
+    samples: int
+    box: str = "seed"
+    seed: int = 0
+    configurations_per_target: int = 16
+    ik_starts: int = 24
+    refine_starts: int = 2
+    chunk_size: int = 256
+
+    def validate(self) -> None:
+        if self.robot not in known_robots():
+            raise ValueError(f"unknown robot {self.robot!r}; known robots: "
+                             f"{', '.join(known_robots())}")
+        if self.box not in BOXES:
+            raise ValueError(f"unknown box {self.box!r}; known boxes: {', '.join(BOXES)}")
+        for name in ("samples", "configurations_per_target", "ik_starts", "refine_starts",
+                     "chunk_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+
+    @property
+    def num_chunks(self) -> int:
+        return math.ceil(self.samples / self.chunk_size)
+
+    def chunk_samples(self, chunk: int) -> int:
+        return min(self.chunk_size, self.samples - chunk * self.chunk_size)
+
+
+_SOLVERS: dict[tuple, CostToGoSolver] = {}
+
+
+def met_configurations(robot: Robot, count: int, others: list[np.ndarray],
+                       rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``count`` configurations: half uniform, half solutions from ``others`` (IK solution sets
+    of other targets) plus N(0, PERTURBATION) noise, clipped to the limits; (q, near_ik)."""
+    near = rng.random(count) < 0.5 if others else np.zeros(count, bool)
+    q = robot.random_configurations(count, rng)
+    for k in np.flatnonzero(near):
+        pool = others[rng.integers(len(others))]
+        q[k] = pool[rng.integers(len(pool))] + rng.normal(0.0, PERTURBATION, q.shape[1])
+    return np.clip(q, robot.position_lower, robot.position_upper), near
+
+
+def generate_chunk(config: CostToGoConfig, chunk: int) -> dict[str, np.ndarray]:
+    """Chunk ``chunk``: its (q, x) samples with V, q* and success; unreachable draws counted."""
+    key = (config.robot, config.ik_starts, config.refine_starts)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = CostToGoSolver(get_robot(config.robot), config.ik_starts,
+                                       config.refine_starts)
+    solver = _SOLVERS[key]
+    solver.ik.reseed([config.seed, chunk, 1])
+    robot = solver.robot
+    rng = np.random.default_rng([config.seed, chunk, 0])
+    box = get_box(config.box)
+    total = config.chunk_samples(chunk)
+    targets, candidate_sets, unreachable = [], [], 0
+    while len(targets) * config.configurations_per_target < total:
+        x = box.sample(1, rng)[0]
+        candidates = solver.candidates(x)
+        if len(candidates) == 0:
+            unreachable += 1
+            continue
+        targets.append(x)
+        candidate_sets.append(candidates)
+    rows: dict[str, list] = {name: [] for name in ARRAYS}
+    for t, (x, candidates) in enumerate(zip(targets, candidate_sets)):
+        count = min(config.configurations_per_target,
+                    total - t * config.configurations_per_target)
+        others = candidate_sets[:t] + candidate_sets[t + 1:]
+        qs, near = met_configurations(robot, count, others, rng)
+        for q, near_ik in zip(qs, near):
+            value, q_star, ok = solver.solve(q, x, candidates)
+            for name, item in zip(ARRAYS, (q, x, value, q_star, ok, near_ik)):
+                rows[name].append(item)
+    out = {name: np.asarray(values) for name, values in rows.items()}
+    out["sampled_targets"] = np.array(len(targets) + unreachable)
+    out["unreachable_targets"] = np.array(unreachable)
+    return out
+
+
+def _run_chunk(config: CostToGoConfig, chunk: int, path: str) -> int:
+    save_npz(path, **generate_chunk(config, chunk))
+    return config.chunk_samples(chunk)
+
+
+class CostToGoWriter:
+    """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``."""
+
+    def __init__(self, config: CostToGoConfig, out: str | os.PathLike):
+        config.validate()
+        self.config = config
+        self.out = check_writable(out)
+        if self.out.suffix != ".npz":
+            raise ValueError(f"--out {str(self.out)!r} must end in .npz")
+        self.parts = self.out.with_name(self.out.name + ".parts")
+
+    def chunk_path(self, chunk: int) -> Path:
+        return self.parts / f"chunk_{chunk:06d}.npz"
+
+    def pending(self) -> list[int]:
+        return [c for c in range(self.config.num_chunks) if not self.chunk_path(c).exists()]
+
+    def _prepare_parts(self) -> None:
+        self.parts.mkdir(parents=True, exist_ok=True)
+        meta = self.parts / "config.json"
+        want = asdict(self.config)
+        if meta.exists():
+            have = json.loads(meta.read_text())
+            if have != want:
+                raise ValueError(f"{self.parts} holds an interrupted run with other settings "
+                                 f"({have}); delete it or rerun with those settings")
+        else:
+            meta.write_text(json.dumps(want))
+
+    def run(self, workers: int | None = None) -> Path:
+        self._prepare_parts()
+        jobs = [(_run_chunk, (self.config, c, str(self.chunk_path(c)))) for c in self.pending()]
+        run_parallel(jobs, workers, desc=f"{self.config.robot} cost-to-go chunks")
+        return self.merge()
+
+    def merge(self) -> Path:
+        missing = self.pending()
+        if missing:
+            raise RuntimeError(f"{len(missing)} chunks are missing in {self.parts}")
+        chunks = [dict(np.load(self.chunk_path(c))) for c in range(self.config.num_chunks)]
+        data = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in ARRAYS}
+        box = get_box(self.config.box)
+        meta = asdict(self.config)
+        meta.update(
+            formulation="V(q, x) = min ||q - q'|| s.t. FK(q') = x, joint limits",
+            frame=get_robot(self.config.robot).config.end_effector_frame,
+            box_bounds=[list(box.lower), list(box.upper)],
+            sampled_targets=int(sum(int(c["sampled_targets"]) for c in chunks)),
+            unreachable_targets=int(sum(int(c["unreachable_targets"]) for c in chunks)),
+            solved=int(data["success"].sum()),
+            versions=package_versions(),
+        )
+        save_npz(self.out, meta=np.array(json.dumps(meta)), **data)
+        shutil.rmtree(self.parts)
+        return self.out
+
+
+def load_cost_to_go_dataset(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
+    """Arrays and metadata of a dataset written by :class:`CostToGoWriter`."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"cost-to-go dataset {str(path)!r} does not exist")
+    try:
+        with np.load(path) as f:
+            data = {name: f[name] for name in f.files}
+    except Exception as e:  # noqa: BLE001 - any read failure means a bad file
+        raise ValueError(f"cost-to-go dataset {str(path)!r} is not a readable npz file: "
+                         f"{e}") from None
+    missing = [name for name in (*ARRAYS, "meta") if name not in data]
+    if missing:
+        raise ValueError(f"cost-to-go dataset {str(path)!r} lacks arrays {missing}")
+    return data, json.loads(str(data.pop("meta")))
+
+
+def summarize(data: dict[str, np.ndarray], meta: dict) -> str:
+    ok = data["success"].astype(bool)
+    return (f"{meta['robot']}: {len(ok)} samples, {ok.sum()} solved, mean V "
+            f"{np.mean(data['value'][ok]):.4f} rad; {meta['unreachable_targets']} of "
+            f"{meta['sampled_targets']} sampled targets unreachable")

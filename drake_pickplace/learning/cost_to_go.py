@@ -1,0 +1,245 @@
+"""A network for the configuration-aware cost-to-go V(q, x) and its minimiser q*(q, x).
+
+Inputs: the normalised configuration, sin q and cos q (the joints are revolute) and the
+normalised target; SiLU hidden layers; two heads: V (softplus, radians) and q* - q (scaled by its
+training standard deviation). Trained with Adam on MSE(V) + DELTA_WEIGHT * MSE(q* - q) (per joint),
+early stopping on a fixed validation split. :class:`CostToGo` evaluates it in numpy (float64) for
+the executor's 1 ms step budget; torch only trains it.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from drake_base.atomic_io import atomic_path
+from drake_base.packages import MODELS_DIR
+from drake_base.progress import progress_bar
+
+FORMAT = "drake-planning-cost-to-go/1"
+#: Weight of the q* - q regression beside that of V.
+DELTA_WEIGHT = 0.5
+VALIDATION_FRACTION = 0.1
+
+
+class CostToGoNet(nn.Module):
+    def __init__(self, num_positions: int, hidden: int = 256, layers: int = 3):
+        super().__init__()
+        self.num_positions = num_positions
+        for name, dim in (("q_mean", num_positions), ("q_std", num_positions), ("x_mean", 3),
+                          ("x_std", 3), ("delta_std", num_positions)):
+            self.register_buffer(name, torch.zeros(dim) if "mean" in name else torch.ones(dim))
+        sizes = [3 * num_positions + 3] + [hidden] * layers
+        blocks: list[nn.Module] = []
+        for a, b in zip(sizes[:-1], sizes[1:]):
+            blocks += [nn.Linear(a, b), nn.SiLU()]
+        self.body = nn.Sequential(*blocks)
+        self.head = nn.Linear(hidden, 1 + num_positions)
+
+    def features(self, q: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        return torch.cat([(q - self.q_mean) / self.q_std, torch.sin(q), torch.cos(q),
+                          (x - self.x_mean) / self.x_std], dim=-1)
+
+    def forward(self, q: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(V (..,), q* - q (.., n))."""
+        out = self.head(self.body(self.features(q, x)))
+        return nn.functional.softplus(out[..., 0]), out[..., 1:] * self.delta_std
+
+
+def _silu(z: np.ndarray) -> np.ndarray:
+    return z / (1.0 + np.exp(-z))
+
+
+def _softplus(z: np.ndarray) -> np.ndarray:
+    return np.logaddexp(0.0, z)
+
+
+class CostToGo:
+    """A trained :class:`CostToGoNet`, evaluated in numpy: ``predict(q, x) -> (V, q*)``."""
+
+    def __init__(self, model: CostToGoNet, meta: dict):
+        self.model = model.eval()
+        self.meta = meta
+        state = {k: v.detach().double().numpy() for k, v in model.state_dict().items()}
+        self._stats = tuple(state[k] for k in ("q_mean", "q_std", "x_mean", "x_std",
+                                               "delta_std"))
+        linear = [m for m in model.body if isinstance(m, nn.Linear)] + [model.head]
+        self._layers = [(m.weight.detach().double().numpy().T.copy(),
+                         m.bias.detach().double().numpy().copy()) for m in linear]
+
+    @property
+    def robot(self) -> str:
+        return self.meta["robot"]
+
+    def predict(self, q: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """V(q, x) (rad) and the predicted nearest solution q*(q, x); batched over rows."""
+        q = np.asarray(q, float)
+        x = np.asarray(x, float)
+        q_mean, q_std, x_mean, x_std, delta_std = self._stats
+        x = np.broadcast_to(x, q.shape[:-1] + (3,))
+        h = np.concatenate([(q - q_mean) / q_std, np.sin(q), np.cos(q), (x - x_mean) / x_std],
+                           axis=-1)
+        for weight, bias in self._layers[:-1]:
+            h = _silu(h @ weight + bias)
+        weight, bias = self._layers[-1]
+        out = h @ weight + bias
+        return _softplus(out[..., 0]), q + out[..., 1:] * delta_std
+
+
+@dataclass
+class CostToGoTrainConfig:
+    hidden: int = 256
+    layers: int = 3
+    learning_rate: float = 1e-3
+    batch_size: int = 256
+    max_epochs: int = 400
+    patience: int | None = 40
+    seed: int = 0
+
+    def model_kwargs(self) -> dict:
+        return {"hidden": self.hidden, "layers": self.layers}
+
+
+def errors(cost: CostToGo, data: dict[str, np.ndarray]) -> dict[str, float]:
+    """Median / p90 relative error of V, mean absolute error of V (rad) and the median joint
+    distance of the predicted q* from the true one (rad), on the solved rows of ``data``."""
+    ok = data["success"].astype(bool)
+    value, q_star = cost.predict(data["q"][ok], data["x"][ok])
+    truth = data["value"][ok]
+    rel = np.abs(value - truth) / np.maximum(truth, 1e-9)
+    return {"samples": int(ok.sum()), "median_relative": float(np.median(rel)),
+            "p90_relative": float(np.percentile(rel, 90)),
+            "mae": float(np.mean(np.abs(value - truth))),
+            "q_star_median_error": float(np.median(np.linalg.norm(q_star - data["q_star"][ok],
+                                                                  axis=1)))}
+
+
+def _tensors(data: dict[str, np.ndarray], rows: np.ndarray):
+    return tuple(torch.as_tensor(data[k][rows], dtype=torch.float32) for k in ("q", "x"))
+
+
+def train_cost_to_go(data: dict[str, np.ndarray], robot: str, config: CostToGoTrainConfig,
+                     heldout: dict[str, np.ndarray] | None = None, progress: bool = True
+                     ) -> tuple[CostToGo, dict]:
+    """Trains on the solved rows of ``data``; metrics on train, validation and ``heldout``."""
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    ok = np.flatnonzero(data["success"].astype(bool))
+    if len(ok) < 10:
+        raise ValueError(f"only {len(ok)} solved samples: too few to train on")
+    order = np.random.default_rng(12345).permutation(ok)
+    n_val = max(1, int(round(VALIDATION_FRACTION * len(order))))
+    split = {"validation": order[:n_val], "train": order[n_val:]}
+    n = data["q"].shape[1]
+    model = CostToGoNet(n, **config.model_kwargs())
+    tr = split["train"]
+    delta = data["q_star"] - data["q"]
+    for name, values in (("q", data["q"][tr]), ("x", data["x"][tr])):
+        getattr(model, f"{name}_mean").copy_(torch.as_tensor(values.mean(0)))
+        getattr(model, f"{name}_std").copy_(torch.as_tensor(values.std(0) + 1e-6))
+    model.delta_std.copy_(torch.as_tensor(delta[tr].std(0) + 1e-6))
+    q, x = _tensors(data, tr)
+    v = torch.as_tensor(data["value"][tr], dtype=torch.float32)
+    d = torch.as_tensor(delta[tr], dtype=torch.float32)
+    vq, vx = _tensors(data, split["validation"])
+    vv = torch.as_tensor(data["value"][split["validation"]], dtype=torch.float32)
+    d_scale = model.delta_std.clone()
+
+    def loss_of(q_, x_, v_, d_=None) -> torch.Tensor:
+        value, step = model(q_, x_)
+        loss = torch.mean((value - v_) ** 2)
+        if d_ is not None:
+            loss = loss + DELTA_WEIGHT * torch.mean(((step - d_) / d_scale) ** 2)
+        return loss
+
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, config.max_epochs)
+    best_state, best_loss, best_epoch, epochs = None, np.inf, 0, 0
+    start = time.perf_counter()
+    bar = progress_bar(range(config.max_epochs), desc="train cost-to-go", disable=not progress)
+    for epoch in bar:
+        model.train()
+        perm = torch.as_tensor(rng.permutation(len(v)))
+        for k in range(0, len(v), config.batch_size):
+            rows = perm[k:k + config.batch_size]
+            loss = loss_of(q[rows], x[rows], v[rows], d[rows])
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+        scheduler.step()
+        model.eval()
+        with torch.inference_mode():
+            val_loss = float(loss_of(vq, vx, vv))
+        epochs = epoch + 1
+        if val_loss < best_loss:
+            best_loss, best_epoch = val_loss, epoch
+            best_state = {k: t.clone() for k, t in model.state_dict().items()}
+        bar.set_postfix(val_mse=f"{val_loss:.4g}", best=best_epoch, refresh=False)
+        if config.patience is not None and epoch - best_epoch >= config.patience:
+            break
+    model.load_state_dict(best_state)
+    cost = CostToGo(model, {"robot": robot, "num_positions": n,
+                            "model_kwargs": config.model_kwargs()})
+    metrics = {name: errors(cost, {k: a[rows] for k, a in data.items() if k in _COLUMNS})
+               for name, rows in split.items()}
+    if heldout is not None:
+        metrics["heldout"] = errors(cost, heldout)
+    metrics.update(epochs=epochs, best_epoch=best_epoch,
+                   train_seconds=time.perf_counter() - start, config=asdict(config))
+    cost.meta["metrics"] = metrics
+    return cost, metrics
+
+
+_COLUMNS = ("q", "x", "value", "q_star", "success")
+
+
+def shipped_cost_to_go(robot: str) -> Path:
+    return MODELS_DIR / "value_functions" / f"{robot}_cost_to_go.pt"
+
+
+def save_cost_to_go(path: str | os.PathLike, cost: CostToGo, training: dict) -> None:
+    payload = {"format": FORMAT, "robot": cost.robot, "num_positions": cost.model.num_positions,
+               "model_kwargs": cost.meta["model_kwargs"], "state_dict": cost.model.state_dict(),
+               "metrics": cost.meta.get("metrics", {}), "training": training}
+    with atomic_path(path, suffix=".pt") as tmp:
+        torch.save(payload, tmp)
+
+
+def load_cost_to_go(path: str | os.PathLike, robot: str | None = None) -> CostToGo:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"cost-to-go checkpoint {str(path)!r} does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - any failure to unpickle means a damaged file
+        raise ValueError(f"checkpoint {str(path)!r} is damaged or not a checkpoint: "
+                         f"{type(e).__name__}") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ValueError(f"checkpoint {str(path)!r} is not a {FORMAT} file")
+    if robot is not None and payload["robot"] != robot:
+        raise ValueError(f"checkpoint {str(path)!r} was trained for robot {payload['robot']!r}, "
+                         f"not {robot!r}")
+    model = CostToGoNet(payload["num_positions"], **payload["model_kwargs"])
+    try:
+        model.load_state_dict(payload["state_dict"])
+    except RuntimeError as e:
+        raise ValueError(f"checkpoint {str(path)!r} does not match its model: {e}") from None
+    return CostToGo(model, {k: v for k, v in payload.items() if k != "state_dict"})
+
+
+_LOADED: dict[tuple, CostToGo] = {}
+
+
+def get_cost_to_go(robot: str, checkpoint: str | os.PathLike | None = None) -> CostToGo:
+    """The cost-to-go network of ``robot`` (the shipped one unless ``checkpoint``), cached."""
+    path = shipped_cost_to_go(robot) if checkpoint is None else Path(checkpoint)
+    key = (robot, str(path))
+    if key not in _LOADED:
+        _LOADED[key] = load_cost_to_go(path, robot=robot)
+    return _LOADED[key]
