@@ -67,21 +67,24 @@ def _cmd_dataset_benchmark(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from drake_pickplace.ground_truth.dataset import load_dataset
+    from drake_pickplace.ground_truth.dataset import load_datasets
     from drake_pickplace.learning.checkpoints import save_checkpoint
     from drake_pickplace.learning.training import TrainConfig, train
 
     get_robot(args.robot)
     check_writable(args.out)
-    data, meta = load_dataset(args.data)
-    if meta.get("robot") != args.robot:
-        raise ValueError(f"dataset {args.data!r} is for robot {meta.get('robot')!r}, "
+    data, metas = load_datasets(args.data)
+    if metas[0].get("robot") != args.robot:
+        raise ValueError(f"dataset {args.data[0]!r} is for robot {metas[0].get('robot')!r}, "
                          f"not {args.robot!r}")
     config = TrainConfig(model=args.model, max_epochs=args.epochs,
                          patience=None if args.no_early_stopping else args.patience,
-                         seed=args.seed, diagonal=args.diagonal)
+                         seed=args.seed, diagonal=args.diagonal, hidden=args.hidden,
+                         features=args.features, symmetric=args.symmetric,
+                         learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
+                         batch_size=args.batch_size, loss=args.loss)
     model, kwargs, metrics, _ = train(data, config)
-    training = {"data": str(args.data), "dataset_meta": meta,
+    training = {"data": [str(path) for path in args.data], "dataset_meta": metas,
                 "command": "drake-pickplace " + " ".join(sys.argv[1:])}
     save_checkpoint(args.out, model, args.robot, kwargs, metrics, training)
     for split in ("train", "validation", "test"):
@@ -172,13 +175,23 @@ def _cmd_value_benchmark(args: argparse.Namespace) -> int:
     table_4_4(args.robots, out)
     rows = []
     for robot in args.robots:
-        r = inference_benchmark(robot, objects=args.objects)
-        rows.append([robot, args.objects, r["points"], r["median_ms"], r["p90_ms"], r["threads"]])
+        r = inference_benchmark(robot, objects=args.objects, threads=args.threads)
+        rows.append([robot, args.objects, r["points"], r["cost_matrix_ms"],
+                     r["cost_matrix_p90_ms"], r["cost_matrix_cpu_ms"], r["matmul_ms"],
+                     r["matmul_cpu_ms"], r["ratio"], r["cpu_ratio"], r["threads"],
+                     r["load_1min"]])
         print(f"{robot}: {r['points']}x{r['points']} DeLaN cost matrix, median "
-              f"{r['median_ms']:.3f} ms (p90 {r['p90_ms']:.3f} ms, {r['threads']} threads)")
+              f"{r['cost_matrix_ms']:.3f} ms (p90 {r['cost_matrix_p90_ms']:.3f} ms, CPU "
+              f"{r['cost_matrix_cpu_ms']:.3f} ms); plain "
+              f"{r['points'] ** 2}x{r['hidden']}x{r['hidden']} matmul {r['matmul_ms']:.3f} ms "
+              f"(CPU {r['matmul_cpu_ms']:.3f} ms): ratio "
+              f"{r['ratio']:.2f} ({r['cpu_ratio']:.2f} in CPU time), {r['threads']} threads, "
+              f"load {r['load_1min']:.1f}")
         print(f"wrote {gradient_flow_figure(robot, out / f'gradient_flow_{robot}.png')}")
     write_table(out / "inference", ["robot", "objects", "points", "median_ms", "p90_ms",
-                                    "threads"], rows, "DeLaN cost-matrix inference (CPU)")
+                                    "cpu_median_ms", "matmul_median_ms", "matmul_cpu_median_ms",
+                                    "ratio", "cpu_ratio", "threads", "load_1min"], rows,
+                "DeLaN cost-matrix inference (CPU) beside a plain matmul of the same size")
     return 0
 
 
@@ -316,6 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_pickplace.ground_truth.arc_length import SOLVERS
     from drake_pickplace.ground_truth.dataset import ENGINES
     from drake_pickplace.ground_truth.task_space import BOXES
+    from drake_pickplace.learning.networks import FEATURES
+    from drake_pickplace.learning.training import LOSSES, LR_SCHEDULES
     from drake_pickplace.learning.value_functions import COSTS, NETWORKS
 
     robots, boxes = known_robots(), list(BOXES)
@@ -396,7 +411,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add_subcommand(sub, "train", "train a value network on a ground-truth dataset")
     robot_option(p)
-    p.add_argument("--data", required=True, help="dataset .npz from `dataset`")
+    p.add_argument("--data", required=True, nargs="+",
+                   help="dataset .npz file(s) from `dataset` (several are concatenated)")
     p.add_argument("--model", choices=NETWORKS, required=True, help="network kind")
     p.add_argument("--out", required=True, help="checkpoint (.pt) to write")
     p.add_argument("--epochs", type=positive_int, default=5000, help="at most this many epochs")
@@ -406,6 +422,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="train all --epochs (the method's 5000)")
     p.add_argument("--diagonal", choices=["softplus", "relu"], default="softplus",
                    help="DeLaN diagonal activation (relu as in the method)")
+    p.add_argument("--features", choices=list(FEATURES), default="xyz",
+                   help="per-point inputs: xyz (the method) or polar (xyz plus the distance "
+                        "from and cos/sin of the angle around the base) (default: xyz)")
+    p.add_argument("--symmetric", action="store_true",
+                   help="build v(a, b) = v(b, a) into the network (default: off, as the method)")
+    p.add_argument("--hidden", type=positive_int, default=64,
+                   help="width of both hidden layers (default: 64, as the method)")
+    p.add_argument("--learning-rate", type=positive_float, default=1e-4,
+                   help="Adam learning rate (default: 1e-4, as the method)")
+    p.add_argument("--lr-schedule", choices=list(LR_SCHEDULES), default="constant",
+                   help="constant, or cosine annealing to zero over --epochs (default: constant)")
+    p.add_argument("--loss", choices=list(LOSSES), default="mse",
+                   help="mse: squared error in rad^2 (the method); relative: squared relative "
+                        "error (default: mse)")
+    p.add_argument("--batch-size", type=positive_int, default=256,
+                   help="pairs per Adam step (default: 256, as the method)")
     p.add_argument("--seed", type=int, default=0, help="seed of the weights and batches")
     p.set_defaults(func=_cmd_train)
 
@@ -441,6 +473,8 @@ def build_parser() -> argparse.ArgumentParser:
     robot_option(p, many=True)
     p.add_argument("--objects", type=positive_int, default=50,
                    help="objects of the timed cost matrix (2 x objects + 1 points)")
+    p.add_argument("--threads", type=positive_int, default=1,
+                   help="torch CPU threads while timing (default: 1)")
     out_dir_option(p, "out/value_benchmark")
     p.set_defaults(func=_cmd_value_benchmark)
 

@@ -8,6 +8,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_pickplace.execution.systems import ValueFunction
+from drake_pickplace.learning import networks
 from drake_pickplace.learning.checkpoints import (
     load_checkpoint,
     save_checkpoint,
@@ -16,9 +17,16 @@ from drake_pickplace.learning.checkpoints import (
 from drake_pickplace.learning.networks import DelanValue, MlpValue
 from drake_pickplace.learning.training import TrainConfig, train
 from drake_pickplace.learning.value_functions import NetworkCost
-from drake_pickplace.reports.value_report import evaluate_split
+from drake_pickplace.reports.value_report import (
+    evaluate_heldout,
+    evaluate_split,
+    inference_benchmark,
+)
 
 ROBOTS = ["panda", "ur5e"]
+#: What the shipped models reach on the held-out pairs (models/value_functions/README.md).
+MSE_RATIO = 1.0
+MEDIAN_RELATIVE = 0.04
 
 
 def _points(n, seed=0):
@@ -43,43 +51,92 @@ def test_metric_is_positive_definite_and_v_vanishes_on_diagonal(diagonal):
         assert torch.allclose(model(a, b), v, rtol=1e-4, atol=1e-6)
 
 
-@pytest.mark.parametrize("model", [DelanValue(), MlpValue()])
-def test_cost_matrix_matches_pairwise_evaluation(model):
+MODEL_OPTIONS = [{}, {"features": "polar"}, {"features": "polar", "symmetric": True}]
+
+
+@pytest.mark.parametrize("kind", [DelanValue, MlpValue])
+@pytest.mark.parametrize("options", MODEL_OPTIONS)
+@pytest.mark.parametrize("block", [networks.PAIR_BLOCK, 20])
+def test_cost_matrix_matches_pairwise_evaluation(kind, options, block, monkeypatch):
+    monkeypatch.setattr(networks, "PAIR_BLOCK", block)  # 20: several blocks of 2 rows
+    torch.manual_seed(0)
+    model = kind(**options).eval()
     p = _points(9)
     with torch.no_grad():
         C = model.cost_matrix(p)
         i, j = torch.meshgrid(torch.arange(9), torch.arange(9), indexing="ij")
         pairwise = model.arc_length(p[i.ravel()], p[j.ravel()]).reshape(9, 9)
     assert torch.allclose(C, pairwise, rtol=1e-4, atol=1e-5)
+    if options.get("symmetric"):
+        assert torch.allclose(C, C.T, rtol=1e-6, atol=1e-7)
 
 
-def test_training_is_deterministic_and_learns(panda):
+@pytest.mark.parametrize("features", ["xyz", "polar"])
+def test_symmetric_delan_is_symmetric_with_a_definite_metric(features):
+    torch.manual_seed(0)
+    model = DelanValue(features=features, symmetric=True)
+    a, b = _points(300, 1), _points(300, 2)
+    with torch.no_grad():
+        assert torch.allclose(model(a, b), model(b, a), rtol=1e-6)
+        H = model.metric(a, b)
+        assert torch.allclose(H, model.metric(b, a))
+        assert torch.linalg.eigvalsh(H).min() > 0
+        dx = a - b
+        assert torch.allclose(model(a, b), torch.einsum("ni,nij,nj->n", dx, H, dx), rtol=1e-4,
+                              atol=1e-6)
+
+
+@pytest.mark.parametrize("options", [{}, {"features": "polar", "symmetric": True,
+                                      "lr_schedule": "cosine", "loss": "relative"}])
+def test_training_is_deterministic_and_learns(panda, options):
     rng = np.random.default_rng(0)
     x_i, x_j = rng.uniform(-0.5, 0.5, (2, 400, 3))
     data = {"x_start": x_i, "x_goal": x_j, "success": np.ones(400, bool),
             "arc_length": 2.0 * np.linalg.norm(x_i - x_j, axis=1)}
-    config = TrainConfig(max_epochs=15, patience=None, learning_rate=3e-3)
+    config = TrainConfig(max_epochs=15, patience=None, learning_rate=3e-3, **options)
     first = train(data, config, progress=False)
     second = train(data, config, progress=False)
     assert first[2]["test"] == second[2]["test"]
     assert first[2]["test"]["median_relative"] < 0.5
+    assert first[2]["test"]["p90_relative"] >= first[2]["test"]["median_relative"]
+
+
+def test_old_checkpoint_format_loads(tmp_path):
+    """Checkpoints from before the features/symmetric options (no such kwargs) still load."""
+    old = tmp_path / "old.pt"
+    model = DelanValue()
+    save_checkpoint(old, model, "panda", {"hidden": 64, "diagonal": "softplus"}, {}, {})
+    loaded, _ = load_checkpoint(old)
+    assert loaded.features == "xyz" and not loaded.symmetric
+    a, b = _points(5, 1), _points(5, 2)
+    with torch.no_grad():
+        assert torch.equal(loaded(a, b), model.eval()(a, b))
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
 @pytest.mark.parametrize("kind", ["delan", "mlp"])
-def test_shipped_models_reach_reported_errors(robot, kind):
-    _, meta = load_checkpoint(shipped_checkpoint(robot, kind), robot, kind)
-    measured = evaluate_split(robot, kind)
+@pytest.mark.parametrize("variant", [None, "thesis"])
+def test_shipped_models_reach_reported_errors(robot, kind, variant):
+    _, meta = load_checkpoint(shipped_checkpoint(robot, kind, variant), robot, kind)
+    measured = evaluate_split(robot, kind, variant=variant)
     for split in ("train", "test"):
         for key in ("mse", "median_relative"):
             assert measured[split][key] == pytest.approx(meta["metrics"][split][key], rel=1e-3)
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
-def test_shipped_delan_beats_mlp(robot):
-    delan = evaluate_split(robot, "delan")["test"]
-    mlp = evaluate_split(robot, "mlp")["test"]
-    assert delan["median_relative"] < mlp["median_relative"]
+def test_shipped_delan_beats_mlp_on_heldout_pairs(robot):
+    delan = evaluate_heldout(robot, "delan")
+    mlp = evaluate_heldout(robot, "mlp")
+    assert delan["mse"] < MSE_RATIO * mlp["mse"]
+    assert delan["median_relative"] < MEDIAN_RELATIVE
+
+
+def test_inference_benchmark_times_cost_matrix_and_matmul():
+    r = inference_benchmark("panda", objects=5, repeats=3)
+    assert r["points"] == 11 and r["threads"] == 1
+    assert r["cost_matrix_ms"] > 0 and r["matmul_cpu_ms"] > 0
+    assert r["ratio"] == pytest.approx(r["cost_matrix_ms"] / r["matmul_ms"])
 
 
 def test_value_function_system_in_diagram():

@@ -255,6 +255,19 @@ def load_dataset(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
     return data, json.loads(str(data.pop("meta")))
 
 
+def load_datasets(paths: Iterable[str | os.PathLike]) -> tuple[dict[str, np.ndarray], list[dict]]:
+    """Several datasets of one robot and box, rows concatenated in the given order."""
+    paths = list(paths)
+    loaded = [load_dataset(path) for path in paths]
+    metas = [meta for _, meta in loaded]
+    for key in ("robot", "box"):
+        if len({meta.get(key) for meta in metas}) > 1:
+            raise ValueError(f"datasets {[str(p) for p in paths]} differ in {key}: "
+                             f"{[meta.get(key) for meta in metas]}")
+    names = set.intersection(*(set(data) for data, _ in loaded))
+    return {name: np.concatenate([data[name] for data, _ in loaded]) for name in names}, metas
+
+
 def summarize(data: dict[str, np.ndarray], meta: dict) -> Iterable[str]:
     ok = data["success"].astype(bool)
     yield (f"{meta['robot']}: {len(ok)} pairs, {ok.sum()} solved ({100 * ok.mean():.2f}%), "

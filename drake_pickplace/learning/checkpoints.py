@@ -14,9 +14,13 @@ from drake_pickplace.learning.networks import make_model
 FORMAT = "drake-planning-value-function/1"
 
 
-def shipped_checkpoint(robot: str, kind: str) -> Path:
-    """The model shipped in ``models/`` for ``robot`` and ``kind`` ("delan" or "mlp")."""
-    return MODELS_DIR / "value_functions" / f"{robot}_{kind}.pt"
+def shipped_checkpoint(robot: str, kind: str, variant: str | None = None) -> Path:
+    """The model shipped in ``models/`` for ``robot`` and ``kind`` ("delan" or "mlp").
+
+    ``variant="thesis"``: the same network in the method's configuration (xyz inputs, squared
+    error, constant learning rate), kept beside the default for Table 4.4."""
+    suffix = f"_{variant}" if variant else ""
+    return MODELS_DIR / "value_functions" / f"{robot}_{kind}{suffix}.pt"
 
 
 def save_checkpoint(path: str | os.PathLike, model: torch.nn.Module, robot: str,

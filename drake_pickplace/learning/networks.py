@@ -5,6 +5,17 @@ an arc length (radians), linear in it. We regress v against the *square* of the 
 ``sqrt(v)`` estimates the arc length; every consumer (the ``value`` command, the sequencer's edge
 costs, the tables) reports ``sqrt(v)`` in radians, and the metric IK uses H as the metric of the
 quadratic form. The MLP predicts the arc length directly (softplus output).
+
+Options beside the thesis's configuration (``features="xyz", symmetric=False``, the defaults):
+
+* ``features="polar"``: each point enters as (x, y, z, r, cos theta, sin theta), theta the angle
+  around the base's z axis and r the distance from it, so that going around the base either way
+  (the ridge of Fig. 4.2) is a simple function of the inputs.
+* ``symmetric=True``: v(a, b) = v(b, a) exactly, the mean over both orders (for the DeLaN the
+  mean of H(a, b) and H(b, a), still positive definite).
+
+The first layer takes the two points' features side by side, so for a cost matrix it is split
+into its x_i and x_j halves and evaluated once per point (:meth:`DelanValue.cost_matrix`).
 """
 
 from __future__ import annotations
@@ -13,38 +24,74 @@ import torch
 from torch import nn
 
 DIAGONALS = ("softplus", "relu")
+FEATURES = {"xyz": 3, "polar": 6}
+#: Pairs per block of :meth:`DelanValue.cost_matrix` (bounds its buffers to a few MB).
+PAIR_BLOCK = 16384
+_add_relu = torch.ops.aten._add_relu.out
+
+
+def point_features(x: torch.Tensor, features: str) -> torch.Tensor:
+    """Per-point network inputs (.., FEATURES[features]) from positions (.., 3) in m."""
+    if features == "xyz":
+        return x
+    r = torch.hypot(x[..., 0], x[..., 1]).clamp_min(1e-6)[..., None]
+    return torch.cat([x, r, x[..., :2] / r], dim=-1)
 
 
 class Normalizer(nn.Module):
     """Affine input normalisation, stored with the model: (x - mean) / std."""
 
-    def __init__(self, mean: torch.Tensor | None = None, std: torch.Tensor | None = None):
+    def __init__(self, dim: int = 3):
         super().__init__()
-        self.register_buffer("mean", torch.zeros(3) if mean is None else mean.float())
-        self.register_buffer("std", torch.ones(3) if std is None else std.float())
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("std", torch.ones(dim))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return (x - self.mean) / self.std
 
 
-class DelanValue(nn.Module):
+class _PairNetwork(nn.Module):
+    """What both networks share: per-point features, their normalisation, the symmetry option."""
+
+    kind = ""
+
+    def __init__(self, features: str, symmetric: bool):
+        super().__init__()
+        if features not in FEATURES:
+            raise ValueError(f"features must be one of {tuple(FEATURES)}, got {features!r}")
+        self.features = features
+        self.symmetric = symmetric
+        self.normalizer = Normalizer(FEATURES[features])
+
+    def inputs(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalised per-point inputs (.., F) of positions (.., 3)."""
+        return self.normalizer(point_features(x, self.features))
+
+    def _pair_input(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
+        return torch.cat([self.inputs(x_i), self.inputs(x_j)], dim=-1)
+
+    def _symmetrize(self, matrix: torch.Tensor) -> torch.Tensor:
+        return 0.5 * (matrix + matrix.T) if self.symmetric else matrix
+
+
+class DelanValue(_PairNetwork):
     """v(x_i, x_j) = (x_i - x_j)^T H (x_i - x_j), H = L L^T + eps I, L = L_d + L_o.
 
     L_d is diagonal and positive by construction (softplus + eps by default, or the method's
     ReLU), L_o strictly lower triangular from a linear head; the input is (x_i, x_j), two hidden
-    layers of 64 (thesis Fig. 4.1).
+    layers of ``hidden`` (64 in thesis Fig. 4.1).
     """
 
     kind = "delan"
 
-    def __init__(self, hidden: int = 64, diagonal: str = "softplus", eps: float = 1e-3):
-        super().__init__()
+    def __init__(self, hidden: int = 64, diagonal: str = "softplus", eps: float = 1e-3,
+                 features: str = "xyz", symmetric: bool = False):
+        super().__init__(features, symmetric)
         if diagonal not in DIAGONALS:
             raise ValueError(f"diagonal must be one of {DIAGONALS}, got {diagonal!r}")
         self.diagonal = diagonal
         self.eps = eps
-        self.normalizer = Normalizer()
-        self.layer1 = nn.Linear(6, hidden)
+        self.layer1 = nn.Linear(2 * FEATURES[features], hidden)
         self.layer2 = nn.Linear(hidden, hidden)
         self.diag_head = nn.Linear(hidden, 3)
         self.off_head = nn.Linear(hidden, 3)
@@ -59,9 +106,8 @@ class DelanValue(nn.Module):
             torch.relu(d))
         return d, self.off_head(h)
 
-    def _features(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
-        z = torch.cat([self.normalizer(x_i), self.normalizer(x_j)], dim=-1)
-        return self._hidden(self.layer1(z))
+    def _factors(self, x_i: torch.Tensor, x_j: torch.Tensor):
+        return self.factors(self._hidden(self.layer1(self._pair_input(x_i, x_j))))
 
     @staticmethod
     def _quadratic(d, o, dx, eps):
@@ -73,58 +119,100 @@ class DelanValue(nn.Module):
 
     def forward(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
         """v (..,) for positions (.., 3) each; in squared radians."""
-        d, o = self.factors(self._features(x_i, x_j))
-        return self._quadratic(d, o, x_i - x_j, self.eps)
+        dx = x_i - x_j
+        v = self._quadratic(*self._factors(x_i, x_j), dx, self.eps)
+        if self.symmetric:
+            v = 0.5 * (v + self._quadratic(*self._factors(x_j, x_i), dx, self.eps))
+        return v
 
-    def metric(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
-        """H (.., 3, 3), symmetric positive definite."""
-        d, o = self.factors(self._features(x_i, x_j))
+    def _metric(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
+        d, o = self._factors(x_i, x_j)
         L = torch.diag_embed(d)
         L[..., 1, 0] = o[..., 0]
         L[..., 2, 0] = o[..., 1]
         L[..., 2, 1] = o[..., 2]
         return L @ L.transpose(-1, -2) + self.eps * torch.eye(3, dtype=d.dtype)
 
+    def metric(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
+        """H (.., 3, 3), symmetric positive definite."""
+        H = self._metric(x_i, x_j)
+        return 0.5 * (H + self._metric(x_j, x_i)) if self.symmetric else H
+
     def arc_length(self, x_i, x_j):
         return torch.sqrt(self(x_i, x_j))
 
+    @torch.inference_mode()
     def cost_matrix(self, points: torch.Tensor) -> torch.Tensor:
-        """sqrt(v) between every ordered pair of ``points`` (P, 3) -> (P, P).
+        """sqrt(v) between every ordered pair of ``points`` (P, 3) -> (P, P); no autograd.
 
-        The first layer is split into its x_i and x_j halves and evaluated once per point."""
-        z = self.normalizer(points)
+        The first layer is split into its x_i and x_j halves and evaluated once per point; the
+        pairs then go through layer 2 and both heads as two large matmuls, block by block of at
+        most ``PAIR_BLOCK`` pairs, into reused buffers (fresh multi-MB tensors cost more in page
+        faults than the arithmetic)."""
+        P, f = points.shape[0], self.normalizer.mean.shape[0]
+        z = self.inputs(points)
         w = self.layer1.weight
-        a = z @ w[:, :3].T
-        b = z @ w[:, 3:].T + self.layer1.bias
-        h = self._hidden(a[:, None, :] + b[None, :, :])
-        d, o = self.factors(h)
-        dx = points[:, None, :] - points[None, :, :]
-        return torch.sqrt(self._quadratic(d, o, dx, self.eps))
+        a = z @ w[:, :f].T
+        b = z @ w[:, f:].T + self.layer1.bias
+        w_heads = torch.cat([self.diag_head.weight, self.off_head.weight])
+        b_heads = torch.cat([self.diag_head.bias, self.off_head.bias])[:, None]
+        rows = max(1, PAIR_BLOCK // max(P, 1))
+        v = torch.empty(P, P)
+        for start in range(0, P, rows):
+            stop = min(P, start + rows)
+            n = (stop - start) * P
+            h1, h2, heads = self._pair_buffers(n, w.shape[0])
+            # relu(x + y) in one pass over the buffer (aten's fused add-relu kernel)
+            _add_relu(a[start:stop, None, :], b[None, :, :], out=h1.view(stop - start, P, -1))
+            torch.mm(h1, self.layer2.weight.T, out=h2)
+            _add_relu(h2, self.layer2.bias, out=h2)
+            torch.addmm(b_heads, w_heads, h2.T, out=heads)
+            d, o = heads[:3], heads[3:]
+            if self.diagonal == "softplus":
+                d = torch.nn.functional.softplus(d) + self.eps
+            else:
+                d = d.relu()
+            dx = (points.T[:, start:stop, None] - points.T[:, None, :]).reshape(3, n)
+            v[start:stop] = self._quadratic(d.T, o.T, dx.T, self.eps).view(stop - start, P)
+        return torch.sqrt(self._symmetrize(v))
+
+    def _pair_buffers(self, pairs: int, hidden: int) -> tuple[torch.Tensor, ...]:
+        """Reused (pairs, hidden), (pairs, hidden) and (6, pairs) buffers of cost_matrix."""
+        key = (pairs, hidden)
+        cache = self.__dict__.setdefault("_cost_matrix_buffers", {})
+        if key not in cache:
+            cache.clear()
+            cache[key] = (torch.empty(pairs, hidden), torch.empty(pairs, hidden),
+                          torch.empty(6, pairs))
+        return cache[key]
 
 
-class MlpValue(nn.Module):
+class MlpValue(_PairNetwork):
     """The method's baseline: 3 layers, leaky ReLU, softplus output = the arc length itself."""
 
     kind = "mlp"
 
-    def __init__(self, hidden: int = 64):
-        super().__init__()
-        self.normalizer = Normalizer()
-        self.net = nn.Sequential(nn.Linear(6, hidden), nn.LeakyReLU(), nn.Linear(hidden, hidden),
-                                 nn.LeakyReLU(), nn.Linear(hidden, 1), nn.Softplus())
+    def __init__(self, hidden: int = 64, features: str = "xyz", symmetric: bool = False):
+        super().__init__(features, symmetric)
+        self.net = nn.Sequential(nn.Linear(2 * FEATURES[features], hidden), nn.LeakyReLU(),
+                                 nn.Linear(hidden, hidden), nn.LeakyReLU(),
+                                 nn.Linear(hidden, 1), nn.Softplus())
 
     def forward(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
         """The squared arc length, to share the DeLaN's training target."""
         return self.arc_length(x_i, x_j) ** 2
 
+    def _arc_length(self, x_i, x_j):
+        return self.net(self._pair_input(x_i, x_j))[..., 0]
+
     def arc_length(self, x_i, x_j):
-        z = torch.cat([self.normalizer(x_i), self.normalizer(x_j)], dim=-1)
-        return self.net(z)[..., 0]
+        c = self._arc_length(x_i, x_j)
+        return 0.5 * (c + self._arc_length(x_j, x_i)) if self.symmetric else c
 
     def cost_matrix(self, points: torch.Tensor) -> torch.Tensor:
         P = points.shape[0]
-        return self.arc_length(points[:, None, :].expand(P, P, 3),
-                               points[None, :, :].expand(P, P, 3))
+        return self._symmetrize(self._arc_length(points[:, None, :].expand(P, P, 3),
+                                                 points[None, :, :].expand(P, P, 3)))
 
 
 MODELS = {"delan": DelanValue, "mlp": MlpValue}

@@ -3,6 +3,10 @@
 Adam, learning rate 1e-4, batch 256 as in the method; early stopping on a validation split by
 default (``max_epochs=5000, patience=None`` reproduces the method's fixed 5000 epochs). The split
 is a fixed function of the dataset, so the test rows are the same for every model and run.
+``lr_schedule="cosine"`` anneals the learning rate from ``learning_rate`` to zero over
+``max_epochs`` (the thesis: ``"constant"``). ``loss="relative"`` fits the squared *relative*
+error ((pred - arc) / arc)^2 instead of the method's squared error (``"mse"``): short pairs, where
+the relative error is largest, then weigh as much as long ones; early stopping uses the same loss.
 """
 
 from __future__ import annotations
@@ -14,10 +18,12 @@ import numpy as np
 import torch
 
 from drake_base.progress import progress_bar
-from drake_pickplace.learning.networks import make_model
+from drake_pickplace.learning.networks import make_model, point_features
 
 TEST_FRACTION = 0.15
 VALIDATION_FRACTION = 0.1
+LR_SCHEDULES = ("constant", "cosine")
+LOSSES = ("mse", "relative")
 
 
 @dataclass
@@ -30,6 +36,16 @@ class TrainConfig:
     seed: int = 0
     diagonal: str = "softplus"
     hidden: int = 64
+    features: str = "xyz"
+    symmetric: bool = False
+    lr_schedule: str = "constant"
+    loss: str = "mse"
+
+    def model_kwargs(self) -> dict:
+        kwargs = {"hidden": self.hidden, "features": self.features, "symmetric": self.symmetric}
+        if self.model == "delan":
+            kwargs["diagonal"] = self.diagonal
+        return kwargs
 
 
 def split_indices(count: int) -> dict[str, np.ndarray]:
@@ -47,13 +63,18 @@ def solved_pairs(data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, n
 
 
 def errors(model, x_i: np.ndarray, x_j: np.ndarray, arc: np.ndarray) -> dict[str, float]:
-    """MSE (rad^2), mean absolute and median relative error of the predicted arc length."""
+    """MSE (rad^2), mean absolute, median and 90th-percentile relative error of the arc length."""
     with torch.inference_mode():
         pred = model.arc_length(torch.as_tensor(x_i, dtype=torch.float32),
                                 torch.as_tensor(x_j, dtype=torch.float32)).numpy()
     rel = np.abs(pred - arc) / np.maximum(arc, 1e-9)
     return {"mse": float(np.mean((pred - arc) ** 2)), "mae": float(np.mean(np.abs(pred - arc))),
-            "median_relative": float(np.median(rel))}
+            "median_relative": float(np.median(rel)), "p90_relative": float(np.percentile(rel, 90))}
+
+
+def _loss(pred: torch.Tensor, target: torch.Tensor, kind: str) -> torch.Tensor:
+    error = pred - target
+    return torch.mean((error / target) ** 2 if kind == "relative" else error ** 2)
 
 
 def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = True):
@@ -62,14 +83,17 @@ def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = Tru
     rng = np.random.default_rng(config.seed)
     x_i, x_j, arc = solved_pairs(data)
     split = split_indices(len(arc))
-    kwargs = {"hidden": config.hidden}
-    if config.model == "delan":
-        kwargs["diagonal"] = config.diagonal
+    if config.lr_schedule not in LR_SCHEDULES:
+        raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {config.lr_schedule!r}")
+    if config.loss not in LOSSES:
+        raise ValueError(f"loss must be one of {LOSSES}, got {config.loss!r}")
+    kwargs = config.model_kwargs()
     model = make_model(config.model, **kwargs)
     train_rows = split["train"]
-    points = np.concatenate([x_i[train_rows], x_j[train_rows]])
-    model.normalizer.mean.copy_(torch.as_tensor(points.mean(0)))
-    model.normalizer.std.copy_(torch.as_tensor(points.std(0)))
+    points = point_features(torch.as_tensor(np.concatenate([x_i[train_rows], x_j[train_rows]]),
+                                            dtype=torch.float64), config.features)
+    model.normalizer.mean.copy_(points.mean(0))
+    model.normalizer.std.copy_(points.std(0, correction=0))
     # The ground truth is symmetric (the reversed straight line): train on both directions.
     a = torch.as_tensor(np.concatenate([x_i[train_rows], x_j[train_rows]]), dtype=torch.float32)
     b = torch.as_tensor(np.concatenate([x_j[train_rows], x_i[train_rows]]), dtype=torch.float32)
@@ -78,6 +102,8 @@ def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = Tru
     va, vb = (torch.as_tensor(x[val], dtype=torch.float32) for x in (x_i, x_j))
     vy = torch.as_tensor(arc[val], dtype=torch.float32)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    scheduler = (torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, config.max_epochs)
+                 if config.lr_schedule == "cosine" else None)
     best_state, best_loss, best_epoch = None, np.inf, 0
     history = []
     start = time.perf_counter()
@@ -87,18 +113,20 @@ def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = Tru
         order = torch.as_tensor(rng.permutation(len(y)))
         for k in range(0, len(y), config.batch_size):
             rows = order[k:k + config.batch_size]
-            loss = torch.mean((model.arc_length(a[rows], b[rows]) - y[rows]) ** 2)
+            loss = _loss(model.arc_length(a[rows], b[rows]), y[rows], config.loss)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
+        if scheduler is not None:
+            scheduler.step()
         model.eval()
         with torch.inference_mode():
-            val_loss = float(torch.mean((model.arc_length(va, vb) - vy) ** 2))
+            val_loss = float(_loss(model.arc_length(va, vb), vy, config.loss))
         history.append(val_loss)
         if val_loss < best_loss:
             best_loss, best_epoch = val_loss, epoch
             best_state = {k: v.clone() for k, v in model.state_dict().items()}
-        bar.set_postfix(val_mse=f"{val_loss:.4g}", best=best_epoch, refresh=False)
+        bar.set_postfix(val_loss=f"{val_loss:.4g}", best=best_epoch, refresh=False)
         if config.patience is not None and epoch - best_epoch >= config.patience:
             break
     model.load_state_dict(best_state)

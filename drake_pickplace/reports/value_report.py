@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -10,57 +11,138 @@ import torch
 
 from drake_base.packages import MODELS_DIR
 from drake_base.tables import to_markdown, write_table
-from drake_pickplace.ground_truth.dataset import load_dataset
+from drake_pickplace.ground_truth.dataset import load_dataset, load_datasets
 from drake_pickplace.ground_truth.task_space import SEED_BOX
 from drake_pickplace.learning.checkpoints import load_checkpoint, shipped_checkpoint
 from drake_pickplace.learning.training import errors, solved_pairs, split_indices
 
+#: Shipped checkpoint variants reported in Table 4.4 (None: the default model).
+VARIANTS = (None, "thesis")
 
-def shipped_dataset(robot: str) -> Path:
-    return MODELS_DIR / "datasets" / f"{robot}_seed_box.npz"
+
+def shipped_dataset(robot: str, name: str = "seed_box") -> Path:
+    """``models/datasets/{robot}_{name}.npz``; ``name="seed_box_test"`` is the held-out set."""
+    return MODELS_DIR / "datasets" / f"{robot}_{name}.npz"
 
 
-def evaluate_split(robot: str, kind: str, checkpoint=None, dataset=None) -> dict[str, dict]:
-    """Errors of a checkpoint on the fixed train and test rows of its dataset."""
-    model, _ = load_checkpoint(checkpoint or shipped_checkpoint(robot, kind), robot, kind)
-    data, _ = load_dataset(dataset or shipped_dataset(robot))
+def training_datasets(meta: dict) -> list[Path]:
+    """The shipped datasets a checkpoint was trained on (by file name, in training order)."""
+    data = meta["training"]["data"]
+    names = [data] if isinstance(data, str) else data
+    return [MODELS_DIR / "datasets" / Path(name).name for name in names]
+
+
+def evaluate_split(robot: str, kind: str, checkpoint=None, dataset=None,
+                   variant: str | None = None) -> dict[str, dict]:
+    """Errors of a checkpoint on the fixed train and test rows of its training data.
+
+    ``dataset``: one or several .npz files (default: those the checkpoint was trained on)."""
+    model, meta = load_checkpoint(checkpoint or shipped_checkpoint(robot, kind, variant), robot,
+                                  kind)
+    if dataset is None:
+        paths = training_datasets(meta)
+    else:
+        paths = [dataset] if isinstance(dataset, str | os.PathLike) else list(dataset)
+    data, _ = load_datasets(paths)
     x_i, x_j, arc = solved_pairs(data)
     split = split_indices(len(arc))
     return {name: errors(model, x_i[rows], x_j[rows], arc[rows])
             for name, rows in split.items() if name in ("train", "test")}
 
 
+def evaluate_heldout(robot: str, kind: str, checkpoint=None, dataset=None,
+                     variant: str | None = None) -> dict[str, float]:
+    """Errors on a test set drawn with its own seed (default: the shipped ``seed_box_test``)."""
+    model, _ = load_checkpoint(checkpoint or shipped_checkpoint(robot, kind, variant), robot,
+                               kind)
+    data, _ = load_dataset(dataset or shipped_dataset(robot, "seed_box_test"))
+    return errors(model, *solved_pairs(data))
+
+
+def _configuration(meta: dict) -> str:
+    c = meta["metrics"]["config"]
+    return (f"{c.get('features', 'xyz')}{', symmetric' if c.get('symmetric') else ''}, "
+            f"{c.get('loss', 'mse')} loss, lr {c['learning_rate']:g} "
+            f"{c.get('lr_schedule', 'constant')}, width {c['hidden']}")
+
+
 def table_4_4(robots, out_dir) -> list[list]:
+    """Train / split-test errors and those on the held-out set, every shipped variant."""
     rows = []
     for robot in robots:
-        for kind in ("mlp", "delan"):
-            e = evaluate_split(robot, kind)
-            rows.append([robot, kind, e["train"]["mse"], e["test"]["mse"],
-                         100 * e["train"]["median_relative"], 100 * e["test"]["median_relative"],
-                         e["test"]["mae"]])
-    header = ["robot", "model", "train_mse_rad2", "test_mse_rad2", "train_median_rel_%",
-              "test_median_rel_%", "test_mae_rad"]
+        for variant in VARIANTS:
+            for kind in ("mlp", "delan"):
+                path = shipped_checkpoint(robot, kind, variant)
+                if not path.exists():
+                    continue
+                _, meta = load_checkpoint(path, robot, kind)
+                e = evaluate_split(robot, kind, variant=variant)
+                h = evaluate_heldout(robot, kind, variant=variant)
+                rows.append([robot, kind, variant or "default", _configuration(meta),
+                             len(split_indices_of(meta)), e["train"]["mse"], e["test"]["mse"],
+                             h["mse"], 100 * h["median_relative"], 100 * h["p90_relative"],
+                             h["mae"]])
+    header = ["robot", "model", "variant", "configuration", "train_pairs", "train_mse_rad2",
+              "split_test_mse_rad2", "heldout_mse_rad2", "heldout_median_rel_%",
+              "heldout_p90_rel_%", "heldout_mae_rad"]
     write_table(Path(out_dir) / "table_4_4", header, rows,
-                "Table 4.4: value-function errors (fixed test split)")
+                "Table 4.4: value-function errors (split test: the fixed 15% of the training "
+                "datasets; held-out: models/datasets/ROBOT_seed_box_test.npz, its own seed)")
     print(to_markdown(header, rows))
     return rows
 
 
-def inference_benchmark(robot: str, objects: int = 50, repeats: int = 300) -> dict[str, float]:
-    """Median time of the full (2 objects + 1)^2 DeLaN cost matrix, fp32 torch on the CPU."""
+def split_indices_of(meta: dict) -> np.ndarray:
+    """The training rows of a checkpoint's datasets (their count goes into Table 4.4)."""
+    data, _ = load_datasets(training_datasets(meta))
+    return split_indices(int(data["success"].astype(bool).sum()))["train"]
+
+
+def inference_benchmark(robot: str, objects: int = 50, repeats: int = 300,
+                        threads: int = 1) -> dict[str, float]:
+    """Median time of the full (2 objects + 1)^2 DeLaN cost matrix, fp32 torch on the CPU.
+
+    Beside it, in the same loop (alternating, so that load hits both alike), a plain
+    (P^2 x hidden) @ (hidden x hidden) matmul into a preallocated output: the ratio of the two
+    travels across machines. Wall-clock and this thread's CPU time, both medians in ms."""
     from drake_pickplace.learning.value_functions import NetworkCost
 
     cost = NetworkCost.load(robot, "delan")
     points = SEED_BOX.sample(2 * objects + 1, np.random.default_rng(0))
-    for _ in range(20):
-        cost.cost_matrix(points)
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        cost.cost_matrix(points)
-        times.append(time.perf_counter() - start)
-    return {"points": len(points), "median_ms": 1e3 * float(np.median(times)),
-            "p90_ms": 1e3 * float(np.percentile(times, 90)), "threads": torch.get_num_threads()}
+    hidden = cost.model.layer2.weight.shape[0]
+    lhs, rhs = torch.randn(len(points) ** 2, hidden), torch.randn(hidden, hidden)
+    out = torch.empty(len(points) ** 2, hidden)
+
+    def matmul():
+        with torch.inference_mode():
+            torch.mm(lhs, rhs, out=out)
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        timed = {"cost_matrix": lambda: cost.cost_matrix(points), "matmul": matmul}
+        for _ in range(20):
+            for f in timed.values():
+                f()
+        wall = {name: [] for name in timed}
+        cpu = {name: [] for name in timed}
+        for _ in range(repeats):
+            for name, f in timed.items():
+                w, c = time.perf_counter(), time.thread_time()
+                f()
+                cpu[name].append(time.thread_time() - c)
+                wall[name].append(time.perf_counter() - w)
+    finally:
+        torch.set_num_threads(previous)
+    result = {"points": len(points), "hidden": hidden, "threads": threads,
+              "load_1min": os.getloadavg()[0]}
+    for name in timed:
+        result[f"{name}_ms"] = 1e3 * float(np.median(wall[name]))
+        result[f"{name}_p90_ms"] = 1e3 * float(np.percentile(wall[name], 90))
+        result[f"{name}_cpu_ms"] = 1e3 * float(np.median(cpu[name]))
+    result["ratio"] = result["cost_matrix_ms"] / result["matmul_ms"]
+    result["cpu_ratio"] = result["cost_matrix_cpu_ms"] / result["matmul_cpu_ms"]
+    return result
 
 
 def gradient_flow_figure(robot: str, out: str | Path, goal=(0.4, 0.0, 0.5)) -> Path:
