@@ -87,10 +87,10 @@ def test_dcem_moves_mu_and_sigma_and_solves_flow():
     v_true = np.array([0.3, -0.2, 0.4, 0.1, -0.1, 0.05])
     target = 10 * L @ v_true
     controller = DcemController(DcemOptions(seed=0))
-    mu0, sigma0 = controller.mu.clone(), controller.sigma.clone()
+    mu0, sigma0 = controller.mu.copy(), controller.sigma.copy()
     v, _ = controller.step(L, target)
-    assert not torch.equal(controller.mu, mu0) and not torch.equal(controller.sigma, sigma0)
-    assert torch.all(controller.sigma >= controller.options.sigma_min)
+    assert np.any(controller.mu != mu0) and np.any(controller.sigma != sigma0)
+    assert np.all(controller.sigma >= controller.options.sigma_min)
     for _ in range(400):
         v, loss = controller.step(L, target)
     np.testing.assert_allclose(v, v_true, atol=0.02)
@@ -99,6 +99,35 @@ def test_dcem_moves_mu_and_sigma_and_solves_flow():
     direct = np.mean((10 * L @ v - target) ** 2)
     assert float(q(torch.tensor(v[None], dtype=torch.float32), 10.0)[0]) == pytest.approx(
         direct, rel=1e-3, abs=1e-3)
+
+
+def test_numpy_mlp_matches_torch_autograd_and_adam():
+    from drake_rtvs.control.dcem import DirectionNN, MlpAdam
+
+    torch.manual_seed(5)
+    module = DirectionNN().double()
+    mlp = MlpAdam(module, 0.005)
+    rng = np.random.default_rng(5)
+    rows, cols, Z, _ = _points(rng, 50)
+    loss_of = FlowQuadratic(interaction_matrix(K, rows, cols, 1 / Z) * 0.05, rng.normal(size=100))
+    beta = rng.normal(size=(8, 6))
+    v, activations = mlp.forward(beta)
+    mlp.backward(activations, loss_of.gradient(v, 10.0) / 8)
+    optimizer = torch.optim.Adam(module.parameters(), lr=0.005)
+    v_torch = module(torch.tensor(beta))
+    A, b = torch.tensor(loss_of.A_np), torch.tensor(loss_of.b_np)
+    quad = torch.einsum("ni,ij,nj->n", v_torch, A, v_torch)
+    ((100 * quad - 20 * v_torch @ b + loss_of.c) / loss_of.m).mean().backward()
+    np.testing.assert_allclose(v, v_torch.detach().numpy(), rtol=1e-6, atol=1e-6)
+    def flat(of):
+        return np.concatenate([np.r_[of(m.weight).ravel(), of(m.bias).ravel()]
+                               for m in module.net if isinstance(m, torch.nn.Linear)])
+
+    np.testing.assert_allclose(mlp.grad, flat(lambda p: p.grad.numpy()), rtol=1e-6, atol=1e-9)
+    optimizer.step()
+    mlp.adam_step()
+    np.testing.assert_allclose(mlp.theta, flat(lambda p: p.detach().numpy()), rtol=1e-6,
+                               atol=1e-9)
 
 
 def test_flow_plugins():
@@ -165,3 +194,19 @@ def test_settling_and_divergence_status():
     assert run_status(4e3, 9e3, 50, 100, motion=90.0, initial_motion=40.0) == ServoStatus.DIVERGED
     assert run_status(4e3, 9e3, 50, 100, motion=70.0, initial_motion=40.0) == ServoStatus.RUNNING
     assert run_status(4e3, 9e3, 101, 100) == ServoStatus.BUDGET
+
+
+def test_dcem_copy_learns_on_its_own_parameters():
+    import copy
+
+    rng = np.random.default_rng(6)
+    rows, cols, Z, _ = _points(rng, 100)
+    L = interaction_matrix(K, rows, cols, 1 / Z) * 0.05
+    original = DcemController(DcemOptions(seed=0))
+    clone = copy.deepcopy(original)
+    before = original.net.theta.copy()
+    clone.step(L, 10 * L @ np.full(6, 0.1))
+    np.testing.assert_array_equal(original.net.theta, before)
+    W, _ = clone.net.layers[0]
+    np.testing.assert_array_equal(W.ravel(), clone.net.theta[: W.size])
+    assert np.any(clone.net.theta != before)

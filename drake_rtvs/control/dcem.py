@@ -9,7 +9,10 @@ steps), and returns the velocity of the new mean (``apply="mean"``) or the best 
 
 Speed: the flow loss of a velocity is a quadratic form, ||h L v - F||^2 / m =
 (h^2 v^T A v - 2 h v^T b + c) / m with A = L^T L (6x6), b = L^T F, c = F^T F, formed once per
-step; the network then only ever sees 6-vectors, so a step costs well under a millisecond.
+step; the network then only ever sees 6-vectors. Its forward and backward passes and Adam are
+written out in NumPy on one flat parameter vector (:class:`MlpAdam`): a step is a few dozen
+small array operations, well under a millisecond. The network starts from PyTorch's
+initialisation of :class:`DirectionNN` (the same weights for the same seed).
 """
 
 from __future__ import annotations
@@ -57,26 +60,110 @@ class DcemOptions:
 
 
 class FlowQuadratic:
-    """The flow loss ||h L v - F||^2 / m of any v, from A = L^T L, b = L^T F, c = F^T F."""
+    """The flow loss ||h L v - F||^2 / m of any v, from A = L^T L, b = L^T F, c = F^T F (NumPy
+    for the DCEM step, ``__call__`` on torch tensors for the autograd baselines)."""
 
     def __init__(self, L: np.ndarray, target: np.ndarray):
-        self.A = torch.as_tensor(L.T @ L, dtype=torch.float32)
-        self.b = torch.as_tensor(L.T @ target, dtype=torch.float32)
+        self.A_np = L.T @ L
+        self.b_np = L.T @ target
         self.c = float(target @ target)
         self.m = float(len(target))
+        self._torch: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def __call__(self, v: torch.Tensor, horizon: float) -> torch.Tensor:
+        if self._torch is None:
+            self._torch = (torch.as_tensor(self.A_np, dtype=torch.float32),
+                           torch.as_tensor(self.b_np, dtype=torch.float32))
+        A, b = self._torch
+        quad = torch.einsum("ni,ij,nj->n", v, A, v)
+        return (horizon**2 * quad - 2 * horizon * (v @ b) + self.c) / self.m
+
+    def losses(self, v: np.ndarray, horizon: float) -> np.ndarray:
+        """The loss of each row of ``v`` (N, 6)."""
+        quad = np.einsum("ni,ij,nj->n", v, self.A_np, v)
+        return (horizon**2 * quad - 2 * horizon * (v @ self.b_np) + self.c) / self.m
+
+    def gradient(self, v: np.ndarray, horizon: float) -> np.ndarray:
+        """d loss_n / d v_n for each row of ``v`` (N, 6)."""
+        return (2 * horizon**2 * v @ self.A_np - 2 * horizon * self.b_np) / self.m
 
     def line_minimum(self, v: np.ndarray, horizon: float) -> np.ndarray:
         """``alpha v`` with alpha >= 0 the loss's minimum along the direction ``v``, scaled back
         into [-1, 1]^6 if it leaves it: zero when the flow is (or ``v`` points away from it)."""
-        A, b = self.A.double().numpy(), self.b.double().numpy()
-        curvature = horizon * float(v @ A @ v)
-        alpha = max(0.0, float(v @ b)) / curvature if curvature > 0 else 0.0
-        step = alpha * np.asarray(v, float)
+        v = np.asarray(v, float)
+        curvature = horizon * float(v @ self.A_np @ v)
+        alpha = max(0.0, float(v @ self.b_np)) / curvature if curvature > 0 else 0.0
+        step = alpha * v
         return step / max(1.0, float(np.max(np.abs(step))))
 
-    def __call__(self, v: torch.Tensor, horizon: float) -> torch.Tensor:
-        quad = torch.einsum("ni,ij,nj->n", v, self.A, v)
-        return (horizon**2 * quad - 2 * horizon * (v @ self.b) + self.c) / self.m
+
+class MlpAdam:
+    """A ReLU MLP with a sigmoid output mapped to [-1, 1], and Adam (PyTorch's defaults), on one
+    flat float64 parameter vector: forward, backward and update written out."""
+
+    def __init__(self, module: DirectionNN, learning_rate: float,
+                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
+        linears = [m for m in module.net if isinstance(m, nn.Linear)]
+        shapes = [(tuple(m.weight.shape), tuple(m.bias.shape)) for m in linears]
+        self.theta = np.concatenate([np.r_[m.weight.detach().numpy().ravel(),
+                                           m.bias.detach().numpy().ravel()] for m in linears]
+                                    ).astype(float)
+        self.grad = np.zeros_like(self.theta)
+        self._m, self._v = np.zeros_like(self.theta), np.zeros_like(self.theta)
+        self._shapes = [(wo, wi, bo) for (wo, wi), (bo,) in shapes]
+        self.lr, self.betas, self.eps, self.t = learning_rate, betas, eps, 0
+        self._make_views()
+
+    def _make_views(self) -> None:
+        """Per-layer (W, b) views into ``theta`` and ``grad``."""
+        self.layers, self._grads, offset = [], [], 0
+        for wo, wi, bo in self._shapes:
+            w = slice(offset, offset + wo * wi)
+            b = slice(w.stop, w.stop + bo)
+            self.layers.append((self.theta[w].reshape(wo, wi), self.theta[b]))
+            self._grads.append((self.grad[w].reshape(wo, wi), self.grad[b]))
+            offset = b.stop
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in ("layers", "_grads")}
+
+    def __setstate__(self, state: dict) -> None:  # a copy's views must alias its own vectors
+        self.__dict__.update(state)
+        self._make_views()
+
+    def forward(self, x: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """The outputs (N, 6) in [-1, 1] and the activations the backward pass needs."""
+        activations = [x]
+        for W, b in self.layers[:-1]:
+            x = np.maximum(x @ W.T + b, 0.0)
+            activations.append(x)
+        W, b = self.layers[-1]
+        s = 1.0 / (1.0 + np.exp(-(x @ W.T + b)))
+        activations.append(s)
+        return 2.0 * s - 1.0, activations
+
+    def backward(self, activations: list[np.ndarray], grad_out: np.ndarray) -> None:
+        """Writes d(loss)/d(theta) into ``grad`` given d(loss)/d(outputs)."""
+        s = activations[-1]
+        g = grad_out * 2.0 * s * (1.0 - s)
+        for i in range(len(self.layers) - 1, -1, -1):
+            x = activations[i]
+            gW, gb = self._grads[i]
+            np.matmul(g.T, x, out=gW)
+            np.sum(g, axis=0, out=gb)
+            if i:
+                g = (g @ self.layers[i][0]) * (x > 0)
+
+    def adam_step(self) -> None:
+        """One Adam update of ``theta`` from ``grad``."""
+        b1, b2 = self.betas
+        self.t += 1
+        self._m *= b1
+        self._m += (1 - b1) * self.grad
+        self._v *= b2
+        self._v += (1 - b2) * self.grad * self.grad
+        denominator = np.sqrt(self._v / (1 - b2**self.t)) + self.eps
+        self.theta -= (self.lr / (1 - b1**self.t)) * self._m / denominator
 
 
 class DcemController:
@@ -86,31 +173,26 @@ class DcemController:
         self.options = o = options or DcemOptions()
         if o.apply not in APPLY_MODES:
             raise ValueError(f"unknown DCEM velocity {o.apply!r}; choose one of {APPLY_MODES}")
-        self._generator = torch.Generator().manual_seed(o.seed)
+        self._rng = np.random.default_rng(o.seed)
         torch.manual_seed(o.seed)
-        self.net = DirectionNN()
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=o.learning_rate, fused=True)
-        self.mu = torch.zeros(6)
-        self.sigma = torch.full((6,), o.sigma_init)
+        self.net = MlpAdam(DirectionNN(), o.learning_rate)
+        self.mu = np.zeros(6)
+        self.sigma = np.full(6, o.sigma_init)
 
     def step(self, L: np.ndarray, target_flow: np.ndarray) -> tuple[np.ndarray, float]:
         """One MPC step: returns (the applied velocity in [-1, 1]^6, its flow loss)."""
         o = self.options
         loss_of = FlowQuadratic(L, target_flow)
-        beta = self.mu + self.sigma * torch.randn(o.samples, 6, generator=self._generator)
-        v = self.net(beta)
-        losses = loss_of(v, o.horizon)
-        self.optimizer.zero_grad(set_to_none=True)
-        losses.mean().backward()
-        self.optimizer.step()
-        with torch.no_grad():
-            order = torch.argsort(losses)
-            elite = beta[order[: o.top_k]]
-            self.mu = elite.mean(0)
-            self.sigma = elite.std(0, unbiased=False).clamp_min(o.sigma_min)
-            if o.apply == "best":
-                best = int(order[0])
-                return v[best].detach().numpy().astype(float), float(losses[best])
-            v_mean = self.net(self.mu[None])[0].numpy().astype(float)
-            v = loss_of.line_minimum(v_mean, o.horizon)
-            return v, float(loss_of(torch.as_tensor(v[None], dtype=torch.float32), o.horizon)[0])
+        beta = self.mu + self.sigma * self._rng.standard_normal((o.samples, 6))
+        v, activations = self.net.forward(beta)
+        losses = loss_of.losses(v, o.horizon)
+        self.net.backward(activations, loss_of.gradient(v, o.horizon) / o.samples)
+        self.net.adam_step()
+        order = np.argsort(losses, kind="stable")
+        elite = beta[order[: o.top_k]]
+        self.mu = elite.mean(0)
+        self.sigma = np.maximum(elite.std(0), o.sigma_min)
+        if o.apply == "best":
+            return v[order[0]], float(losses[order[0]])
+        v = loss_of.line_minimum(self.net.forward(self.mu[None])[0][0], o.horizon)
+        return v, float(loss_of.losses(v[None], o.horizon)[0])

@@ -100,46 +100,56 @@ class FlowLaw:
         """The velocity in [-1, 1]^6 for ``image`` and the step's figures (``t_flow``,
         ``t_control``, ``loss``, ``motion_px``: the image motion to the goal the law sees,
         ``lost``: whether it found no usable measurement)."""
+        rho, t_depth = self.inverse_depth(image, depth)
+        self.last_inverse_depth = rho
+        lost = False
         if self.phase == "coarse":
-            step = self.coarse_step(image, depth)
+            step = self.coarse_step(image, rho)
             if step is not None:
-                return step
-        L, target, t_flow = self.prepare(image, depth)
+                v, info = step
+                info["t_flow"] += t_depth
+                self.previous = image
+                return self.record_step(v), info
+            lost = self._lost
+        L, target, t_flow = self.prepare(image, rho)
+        self.previous = image
         motion = float(np.median(np.hypot(target[0::2], target[1::2])))
         if self.options.front_end != "flow" and motion > 2 * self.options.handover_px:
             self.phase = "coarse"
         start = time.perf_counter()
         v, loss = self.fine_step(L, target)
         v = self.record_step(v)
-        lost, self._lost = self._lost, False
-        return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start, "loss": loss,
-                   "motion_px": motion, "lost": lost}
+        return v, {"t_flow": t_flow + t_depth, "t_control": time.perf_counter() - start,
+                   "loss": loss, "motion_px": motion, "lost": lost}
 
     def fine_step(self, L: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
         """The law on the dense flow: (velocity, flow loss) from L and the target flow."""
         raise NotImplementedError
 
-    def coarse_step(self, image, depth) -> tuple[np.ndarray, dict] | None:
-        """A pose-based step from sparse matches to the goal, or None once the image motion is
-        within the dense flow's reach (the law hands over; also when no pose is found)."""
+    def coarse_step(self, image, inverse_depth: np.ndarray) -> tuple[np.ndarray, dict] | None:
+        """A pose-based step from sparse matches to the goal, or None (the law hands over to the
+        dense flow) once the pose's image motion is within the flow's reach, or when no pose
+        is found (``_lost``)."""
         start = time.perf_counter()
         features = self._detect(image)
         current_px, goal_px = coarse.match(features, self._goal_features, self._norm)
         pose = coarse.relative_pose(current_px, goal_px, self.intrinsics)
-        t_match = time.perf_counter() - start
         self._lost = pose is None
-        if pose is None or pose.displacement_px < self.options.handover_px:
+        if pose is None:
             self.phase = "fine"
             return None
-        rho, t_depth = self.inverse_depth(image, depth)
-        self.last_inverse_depth = rho
-        self.previous = image
-        start = time.perf_counter()
-        distance = coarse.goal_distance(pose, self._depth_at(1.0 / np.maximum(rho, 1e-6)))
+        depth_at = self._depth_at(1.0 / np.maximum(inverse_depth, 1e-6))
+        distance = coarse.goal_distance(pose, depth_at)
+        k = self.intrinsics
+        motion = coarse.pose_motion_px(pose, distance, float(np.median(depth_at(pose.pixels))),
+                                       0.5 * (k.fx + k.fy))
+        if motion < self.options.handover_px:
+            self.phase = "fine"
+            return None
         step = coarse.coarse_step(pose, distance, self.options.coarse_gain)
-        v = self.record_step(clamp_velocity(step / self.step_scale))
-        return v, {"t_flow": t_match + t_depth, "t_control": time.perf_counter() - start,
-                   "loss": np.nan, "motion_px": pose.displacement_px, "lost": False}
+        v = clamp_velocity(step / self.step_scale)
+        return v, {"t_flow": time.perf_counter() - start, "t_control": 0.0, "loss": np.nan,
+                   "motion_px": motion, "lost": False}
 
     def _depth_at(self, grid_depth: np.ndarray):
         """Nearest-grid-point lookup of ``grid_depth`` (on the stride grid) at pixels (M, 2)."""
@@ -180,16 +190,15 @@ class FlowLaw:
         self.last_step = v * self.step_scale
         return v
 
-    def prepare(self, image, depth):
-        """(L in pixels per unit velocity per step, target flow on the grid, flow seconds)."""
+    def prepare(self, image, inverse_depth: np.ndarray):
+        """(L in pixels per unit velocity per step at ``inverse_depth``, target flow on the
+        grid, flow seconds)."""
         start = time.perf_counter()
         target = sample_flow(self.flow(image, self.goal), self.rows, self.cols)
         t_flow = time.perf_counter() - start
-        rho, t_depth = self.inverse_depth(image, depth)
-        self.last_inverse_depth = rho
-        self.previous = image
-        L = interaction_matrix(self.intrinsics, self.rows, self.cols, rho) * self.step_scale
-        return L, target, t_flow + t_depth
+        L = interaction_matrix(self.intrinsics, self.rows, self.cols,
+                               inverse_depth) * self.step_scale
+        return L, target, t_flow
 
 
 class RtvsLaw(FlowLaw):

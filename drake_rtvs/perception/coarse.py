@@ -120,6 +120,14 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
     return cv2.Rodrigues(np.asarray(R, float))[0].ravel()
 
 
+def pose_motion_px(pose: CoarsePose, distance: float, depth: float, focal: float) -> float:
+    """A bound on the image motion (px) the pose to the goal causes: its rotation angle plus its
+    translation over the scene's ``depth`` (m), times the focal length (px). Unlike the matches'
+    displacement it does not cancel where a translation and a rotation move the image alike."""
+    angle = float(np.linalg.norm(rotation_vector(pose.rotation)))
+    return focal * (angle + distance / max(depth, 1e-6))
+
+
 def coarse_step(pose: CoarsePose, distance: float, gain: float) -> np.ndarray:
     """The camera step (m, rad; camera frame) that covers ``gain`` of the way to the goal:
     translation along the goal's direction, rotation toward its orientation (pose-based, so

@@ -1,9 +1,10 @@
 """Generates the shipped benchmark scenes in ``models/scenes/`` (``drake-rtvs make-scenes``).
 
-Eight room-like scenes textured with real photographs and textures that scikit-image ships
+Room-like scenes textured with real photographs and textures that scikit-image ships
 (nothing is downloaded), with geometry at several depths, spanning easy to hard start-goal pairs
-(overlap, texture, rotation, translation). Camera poses look along +x (rpy [-90, 0, -90]);
-roll -90 - a tilts the view down by a degrees, yaw -90 + b turns it left by b degrees.
+(overlap, texture, rotation, translation), the far ones at the thesis's distances. Camera poses
+look along +x (rpy [-90, 0, -90]); roll -90 - a tilts the view down by a degrees, yaw -90 + b
+turns it left by b degrees.
 """
 
 from __future__ import annotations
@@ -109,6 +110,31 @@ SCENES = {
         + [_box([0.8, 0.8, 0.8], [3.2, 0.0, 0.4], "coffee", 25),
            _box([0.5, 0.5, 1.5], [4.2, 1.4, 0.75], "chelsea")],
         initial=_pose([0.0, -0.7, 1.5], 4, -14), goal=_pose([1.6, 0.5, 1.2], 12, 10)),
+    # The far starts (thesis Table 3.3 averages 1.66 m / 21.4 deg; DFVS reports 3 m / 40 deg).
+    "gallery_far": dict(
+        description="The gallery from across the room: 3 m and a 35-degree turn.",
+        objects=_room(T("astronaut"), T("coffee"), T("rocket"), T("gravel"))
+        + [_box([0.6, 0.6, 0.9], [3.2, 0.8, 0.45], "chelsea"),
+           _box([0.5, 0.5, 0.5], [4.0, -1.0, 0.25], "ihc", 20)],
+        initial=_pose([-0.6, 1.4, 1.6], 4, -28), goal=_pose([2.0, -0.3, 1.3], 12, 5)),
+    "corner_turn": dict(
+        description="Into a corner: a 2.3 m move and a 40-degree turn toward the side wall.",
+        objects=_room(T("rocket"), T("chelsea"), T("astronaut"), T("grass"))
+        + [_box([0.7, 0.7, 1.2], [4.3, 1.6, 0.6], "coffee", 10),
+           _box([0.5, 0.5, 0.7], [3.0, 2.0, 0.35], "ihc")],
+        initial=_pose([0.0, -1.2, 1.4], 6, 5), goal=_pose([1.8, 0.2, 1.3], 12, 42)),
+    "wide_sweep": dict(
+        description="Across the room: 2.6 m sideways with a 30-degree turn back to the centre.",
+        objects=_room(T("coffee"), T("ihc"), T("astronaut"), T("gravel"))
+        + [_box([0.8, 0.5, 1.0], [3.6, 0.0, 0.5], "rocket"),
+           _box([0.5, 0.5, 1.4], [4.4, -1.6, 0.7], "chelsea", -15)],
+        initial=_pose([0.6, 1.9, 1.5], 8, -18), goal=_pose([1.2, -0.6, 1.2], 14, 16)),
+    "hall_approach": dict(
+        description="Down a long hall: 3.2 m forward with a 28-degree turn and a tilt.",
+        objects=_room(T("chelsea"), T("rocket"), T("coffee"), T("grass"), depth=8.0)
+        + [_box([0.6, 0.6, 1.0], [5.5, 1.2, 0.5], "astronaut"),
+           _box([0.6, 0.6, 0.6], [4.5, -1.4, 0.3], "ihc", 30)],
+        initial=_pose([-0.4, 0.8, 1.6], 2, -14), goal=_pose([2.8, -0.3, 1.2], 15, 12)),
 }
 
 
