@@ -20,6 +20,8 @@ from drake_pickplace.sequencing.sequence import sequence_layout
 
 
 def run_demo(out_dir, objects: int = 10, seed: int = 0, robot_name: str = "panda") -> dict:
+    """Writes the table (status last: ``ok`` or why the plan failed) and, when the headline row
+    (DeLaN order, metric IK) succeeds, its plan and replay; returns the rows and plans."""
     start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -35,10 +37,12 @@ def run_demo(out_dir, objects: int = 10, seed: int = 0, robot_name: str = "panda
                 plan = plan_layout(robot, layout, sequencer, executor, ExecutorSettings(),
                                    order=seq["order"], metric_cost=delan)
                 plans[(sequencer, executor)] = plan
-                rows.append([sequencer, executor, plan.arc_length, plan.duration, "ok"])
+                recovery = plan.meta["executor_stats"].get("recovery_legs", "")
+                rows.append([sequencer, executor, plan.arc_length, plan.duration, recovery, "ok"])
             except RuntimeError as e:
-                rows.append([sequencer, executor, float("nan"), float("nan"), f"failed: {e}"])
-    header = ["sequencer", "executor", "joint_arc_rad", "execution_s", "status"]
+                rows.append([sequencer, executor, float("nan"), float("nan"), "",
+                             f"failed: {e}"])
+    header = ["sequencer", "executor", "joint_arc_rad", "execution_s", "recovery_legs", "status"]
     write_table(out / "demo_table", header, rows,
                 f"{objects}-object {robot_name} task (seed {seed}), shipped models")
     print(to_markdown(header, rows))
