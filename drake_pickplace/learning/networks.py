@@ -25,8 +25,9 @@ from torch import nn
 
 DIAGONALS = ("softplus", "relu")
 FEATURES = {"xyz": 3, "polar": 6}
-#: Pairs per block of :meth:`DelanValue.cost_matrix` (bounds its buffers to a few MB).
-PAIR_BLOCK = 16384
+#: Pairs per block of :meth:`DelanValue.cost_matrix`: its two (block, hidden) buffers stay in a
+#: core's L2 cache (2048 x 64 floats: 0.5 MB each; measured best of 512-16384 on this machine).
+PAIR_BLOCK = 2048
 _add_relu = torch.ops.aten._add_relu.out
 
 
