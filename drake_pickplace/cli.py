@@ -8,7 +8,7 @@ import sys
 
 from drake_base.atomic_io import check_writable
 from drake_base.cli_support import add_subcommand, positive_float, positive_int, run_main
-from drake_base.reproduce import add_reproduce_arguments, results_folder
+from drake_base.reproduce import add_reproduce_arguments, results_folder, run_stages
 from drake_base.robots import get_robot
 
 
@@ -307,9 +307,10 @@ def _cmd_value_ik_figure(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from drake_pickplace.reports.reproduce import reproduce
+    from drake_pickplace.reports.reproduce import stages
 
-    return reproduce(args.robots, results_folder(args.out_dir, args.quick), args.quick)
+    return run_stages(main, stages(args.robots, args.quick),
+                      results_folder(args.out_dir, args.quick), args.quick)
 
 
 def _add_executor_options(p) -> None:

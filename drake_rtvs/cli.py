@@ -7,7 +7,7 @@ import argparse
 from drake_base.atomic_io import check_writable
 from drake_base.cli_support import add_subcommand, nonnegative_float, positive_int, run_main
 from drake_base.progress import progress_bar
-from drake_base.reproduce import add_reproduce_arguments, results_folder
+from drake_base.reproduce import add_reproduce_arguments, results_folder, run_stages
 
 
 def _quiet_torch() -> None:
@@ -101,9 +101,10 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from drake_rtvs.reports.reproduce import reproduce
+    from drake_rtvs.reports.reproduce import stages
 
-    return reproduce(results_folder(args.out_dir, args.quick), args.quick)
+    return run_stages(main, stages(args.quick), results_folder(args.out_dir, args.quick),
+                      args.quick)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from drake_base.reproduce import Stage, run_stages
+from drake_base.reproduce import Stage
 
 
 def stages(robots: list[str], quick: bool) -> list[Stage]:
@@ -34,8 +34,3 @@ def stages(robots: list[str], quick: bool) -> list[Stage]:
     out.append(Stage("demo", ("demo", "--out-dir", "{out}"), "the README demo"))
     return out
 
-
-def reproduce(robots: list[str], out_dir, quick: bool = False) -> int:
-    from drake_pickplace.cli import main
-
-    return run_stages(main, stages(robots, quick), out_dir, quick)

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from drake_base.reproduce import Stage, run_stages
+from drake_base.reproduce import Stage
 
 
 def stages(quick: bool) -> list[Stage]:
@@ -15,8 +15,3 @@ def stages(quick: bool) -> list[Stage]:
                   "Tables 3.1-3.4, Figs. 3.3-3.6"),
             Stage("rtvs_demo", ("demo", "--out-dir", "{out}"), "the RTVS demo")]
 
-
-def reproduce(out_dir, quick: bool = False) -> int:
-    from drake_rtvs.cli import main
-
-    return run_stages(main, stages(quick), out_dir, quick)
