@@ -79,10 +79,12 @@ def table_4_4(robots, out_dir) -> list[list]:
                 e = evaluate_split(robot, kind, variant=variant)
                 h = evaluate_heldout(robot, kind, variant=variant)
                 rows.append([robot, kind, variant or "default", _configuration(meta),
-                             len(split_indices_of(meta)), e["train"]["mse"], e["test"]["mse"],
+                             len(split_indices_of(meta)), meta["metrics"]["epochs"],
+                             e["train"]["mse"], e["test"]["mse"],
                              h["mse"], 100 * h["median_relative"], 100 * h["p90_relative"],
                              h["mae"]])
-    header = ["robot", "model", "variant", "configuration", "train_pairs", "train_mse_rad2",
+    header = ["robot", "model", "variant", "configuration", "train_pairs", "epochs",
+              "train_mse_rad2",
               "split_test_mse_rad2", "heldout_mse_rad2", "heldout_median_rel_%",
               "heldout_p90_rel_%", "heldout_mae_rad"]
     write_table(Path(out_dir) / "table_4_4", header, rows,
