@@ -24,9 +24,10 @@ from drake_pickplace.reports.value_report import (
 )
 
 ROBOTS = ["panda", "ur5e"]
-#: What the shipped models reach on the held-out pairs (models/value_functions/README.md).
-MSE_RATIO = 1.0
-MEDIAN_RELATIVE = 0.04
+#: What the shipped models reach on the held-out pairs (models/value_functions/README.md): held-out
+#: MSE below 0.7 x that of the same network in the thesis configuration, median relative error.
+MSE_RATIO = 0.7
+MEDIAN_RELATIVE = {"delan": 0.02, "mlp": 0.023}
 
 
 def _points(n, seed=0):
@@ -125,11 +126,20 @@ def test_shipped_models_reach_reported_errors(robot, kind, variant):
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
-def test_shipped_delan_beats_mlp_on_heldout_pairs(robot):
-    delan = evaluate_heldout(robot, "delan")
-    mlp = evaluate_heldout(robot, "mlp")
-    assert delan["mse"] < MSE_RATIO * mlp["mse"]
-    assert delan["median_relative"] < MEDIAN_RELATIVE
+def test_thesis_configuration_delan_beats_mlp_on_heldout_pairs(robot):
+    delan = evaluate_heldout(robot, "delan", variant="thesis")
+    mlp = evaluate_heldout(robot, "mlp", variant="thesis")
+    assert delan["mse"] < mlp["mse"] and delan["median_relative"] < mlp["median_relative"]
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+@pytest.mark.parametrize("kind", ["delan", "mlp"])
+def test_shipped_models_beat_thesis_configuration_on_heldout_pairs(robot, kind):
+    new = evaluate_heldout(robot, kind)
+    thesis = evaluate_heldout(robot, kind, variant="thesis")
+    assert new["mse"] < MSE_RATIO * thesis["mse"]
+    assert new["median_relative"] < MEDIAN_RELATIVE[kind]
+    assert new["p90_relative"] < thesis["p90_relative"]
 
 
 def test_inference_benchmark_times_cost_matrix_and_matmul():
