@@ -1,5 +1,10 @@
-"""DIS flow and RTVS controller (DCEM) step times at 512 x 384:
-``python benchmarks/rtvs_step_time.py``."""
+"""DIS flow, RTVS controller (DCEM) and whole law step times at 512 x 384:
+``python benchmarks/rtvs_step_time.py``.
+
+The whole step is one call of the law on a camera image: for the dense-flow phase the flow to
+the goal, the two-view flow depth, the interaction matrix and the DCEM step (RTVS) or the
+Levenberg-Marquardt solve (DFVS); for the coarse phase SIFT detection, matching and the
+essential matrix instead of the flow to the goal."""
 
 import time
 
@@ -7,6 +12,8 @@ import numpy as np
 import torch
 
 from drake_rtvs.control.dcem import DcemController
+from drake_rtvs.control.laws import LawOptions
+from drake_rtvs.control.registry import make_law
 from drake_rtvs.perception.flow import make_flow
 from drake_rtvs.perception.interaction import interaction_matrix, pixel_grid
 from drake_rtvs.scenes.scene import load_scene
@@ -41,6 +48,20 @@ def main() -> None:
     controller = DcemController()
     median, p90 = _median_ms(lambda: controller.step(L, target), 500, warmup=50)
     print(f"RTVS DCEM step ({len(rows)} grid points): median {median:.3f} ms, p90 {p90:.3f} ms")
+    scale = np.full(6, 0.05)
+    for name in ("rtvs", "dfvs"):
+        for front_end in ("flow", "sift-coarse"):
+            law = make_law(name, k, goal, scale, LawOptions(front_end=front_end))
+            law(first)  # the first call has no previous image (no two-view depth)
+            law.last_step = scale * 0.2  # a move, so each timed call runs the two-view depth
+
+            def call(law=law, front_end=front_end):
+                law.phase = "fine" if front_end == "flow" else "coarse"
+                law(first)
+
+            median, p90 = _median_ms(call, 50)
+            phase = "dense-flow" if front_end == "flow" else "coarse (SIFT)"
+            print(f"{name} whole step, {phase} phase: median {median:.2f} ms, p90 {p90:.2f} ms")
 
 
 if __name__ == "__main__":

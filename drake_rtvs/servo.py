@@ -209,7 +209,8 @@ def run_servo(scene: Scene, options: ServoOptions | None = None, progress=None) 
     final_t, final_r = pose_error(X[-1], scene.X_WC_goal)
     init_t, init_r = pose_error(X[0], scene.X_WC_goal)
     meta = {"scene": scene.name, "options": asdict(options), "versions": package_versions(),
-            "goal_positions": free_body_positions(scene.X_WC_goal).tolist()}
+            "goal_positions": free_body_positions(scene.X_WC_goal).tolist(),
+            "final_translation_error_m": final_t, "final_rotation_error_deg": final_r}
 
     def column(name, count):
         return records[:count, RECORD_FIELDS.index(name)]

@@ -183,10 +183,10 @@ def test_settling_and_divergence_status():
 
     reference, stall = np.nan, 0
     stalls = []
-    for error in (900, 450, 420, 350, 340, 335, 330):
+    for error in (900, 450, 420, 350, 340, 520, 330):
         reference, stall = settle_update(error, reference, stall)
         stalls.append(stall)
-    assert stalls == [0, 0, 1, 0, 1, 2, 3]  # 10% gains reset the count below 500 only
+    assert stalls == [0, 0, 1, 0, 1, 2, 3]  # from the first crossing on, 10% gains reset it
     assert run_status(330, 9e3, 50, 100, stall=3, settle_steps=5) == ServoStatus.RUNNING
     assert run_status(330, 9e3, 50, 100, stall=5, settle_steps=5) == ServoStatus.CONVERGED
     assert run_status(330, 9e3, 50, 100) == ServoStatus.CONVERGED  # the thesis: first crossing

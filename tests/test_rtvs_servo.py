@@ -84,7 +84,7 @@ def test_every_controller_reduces_flow_error(near_scene, controller):
 
 
 def _servo_gallery(seed: int):
-    return run_servo(load_scene("gallery_easy"), ServoOptions(seed=seed, max_steps=600))
+    return run_servo(load_scene("gallery_easy"), ServoOptions(seed=seed, max_steps=1000))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -45,10 +45,13 @@ def photometric_error(image: np.ndarray, goal: np.ndarray) -> float:
 
 def settle_update(error: float, reference: float, stall: int, gain: float = SETTLE_GAIN,
                   threshold: float = CONVERGED) -> tuple[float, int]:
-    """(reference, stall) after ``error``: below ``threshold``, the error at the latest
-    improvement by ``gain`` (a fraction) and the steps since it; at or above it (or with a
-    non-finite ``reference``) the count starts again."""
-    if error >= threshold or not np.isfinite(reference) or error < (1.0 - gain) * reference:
+    """(reference, stall) after ``error``: from the first error below ``threshold`` on, the
+    error at the latest improvement by ``gain`` (a fraction) and the steps since it (the count
+    goes on while noise lifts the error above the threshold again); before it, (nan, 0)."""
+    started = np.isfinite(reference)
+    if not started and error >= threshold:
+        return float("nan"), 0
+    if not started or error < (1.0 - gain) * reference:
         return float(error), 0
     return float(reference), stall + 1
 
