@@ -149,42 +149,43 @@ class DelanValue(_PairNetwork):
         The first layer is split into its x_i and x_j halves and evaluated once per point; the
         pairs then go through layer 2 and both heads as two large matmuls, block by block of at
         most ``PAIR_BLOCK`` pairs, into reused buffers (fresh multi-MB tensors cost more in page
-        faults than the arithmetic)."""
+        faults than the arithmetic); the few-column rest (softplus, the quadratic form) runs once
+        on all pairs."""
         P, f = points.shape[0], self.normalizer.mean.shape[0]
         z = self.inputs(points)
         w = self.layer1.weight
         a = z @ w[:, :f].T
         b = z @ w[:, f:].T + self.layer1.bias
         w_heads = torch.cat([self.diag_head.weight, self.off_head.weight])
-        b_heads = torch.cat([self.diag_head.bias, self.off_head.bias])[:, None]
-        rows = max(1, PAIR_BLOCK // max(P, 1))
-        v = torch.empty(P, P)
+        b_heads = torch.cat([self.diag_head.bias, self.off_head.bias])
+        rows = max(1, min(P, PAIR_BLOCK // max(P, 1)))
+        h1, h2 = self._pair_buffers(rows * P, w.shape[0])
+        heads = torch.empty(P * P, 6)
         for start in range(0, P, rows):
             stop = min(P, start + rows)
-            n = (stop - start) * P
-            h1, h2, heads = self._pair_buffers(n, w.shape[0])
+            x1, x2 = h1[:(stop - start) * P], h2[:(stop - start) * P]
             # relu(x + y) in one pass over the buffer (aten's fused add-relu kernel)
-            _add_relu(a[start:stop, None, :], b[None, :, :], out=h1.view(stop - start, P, -1))
-            torch.mm(h1, self.layer2.weight.T, out=h2)
-            _add_relu(h2, self.layer2.bias, out=h2)
-            torch.addmm(b_heads, w_heads, h2.T, out=heads)
-            d, o = heads[:3], heads[3:]
-            if self.diagonal == "softplus":
-                d = torch.nn.functional.softplus(d) + self.eps
-            else:
-                d = d.relu()
-            dx = (points.T[:, start:stop, None] - points.T[:, None, :]).reshape(3, n)
-            v[start:stop] = self._quadratic(d.T, o.T, dx.T, self.eps).view(stop - start, P)
+            _add_relu(a[start:stop, None, :], b[None, :, :], out=x1.view(stop - start, P, -1))
+            torch.mm(x1, self.layer2.weight.T, out=x2)
+            _add_relu(x2, self.layer2.bias, out=x2)
+            torch.addmm(b_heads, x2, w_heads.T, out=heads[start * P:stop * P])
+        heads = heads.T.contiguous()
+        d, o = heads[:3], heads[3:]
+        if self.diagonal == "softplus":
+            d = torch.nn.functional.softplus(d) + self.eps
+        else:
+            d = d.relu()
+        dx = (points.T[:, :, None] - points.T[:, None, :]).reshape(3, P * P)
+        v = self._quadratic(d.T, o.T, dx.T, self.eps).view(P, P)
         return torch.sqrt(self._symmetrize(v))
 
-    def _pair_buffers(self, pairs: int, hidden: int) -> tuple[torch.Tensor, ...]:
-        """Reused (pairs, hidden), (pairs, hidden) and (6, pairs) buffers of cost_matrix."""
+    def _pair_buffers(self, pairs: int, hidden: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The two reused (pairs, hidden) buffers of cost_matrix."""
         key = (pairs, hidden)
         cache = self.__dict__.setdefault("_cost_matrix_buffers", {})
         if key not in cache:
             cache.clear()
-            cache[key] = (torch.empty(pairs, hidden), torch.empty(pairs, hidden),
-                          torch.empty(6, pairs))
+            cache[key] = (torch.empty(pairs, hidden), torch.empty(pairs, hidden))
         return cache[key]
 
 
