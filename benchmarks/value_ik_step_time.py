@@ -1,8 +1,8 @@
 """value-ik step time: ``python benchmarks/value_ik_step_time.py``.
 
-Times each step (the cost-to-go network in numpy + the joint step under the limits) along the
-legs of a 10-object seed-box layout per robot, single-threaded; the exact correction (one SNOPT
-refine program per leg) is timed apart.
+Times the step (the cost-to-go network in numpy + the joint step under the limits,
+``value_ik_velocity``) at every waypoint of the legs of a 10-object seed-box layout per robot,
+single-threaded; the exact correction (the refine programs, once per leg) is timed apart.
 """
 
 import time
@@ -12,7 +12,7 @@ import numpy as np
 from drake_base.robots import get_robot
 from drake_pickplace.execution.legs import ExecutorSettings
 from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep
-from drake_pickplace.execution.value_ik import exact_solution, run_value_leg
+from drake_pickplace.execution.value_ik import exact_solution, run_value_leg, value_ik_velocity
 from drake_pickplace.ground_truth.task_space import SEED_BOX
 from drake_pickplace.learning.cost_to_go import get_cost_to_go
 from drake_pickplace.sequencing.layout import random_layout
@@ -26,8 +26,12 @@ def main() -> None:
         step = MetricIkStep(robot, MetricIkOptions(dt=settings.dt))
         q, times, corrections = layout.start_q, [], []
         for x in np.concatenate([layout.picks, layout.places]):
-            path, counts = run_value_leg(step, cost, q, x, settings)
-            times += counts["step_times"]
+            path, _ = run_value_leg(step, cost, q, x, settings)
+            qd = np.zeros_like(q)
+            for waypoint in path:
+                start = time.perf_counter()
+                qd, _ = value_ik_velocity(step, cost, waypoint, qd, x)
+                times.append(time.perf_counter() - start)
             start = time.perf_counter()
             exact_solution(robot, q, x, path[-1], settings)
             corrections.append(time.perf_counter() - start)

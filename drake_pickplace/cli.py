@@ -114,7 +114,8 @@ def _cmd_train_cost_to_go(args: argparse.Namespace) -> int:
                              f"not {args.robot!r}")
     config = CostToGoTrainConfig(hidden=args.hidden, layers=args.layers,
                                  learning_rate=args.learning_rate, batch_size=args.batch_size,
-                                 max_epochs=args.epochs, patience=args.patience, seed=args.seed)
+                                 max_epochs=args.epochs, patience=args.patience, seed=args.seed,
+                                 threads=args.threads)
     cost, metrics = train_cost_to_go(data, args.robot, config, heldout)
     training = {"data": args.data, "heldout": args.heldout, "dataset_meta": meta,
                 "command": "drake-pickplace " + " ".join(sys.argv[1:])}
@@ -449,14 +450,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heldout", default=None,
                    help="independent dataset .npz to report errors on (default: none)")
     p.add_argument("--out", required=True, help="checkpoint (.pt) to write")
-    p.add_argument("--epochs", type=positive_int, default=400, help="at most this many epochs")
-    p.add_argument("--patience", type=positive_int, default=40,
+    p.add_argument("--epochs", type=positive_int, default=300, help="at most this many epochs")
+    p.add_argument("--patience", type=positive_int, default=100,
                    help="stop after this many epochs without validation improvement")
-    p.add_argument("--hidden", type=positive_int, default=256, help="width of the hidden layers")
+    p.add_argument("--hidden", type=positive_int, default=128, help="width of the hidden layers")
     p.add_argument("--layers", type=positive_int, default=3, help="number of hidden layers")
     p.add_argument("--learning-rate", type=positive_float, default=1e-3,
                    help="Adam learning rate, cosine-annealed to zero over --epochs")
-    p.add_argument("--batch-size", type=positive_int, default=256, help="samples per Adam step")
+    p.add_argument("--batch-size", type=positive_int, default=512, help="samples per Adam step")
+    p.add_argument("--threads", type=positive_int, default=1,
+                   help="torch threads (one is fastest for this small network on a busy machine)")
     p.add_argument("--seed", type=int, default=0, help="seed of the weights and batches")
     p.set_defaults(func=_cmd_train_cost_to_go)
 

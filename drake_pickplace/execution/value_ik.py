@@ -4,7 +4,8 @@ Each step the network predicts the nearest solution q*(q, x_goal) from the curre
 and the arm moves along the straight joint line toward it, as fast as the velocity limits allow
 while it can still brake within the acceleration limits, clipped to the position limits (the
 joint step of :class:`~drake_pickplace.execution.metric_ik.MetricIkStep`). Once the prediction is
-within ``HANDOVER`` rad of the arm (or the step budget is spent), the exact correction: the
+within ``HANDOVER`` rad of the arm (or has stopped closing in, or the step budget is spent), the
+exact correction: the
 cost-to-go refine program from the current configuration (min ||q' - q|| s.t. FK(q') = x_goal,
 the limits; started at the prediction) and the same joint step onto its solution. Should the
 program fail, the leg falls back to the target's nearest IK solution (``ik_solutions_for``) and
@@ -13,6 +14,7 @@ program fail, the leg falls back to the target's nearest IK solution (``ik_solut
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -22,9 +24,18 @@ from drake_pickplace.execution.ik_based import ik_solutions_for
 from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, Legs
 from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep
 from drake_pickplace.ground_truth.arc_length import nearest_solution
+from drake_pickplace.ground_truth.ik_seeds import project_to_point
 
 #: Joint distance (rad) between the arm and the predicted q* at which the exact correction starts.
-HANDOVER = 0.05
+#: The default, infinity, corrects at the leg's first step: the prediction picks the branch and
+#: warm-starts the program, the steps follow the line to its solution. Steering by the network
+#: alone for longer makes legs longer (``benchmarks/value_ik_handover.py``, 12 pairs per robot:
+#: Panda 1.67x the oracle leg at 0.05 rad, 1.04x at 0.5 rad, 1.003x at infinity; UR5e 2.53x,
+#: 1.32x, 1.015x).
+HANDOVER = math.inf
+#: The correction starts too once that distance has not fallen by 1% for this many steps (the
+#: prediction has stopped moving ahead of the arm).
+STALL_STEPS = 10
 #: Joint distance (rad) below which the arm counts as on the corrected solution.
 ARRIVED = 1e-9
 
@@ -52,9 +63,16 @@ def exact_solution(robot: Robot, q: np.ndarray, x_goal: np.ndarray, q_init: np.n
                    settings: ExecutorSettings) -> tuple[np.ndarray, bool]:
     """The nearest configuration to ``q`` that reaches ``x_goal`` (the refine program from
     ``q_init``), or, if that fails, the nearest IK solution; (solution, fell back)."""
-    q_exact, ok = _refiner(robot).refine(q, x_goal, q_init)
-    if ok and np.linalg.norm(robot.fk(q_exact) - x_goal) <= settings.tolerance:
-        return q_exact, False
+    refiner = _refiner(robot)
+    best, best_value = None, np.inf
+    # From the prediction (the network's branch) and from q moved onto x_goal; the nearer wins.
+    for start in (q_init, project_to_point(robot, np.asarray(q, float)[None], x_goal)[0][0]):
+        q_exact, ok = refiner.refine(q, x_goal, start)
+        value = float(np.linalg.norm(q_exact - q))
+        if ok and value < best_value:
+            best, best_value = q_exact, value
+    if best is not None and np.linalg.norm(robot.fk(best) - x_goal) <= settings.tolerance:
+        return best, False
     solutions = ik_solutions_for(robot, x_goal, settings)
     if len(solutions) == 0:
         raise ExecutionError(-1, f"no IK solution for {np.round(x_goal, 4).tolist()}")
@@ -62,20 +80,24 @@ def exact_solution(robot: Robot, q: np.ndarray, x_goal: np.ndarray, q_init: np.n
 
 
 def run_value_leg(step: MetricIkStep, cost_to_go, q_start: np.ndarray, x_goal: np.ndarray,
-                  settings: ExecutorSettings) -> tuple[np.ndarray, dict]:
+                  settings: ExecutorSettings, handover: float = HANDOVER
+                  ) -> tuple[np.ndarray, dict]:
     """Waypoints of one leg (first = ``q_start``) and its counts (steps, step times, ...)."""
     robot, dt = step.robot, step.options.dt
     q = np.array(q_start, float)
     qd = np.zeros_like(q)
     path, times = [q.copy()], []
     q_target, fallback, steps = None, False, 0
+    best, since_best = np.inf, 0
     for _ in range(settings.max_steps):
         steps += 1
         if q_target is None:
             start = time.perf_counter()
             qd, q_star = value_ik_velocity(step, cost_to_go, q, qd, x_goal)
             times.append(time.perf_counter() - start)
-            if np.linalg.norm(q_star - q) <= HANDOVER:
+            ahead = float(np.linalg.norm(q_star - q))
+            best, since_best = (ahead, 0) if ahead < 0.99 * best else (best, since_best + 1)
+            if ahead <= handover or since_best >= STALL_STEPS:
                 q_target, fallback = exact_solution(robot, q, x_goal, q_star, settings)
                 qd = step.joint_step(q, qd, q_target)
         else:
@@ -99,7 +121,8 @@ def run_value_leg(step: MetricIkStep, cost_to_go, q_start: np.ndarray, x_goal: n
     return np.array(path), {"steps": steps, "step_times": times, "fallback": fallback}
 
 
-def value_ik(robot: Robot, q0, targets, settings: ExecutorSettings, cost_to_go=None) -> Legs:
+def value_ik(robot: Robot, q0, targets, settings: ExecutorSettings, cost_to_go=None,
+             handover: float = HANDOVER) -> Legs:
     """Every target in turn; ``cost_to_go`` defaults to the network shipped for ``robot``."""
     if cost_to_go is None:
         from drake_pickplace.learning.cost_to_go import get_cost_to_go
@@ -111,7 +134,7 @@ def value_ik(robot: Robot, q0, targets, settings: ExecutorSettings, cost_to_go=N
     q = np.asarray(q0, float)
     for k, x in enumerate(np.asarray(targets, float)):
         try:
-            path, counts = run_value_leg(step, cost_to_go, q, x, settings)
+            path, counts = run_value_leg(step, cost_to_go, q, x, settings, handover)
         except ExecutionError as e:
             raise ExecutionError(k, str(e).split(": ", 1)[-1]) from None
         if np.linalg.norm(robot.fk(path[-1]) - x) > settings.tolerance:

@@ -1,10 +1,12 @@
 """A network for the configuration-aware cost-to-go V(q, x) and its minimiser q*(q, x).
 
-Inputs: the normalised configuration, sin q and cos q (the joints are revolute) and the
-normalised target; SiLU hidden layers; two heads: V (softplus, radians) and q* - q (scaled by its
-training standard deviation). Trained with Adam on MSE(V) + DELTA_WEIGHT * MSE(q* - q) (per joint),
-early stopping on a fixed validation split. :class:`CostToGo` evaluates it in numpy (float64) for
-the executor's 1 ms step budget; torch only trains it.
+Inputs: the normalised configuration, sin q and cos q (the joints are revolute), the normalised
+target, and kinematic features of the pair (:func:`kinematic_features`: the flange position, its
+offset to the target and the damped least-squares joint step toward it); SiLU hidden layers;
+two heads: V (softplus, radians) and q* - q (scaled by its training standard deviation).
+Trained with Adam on MSE(V) + DELTA_WEIGHT * MSE(q* - q) (per joint), early stopping on a fixed
+validation split. :class:`CostToGo` evaluates it in numpy (float64) for the executor's 1 ms step
+budget; torch only trains it.
 """
 
 from __future__ import annotations
@@ -26,29 +28,53 @@ FORMAT = "drake-planning-cost-to-go/1"
 #: Weight of the q* - q regression beside that of V.
 DELTA_WEIGHT = 0.5
 VALIDATION_FRACTION = 0.1
+#: Damping (m) of the least-squares joint step among the inputs.
+DAMPING = 0.05
+
+
+def kinematic_features(robot, q: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(.., 7 + n): the flange position p = FK(q), e = x - p, ||e|| and the damped
+    least-squares joint step J^T (J J^T + DAMPING^2 I)^-1 e, batched over rows."""
+    q = np.asarray(q, float)
+    single = q.ndim == 1
+    q2 = np.atleast_2d(q)
+    p, J = robot.fk_jacobian(q2)
+    p, J = p.reshape(-1, 3), J.reshape(-1, 3, q2.shape[1])
+    e = np.broadcast_to(np.asarray(x, float), p.shape) - p
+    Jt = J.transpose(0, 2, 1)
+    step = (Jt @ np.linalg.solve(J @ Jt + DAMPING**2 * np.eye(3), e[..., None]))[..., 0]
+    out = np.concatenate([p, e, np.linalg.norm(e, axis=1, keepdims=True), step], axis=1)
+    return out[0] if single else out
+
+
+def kinematic_size(num_positions: int) -> int:
+    return 7 + num_positions
 
 
 class CostToGoNet(nn.Module):
-    def __init__(self, num_positions: int, hidden: int = 256, layers: int = 3):
+    def __init__(self, num_positions: int, hidden: int = 128, layers: int = 3):
         super().__init__()
         self.num_positions = num_positions
+        k = kinematic_size(num_positions)
         for name, dim in (("q_mean", num_positions), ("q_std", num_positions), ("x_mean", 3),
-                          ("x_std", 3), ("delta_std", num_positions)):
+                          ("x_std", 3), ("k_mean", k), ("k_std", k),
+                          ("delta_std", num_positions)):
             self.register_buffer(name, torch.zeros(dim) if "mean" in name else torch.ones(dim))
-        sizes = [3 * num_positions + 3] + [hidden] * layers
+        sizes = [3 * num_positions + 3 + k] + [hidden] * layers
         blocks: list[nn.Module] = []
         for a, b in zip(sizes[:-1], sizes[1:]):
             blocks += [nn.Linear(a, b), nn.SiLU()]
         self.body = nn.Sequential(*blocks)
         self.head = nn.Linear(hidden, 1 + num_positions)
 
-    def features(self, q: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    def features(self, q: torch.Tensor, x: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
         return torch.cat([(q - self.q_mean) / self.q_std, torch.sin(q), torch.cos(q),
-                          (x - self.x_mean) / self.x_std], dim=-1)
+                          (x - self.x_mean) / self.x_std, (k - self.k_mean) / self.k_std], dim=-1)
 
-    def forward(self, q: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(V (..,), q* - q (.., n))."""
-        out = self.head(self.body(self.features(q, x)))
+    def forward(self, q: torch.Tensor, x: torch.Tensor, k: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(V (..,), q* - q (.., n)) from q, x and their :func:`kinematic_features` k."""
+        out = self.head(self.body(self.features(q, x, k)))
         return nn.functional.softplus(out[..., 0]), out[..., 1:] * self.delta_std
 
 
@@ -64,11 +90,14 @@ class CostToGo:
     """A trained :class:`CostToGoNet`, evaluated in numpy: ``predict(q, x) -> (V, q*)``."""
 
     def __init__(self, model: CostToGoNet, meta: dict):
+        from drake_base.robots import get_robot
+
         self.model = model.eval()
         self.meta = meta
+        self._robot = get_robot(meta["robot"])
         state = {k: v.detach().double().numpy() for k, v in model.state_dict().items()}
-        self._stats = tuple(state[k] for k in ("q_mean", "q_std", "x_mean", "x_std",
-                                               "delta_std"))
+        self._stats = tuple(state[k] for k in ("q_mean", "q_std", "x_mean", "x_std", "k_mean",
+                                               "k_std", "delta_std"))
         linear = [m for m in model.body if isinstance(m, nn.Linear)] + [model.head]
         self._layers = [(m.weight.detach().double().numpy().T.copy(),
                          m.bias.detach().double().numpy().copy()) for m in linear]
@@ -81,10 +110,11 @@ class CostToGo:
         """V(q, x) (rad) and the predicted nearest solution q*(q, x); batched over rows."""
         q = np.asarray(q, float)
         x = np.asarray(x, float)
-        q_mean, q_std, x_mean, x_std, delta_std = self._stats
+        q_mean, q_std, x_mean, x_std, k_mean, k_std, delta_std = self._stats
         x = np.broadcast_to(x, q.shape[:-1] + (3,))
-        h = np.concatenate([(q - q_mean) / q_std, np.sin(q), np.cos(q), (x - x_mean) / x_std],
-                           axis=-1)
+        k = kinematic_features(self._robot, q, x)
+        h = np.concatenate([(q - q_mean) / q_std, np.sin(q), np.cos(q), (x - x_mean) / x_std,
+                            (k - k_mean) / k_std], axis=-1)
         for weight, bias in self._layers[:-1]:
             h = _silu(h @ weight + bias)
         weight, bias = self._layers[-1]
@@ -94,13 +124,14 @@ class CostToGo:
 
 @dataclass
 class CostToGoTrainConfig:
-    hidden: int = 256
+    hidden: int = 128
     layers: int = 3
     learning_rate: float = 1e-3
-    batch_size: int = 256
-    max_epochs: int = 400
-    patience: int | None = 40
+    batch_size: int = 512
+    max_epochs: int = 300
+    patience: int | None = 100
     seed: int = 0
+    threads: int = 1  # torch threads: one trains this small network fastest on a busy machine
 
     def model_kwargs(self) -> dict:
         return {"hidden": self.hidden, "layers": self.layers}
@@ -121,13 +152,14 @@ def errors(cost: CostToGo, data: dict[str, np.ndarray]) -> dict[str, float]:
 
 
 def _tensors(data: dict[str, np.ndarray], rows: np.ndarray):
-    return tuple(torch.as_tensor(data[k][rows], dtype=torch.float32) for k in ("q", "x"))
+    return tuple(torch.as_tensor(data[k][rows], dtype=torch.float32) for k in ("q", "x", "k"))
 
 
 def train_cost_to_go(data: dict[str, np.ndarray], robot: str, config: CostToGoTrainConfig,
                      heldout: dict[str, np.ndarray] | None = None, progress: bool = True
                      ) -> tuple[CostToGo, dict]:
     """Trains on the solved rows of ``data``; metrics on train, validation and ``heldout``."""
+    torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     ok = np.flatnonzero(data["success"].astype(bool))
@@ -139,20 +171,23 @@ def train_cost_to_go(data: dict[str, np.ndarray], robot: str, config: CostToGoTr
     n = data["q"].shape[1]
     model = CostToGoNet(n, **config.model_kwargs())
     tr = split["train"]
+    from drake_base.robots import get_robot
+
+    data = dict(data, k=kinematic_features(get_robot(robot), data["q"], data["x"]))
     delta = data["q_star"] - data["q"]
-    for name, values in (("q", data["q"][tr]), ("x", data["x"][tr])):
+    for name, values in (("q", data["q"][tr]), ("x", data["x"][tr]), ("k", data["k"][tr])):
         getattr(model, f"{name}_mean").copy_(torch.as_tensor(values.mean(0)))
         getattr(model, f"{name}_std").copy_(torch.as_tensor(values.std(0) + 1e-6))
     model.delta_std.copy_(torch.as_tensor(delta[tr].std(0) + 1e-6))
-    q, x = _tensors(data, tr)
+    q, x, kin = _tensors(data, tr)
     v = torch.as_tensor(data["value"][tr], dtype=torch.float32)
     d = torch.as_tensor(delta[tr], dtype=torch.float32)
-    vq, vx = _tensors(data, split["validation"])
+    vq, vx, vk = _tensors(data, split["validation"])
     vv = torch.as_tensor(data["value"][split["validation"]], dtype=torch.float32)
     d_scale = model.delta_std.clone()
 
-    def loss_of(q_, x_, v_, d_=None) -> torch.Tensor:
-        value, step = model(q_, x_)
+    def loss_of(q_, x_, k_, v_, d_=None) -> torch.Tensor:
+        value, step = model(q_, x_, k_)
         loss = torch.mean((value - v_) ** 2)
         if d_ is not None:
             loss = loss + DELTA_WEIGHT * torch.mean(((step - d_) / d_scale) ** 2)
@@ -168,14 +203,14 @@ def train_cost_to_go(data: dict[str, np.ndarray], robot: str, config: CostToGoTr
         perm = torch.as_tensor(rng.permutation(len(v)))
         for k in range(0, len(v), config.batch_size):
             rows = perm[k:k + config.batch_size]
-            loss = loss_of(q[rows], x[rows], v[rows], d[rows])
+            loss = loss_of(q[rows], x[rows], kin[rows], v[rows], d[rows])
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
         scheduler.step()
         model.eval()
         with torch.inference_mode():
-            val_loss = float(loss_of(vq, vx, vv))
+            val_loss = float(loss_of(vq, vx, vk, vv))
         epochs = epoch + 1
         if val_loss < best_loss:
             best_loss, best_epoch = val_loss, epoch

@@ -15,7 +15,7 @@ import numpy as np
 
 #: The search stops after this many improving moves or rollout steps (network evaluations).
 MAX_PASSES = 200
-MAX_EVALUATIONS = 3_000_000
+MAX_EVALUATIONS = 1_000_000
 
 
 def chain_targets(picks: np.ndarray, places: np.ndarray, depot: np.ndarray,
