@@ -111,7 +111,8 @@ class ValueIkController(LeafSystem):
 
     Every ``dt`` it moves toward the cost-to-go network's predicted nearest solution q*(q, goal)
     (:func:`~drake_pickplace.execution.value_ik.value_ik_velocity`); once the prediction is
-    within ``HANDOVER`` rad it solves the exact refine program once and heads for that solution
+    within ``HANDOVER`` rad (by default at the first update) it solves the exact refine program
+    once, warm-started at the prediction, and heads for that solution
     (held in a second discrete state group: the solution, its goal and a flag). The joint
     velocity is the first discrete state group; zero once the flange is within tolerance of
     ``goal``.

@@ -10,6 +10,8 @@ cost-to-go refine program from the current configuration (min ||q' - q|| s.t. FK
 the limits; started at the prediction) and the same joint step onto its solution. Should the
 program fail, the leg falls back to the target's nearest IK solution (``ik_solutions_for``) and
 ``Legs.stats["fallback_legs"]`` counts it; a leg fails only when the target has no IK solution.
+By default (``HANDOVER`` infinite) the correction runs at the leg's first step: the network
+chooses the branch and the warm start, the exact program the configuration, the steps the line.
 """
 
 from __future__ import annotations
