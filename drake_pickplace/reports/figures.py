@@ -67,17 +67,20 @@ def fig_4_7(runs: list[dict], stem, sequencer: str = "delan", title: str = "") -
         median = float(np.median(arcs)) if len(arcs) else np.nan
         left.bar(i - 0.2, mean, 0.4, color=_color(name), alpha=0.5)
         left.bar(i + 0.2, median, 0.4, color=_color(name))
-        for m in sizes:
+        for k, m in enumerate(sizes):
             sel = [float(r["arc_length"]) for r in runs if r["executor"] == name
                    and int(r["objects"]) == m and r["status"] == "ok"]
             if sel:
-                right.plot([m, m], [min(sel), max(sel)], color=_color(name), lw=3, alpha=0.6)
+                x = k + (i - (len(executors) - 1) / 2) * 0.8 / max(len(executors), 1)
+                right.plot([x, x], [min(sel), max(sel)], color=_color(name), lw=4,
+                           label=name if k == 0 else None)
                 rows.append([name, m, len(sel), min(sel), max(sel), mean, median, failed])
     left.set_xticks(range(len(executors)), executors, rotation=30, fontsize=8)
     left.set_ylabel("joint arc length (rad): mean (light), median")
+    right.set_xticks(range(len(sizes)), [str(m) for m in sizes])
     right.set_xlabel("objects")
     right.set_ylabel("best to worst layout (rad)")
-    right.set_xscale("log")
+    right.legend(fontsize=7)
     fig.suptitle(title or f"Fig. 4.7: arc length per executor, {sequencer} sequencer")
     fig.tight_layout()
     return save_figure(fig, stem, ["executor", "objects", "layouts", "best_rad", "worst_rad",
