@@ -38,30 +38,42 @@ def save_checkpoint(path: str | os.PathLike, model: torch.nn.Module, robot: str,
         torch.save(payload, tmp)
 
 
-def load_checkpoint(path: str | os.PathLike, robot: str | None = None,
-                    kind: str | None = None) -> tuple[torch.nn.Module, dict]:
-    """The model (in eval mode) and the checkpoint's metadata; clear errors for bad files."""
+def read_payload(path: str | os.PathLike, file_format: str, robot: str | None = None,
+                 what: str = "checkpoint") -> dict:
+    """A checkpoint's saved dictionary, after checking that it exists, loads, is a
+    ``file_format`` file and (when ``robot`` is given) was trained for ``robot``."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
+        raise FileNotFoundError(f"{what} {str(path)!r} does not exist")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - any failure to unpickle means a damaged file
         raise ValueError(f"checkpoint {str(path)!r} is damaged or not a checkpoint: "
                          f"{type(e).__name__}") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"checkpoint {str(path)!r} is not a {FORMAT} file")
+    if not isinstance(payload, dict) or payload.get("format") != file_format:
+        raise ValueError(f"checkpoint {str(path)!r} is not a {file_format} file")
     if robot is not None and payload["robot"] != robot:
         raise ValueError(f"checkpoint {str(path)!r} was trained for robot {payload['robot']!r}, "
                          f"not {robot!r}")
-    if kind is not None and payload["kind"] != kind:
-        raise ValueError(f"checkpoint {str(path)!r} holds a {payload['kind']!r} model, "
-                         f"not {kind!r}")
-    model = make_model(payload["kind"], **payload["model_kwargs"])
+    return payload
+
+
+def load_state(model: torch.nn.Module, payload: dict, path) -> dict:
+    """Loads ``payload``'s weights into ``model`` (eval mode); returns the other entries."""
     try:
         model.load_state_dict(payload["state_dict"])
     except RuntimeError as e:
         raise ValueError(f"checkpoint {str(path)!r} does not match its model: {e}") from None
     model.eval()
-    meta = {k: v for k, v in payload.items() if k != "state_dict"}
-    return model, meta
+    return {k: v for k, v in payload.items() if k != "state_dict"}
+
+
+def load_checkpoint(path: str | os.PathLike, robot: str | None = None,
+                    kind: str | None = None) -> tuple[torch.nn.Module, dict]:
+    """The model (in eval mode) and the checkpoint's metadata; clear errors for bad files."""
+    payload = read_payload(path, FORMAT, robot)
+    if kind is not None and payload["kind"] != kind:
+        raise ValueError(f"checkpoint {str(path)!r} holds a {payload['kind']!r} model, "
+                         f"not {kind!r}")
+    model = make_model(payload["kind"], **payload["model_kwargs"])
+    return model, load_state(model, payload, path)

@@ -23,6 +23,7 @@ from torch import nn
 from drake_base.atomic_io import atomic_path
 from drake_base.packages import MODELS_DIR
 from drake_base.progress import progress_bar
+from drake_pickplace.learning.checkpoints import load_state, read_payload
 
 FORMAT = "drake-planning-cost-to-go/1"
 #: Weight of the q* - q regression beside that of V.
@@ -247,25 +248,9 @@ def save_cost_to_go(path: str | os.PathLike, cost: CostToGo, training: dict) -> 
 
 
 def load_cost_to_go(path: str | os.PathLike, robot: str | None = None) -> CostToGo:
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"cost-to-go checkpoint {str(path)!r} does not exist")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - any failure to unpickle means a damaged file
-        raise ValueError(f"checkpoint {str(path)!r} is damaged or not a checkpoint: "
-                         f"{type(e).__name__}") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"checkpoint {str(path)!r} is not a {FORMAT} file")
-    if robot is not None and payload["robot"] != robot:
-        raise ValueError(f"checkpoint {str(path)!r} was trained for robot {payload['robot']!r}, "
-                         f"not {robot!r}")
+    payload = read_payload(path, FORMAT, robot, what="cost-to-go checkpoint")
     model = CostToGoNet(payload["num_positions"], **payload["model_kwargs"])
-    try:
-        model.load_state_dict(payload["state_dict"])
-    except RuntimeError as e:
-        raise ValueError(f"checkpoint {str(path)!r} does not match its model: {e}") from None
-    return CostToGo(model, {k: v for k, v in payload.items() if k != "state_dict"})
+    return CostToGo(model, load_state(model, payload, path))
 
 
 _LOADED: dict[tuple, CostToGo] = {}
