@@ -31,7 +31,8 @@ import numpy as np
 from pydrake.multibody.inverse_kinematics import PositionConstraint
 from pydrake.solvers import MathematicalProgram
 
-from drake_base.atomic_io import check_writable, save_npz
+from drake_base.atomic_io import save_npz
+from drake_base.chunked_output import ChunkedOutput
 from drake_base.parallel import run_parallel
 from drake_base.robots import Robot, get_robot, known_robots
 from drake_base.versions import package_versions
@@ -212,34 +213,10 @@ def _run_chunk(config: CostToGoConfig, chunk: int, path: str) -> int:
     return config.chunk_samples(chunk)
 
 
-class CostToGoWriter:
+class CostToGoWriter(ChunkedOutput):
     """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``."""
 
-    def __init__(self, config: CostToGoConfig, out: str | os.PathLike):
-        config.validate()
-        self.config = config
-        self.out = check_writable(out)
-        if self.out.suffix != ".npz":
-            raise ValueError(f"--out {str(self.out)!r} must end in .npz")
-        self.parts = self.out.with_name(self.out.name + ".parts")
-
-    def chunk_path(self, chunk: int) -> Path:
-        return self.parts / f"chunk_{chunk:06d}.npz"
-
-    def pending(self) -> list[int]:
-        return [c for c in range(self.config.num_chunks) if not self.chunk_path(c).exists()]
-
-    def _prepare_parts(self) -> None:
-        self.parts.mkdir(parents=True, exist_ok=True)
-        meta = self.parts / "config.json"
-        want = asdict(self.config)
-        if meta.exists():
-            have = json.loads(meta.read_text())
-            if have != want:
-                raise ValueError(f"{self.parts} holds an interrupted run with other settings "
-                                 f"({have}); delete it or rerun with those settings")
-        else:
-            meta.write_text(json.dumps(want))
+    config: CostToGoConfig
 
     def run(self, workers: int | None = None) -> Path:
         self._prepare_parts()

@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_base.atomic_io import check_writable, save_npz
+from drake_base.atomic_io import save_npz
+from drake_base.chunked_output import ChunkedOutput
 from drake_base.progress import progress_bar
 from drake_base.robots import get_robot, known_robots
 from drake_base.versions import package_versions
@@ -129,34 +130,10 @@ def _run_chunk(config: DatasetConfig, chunk: int, path: str) -> int:
     return config.chunk_pairs(chunk)
 
 
-class DatasetWriter:
+class DatasetWriter(ChunkedOutput):
     """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``."""
 
-    def __init__(self, config: DatasetConfig, out: str | os.PathLike):
-        config.validate()
-        self.config = config
-        self.out = check_writable(out)
-        if self.out.suffix != ".npz":
-            raise ValueError(f"--out {str(self.out)!r} must end in .npz")
-        self.parts = self.out.with_name(self.out.name + ".parts")
-
-    def chunk_path(self, chunk: int) -> Path:
-        return self.parts / f"chunk_{chunk:06d}.npz"
-
-    def pending(self) -> list[int]:
-        return [c for c in range(self.config.num_chunks) if not self.chunk_path(c).exists()]
-
-    def _prepare_parts(self) -> None:
-        self.parts.mkdir(parents=True, exist_ok=True)
-        meta = self.parts / "config.json"
-        want = asdict(self.config)
-        if meta.exists():
-            have = json.loads(meta.read_text())
-            if have != want:
-                raise ValueError(f"{self.parts} holds an interrupted run with other settings "
-                                 f"({have}); delete it or rerun with those settings")
-        else:
-            meta.write_text(json.dumps(want))
+    config: DatasetConfig
 
     def run(self, workers: int | None = None, engine: str = "local",
             scheduler: str | None = None, progress: bool = True) -> Path:
