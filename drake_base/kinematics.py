@@ -62,6 +62,7 @@ class SerialChainKinematics:
         self._fixed_R = [X[:3, :3].copy() for X in fixed]
         self._fixed_t = [X[:3, 3].copy() for X in fixed]
         self._p_last = self._fixed_R[-1] @ p_B + self._fixed_t[-1]
+        self._R_last = self._fixed_R[-1] @ X_BE[:3, :3]  # world-chain end -> frame E
         self.num_positions = plant.num_positions()
 
     def _frames(self, q: np.ndarray):
@@ -79,7 +80,7 @@ class SerialChainKinematics:
                 t = t + R @ self._fixed_t[k + 1]
                 R = R @ self._fixed_R[k + 1]
         p = t + R @ self._p_last
-        R_end = R @ self._fixed_R[-1]
+        R_end = R @ self._R_last
         return axes, p, R_end
 
     def _as_batch(self, q) -> tuple[np.ndarray, bool]:
@@ -97,7 +98,8 @@ class SerialChainKinematics:
         return p[0] if single else p
 
     def pose_and_jacobians(self, q):
-        """(R_WE (B,3,3), p_WE (B,3), J_v (B,3,n), J_w (B,3,n)): translational and angular."""
+        """(R_WE (B,3,3), p_WP (B,3), J_v (B,3,n), J_w (B,3,n)): the end-effector frame's
+        rotation, the controlled point, its translational and the frame's angular Jacobian."""
         q, single = self._as_batch(q)
         axes, p, R = self._frames(q)
         Jv = np.zeros((q.shape[0], 3, self.num_positions))

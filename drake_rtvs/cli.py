@@ -17,13 +17,16 @@ def _quiet_torch() -> None:
 
 
 def _cmd_scenes(args) -> int:
-    from drake_rtvs.scenes.scene import load_scene, shipped_scenes
+    from drake_rtvs.scenes.scene import SCENE_KINDS, load_scene, shipped_scenes
     from drake_rtvs.se3 import pose_error
 
-    for name in shipped_scenes():
-        scene = load_scene(name)
-        t, r = pose_error(scene.X_WC_initial, scene.X_WC_goal)
-        print(f"{name:<16} {t:5.2f} m {r:5.1f} deg  {scene.config.description}")
+    for kind in SCENE_KINDS:
+        print(f"{kind} camera:")
+        for name in shipped_scenes(kind):
+            scene = load_scene(name)
+            t, r = pose_error(scene.X_WC_initial, scene.X_WC_goal)
+            robot = "" if scene.arm is None else f"[{scene.arm.robot}] "
+            print(f"  {name:<18} {t:5.2f} m {r:5.1f} deg  {robot}{scene.config.description}")
     return 0
 
 
@@ -63,13 +66,17 @@ def _cmd_servo(args) -> int:
     if args.html:
         from drake_rtvs.reports.replay import write_run_html
 
-        write_run_html(scene, run.X_WC, args.html, options.dt)
+        write_run_html(scene, run.X_WC, args.html, options.dt, q=run.q)
     control_ms = 1e3 * float(_median(run.t_control))
     flow_ms = 1e3 * float(_median(run.t_flow))
     print(f"{run.status} after {run.steps} steps: final error "
           f"{100 * run.final_translation_error:.1f} cm, {run.final_rotation_error_deg:.2f} deg "
           f"(from {run.initial_translation_error:.2f} m, {run.initial_rotation_error_deg:.1f} deg);"
           f" controller median {control_ms:.2f} ms, flow {flow_ms:.1f} ms; wrote {args.out}")
+    if run.q is not None:
+        events = ", ".join(f"{k} {v}" for k, v in run.meta["arm_events"].items())
+        print(f"arm {scene.arm.robot}: within joint limits {run.meta['within_joint_limits']}; "
+              f"{events}; smallest Jacobian singular value {run.meta['min_singular_value']:.3f}")
     return 0 if run.status == "converged" else 3
 
 
@@ -88,7 +95,8 @@ def _cmd_benchmark(args) -> int:
 
     _quiet_torch()
     run_benchmark(args.scenes, args.controllers, args.out_dir, noise=args.noise,
-                  max_steps=args.max_steps, workers=args.workers, seed=args.seed)
+                  max_steps=args.max_steps, workers=args.workers, seed=args.seed,
+                  kind="eye-in-hand" if args.eye_in_hand else "free")
     return 0
 
 
@@ -125,7 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_make_scenes)
 
     p = add_subcommand(sub, "servo", "servo the camera to a scene's goal image")
-    p.add_argument("--scene", required=True, help="a shipped scene's name or a YAML path")
+    p.add_argument("--scene", required=True,
+                   help="a shipped scene's name or a YAML path (free camera or eye-in-hand)")
     p.add_argument("--controller", default="rtvs", choices=CONTROLLER_NAMES,
                    help="control law (rtvs is the method)")
     p.add_argument("--depth", choices=DEPTH_MODES, default="flow-normalised",
@@ -154,7 +163,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add_subcommand(sub, "benchmark", "Tables 3.1-3.4 and Figs. 3.3, 3.6")
     p.add_argument("--scenes", nargs="+", default=None,
-                   help="scene names or YAML paths (default: every shipped scene)")
+                   help="scene names or YAML paths (default: every shipped free-camera scene, "
+                        "or with --eye-in-hand every shipped eye-in-hand scene)")
+    p.add_argument("--eye-in-hand", action="store_true",
+                   help="without --scenes: the shipped eye-in-hand scenes (camera on an arm)")
     p.add_argument("--controllers", nargs="+", default=list(VARIANTS), choices=list(VARIANTS),
                    help="benchmark rows (rtvs-raw / rtvs-true: depth ablations)")
     p.add_argument("--out-dir", default="out/rtvs_benchmark",

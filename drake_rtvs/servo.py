@@ -19,11 +19,17 @@ from drake_base.versions import package_versions
 from drake_rtvs.control.dcem import DcemOptions
 from drake_rtvs.control.laws import LawOptions
 from drake_rtvs.control.registry import make_law
+from drake_rtvs.eye_in_hand import ARM_EVENTS, camera_kinematics
 from drake_rtvs.perception.photometric import ServoStatus
 from drake_rtvs.scenes.scene import Scene
 from drake_rtvs.scenes.scene_builder import add_scene, free_body_positions, intrinsics
 from drake_rtvs.se3 import pose_error
-from drake_rtvs.systems import RECORD_FIELDS, CameraKinematics, VisualServoController
+from drake_rtvs.systems import (
+    RECORD_FIELDS,
+    ArmKinematics,
+    CameraKinematics,
+    VisualServoController,
+)
 
 
 @dataclass
@@ -62,6 +68,7 @@ class ServoRun:
     initial_rotation_error_deg: float
     wall_time: float
     meta: dict
+    q: np.ndarray | None = None  # (K+1, n) the arm's joint angles (eye-in-hand scenes)
 
     @property
     def steps(self) -> int:
@@ -72,27 +79,41 @@ class ServoRun:
         return path_length(self.X_WC[:, :3, 3])
 
     def save(self, path) -> None:
+        arm = {} if self.q is None else {"q": self.q}
         save_npz(path, X_WC=self.X_WC, photometric_error=self.photometric_error,
                  velocity=self.velocity, t_control=self.t_control, t_flow=self.t_flow,
-                 loss=self.loss, status=np.array(self.status), meta=np.array(json.dumps(self.meta)))
+                 loss=self.loss, status=np.array(self.status), meta=np.array(json.dumps(self.meta)),
+                 **arm)
 
 
 def render_goal(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """The goal image (RGB) and depth rendered at the goal pose."""
+    if scene.arm is not None:
+        return render_at(scene, q=scene.arm.q_goal)
     return render_at(scene, scene.X_WC_goal)
 
 
-def render_at(scene: Scene, X_WC: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The RGB image and depth (m) the camera sees from pose ``X_WC``."""
+def render_at(scene: Scene, X_WC: np.ndarray | None = None, *,
+              q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The RGB image and depth (m) the camera sees from pose ``X_WC`` (a free-camera scene) or
+    with the arm at joint angles ``q`` (an eye-in-hand scene: the arm is in the picture)."""
+    if (scene.arm is None) != (q is None) or (q is None) == (X_WC is None):
+        raise ValueError(f"scene {scene.name!r} ({scene.kind}): render_at takes "
+                         + ("the camera pose X_WC" if scene.arm is None else "the joint angles q"))
     builder = DiagramBuilder()
     plant, scene_graph, _, sensor = add_scene(builder, scene)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     sg_context = scene_graph.GetMyMutableContextFromRoot(context)
 
-    poses = FramePoseVector()
-    poses.set_value(plant.GetBodyFrameIdOrThrow(plant.GetBodyByName("camera").index()),
-                    RigidTransform(X_WC))
+    if q is None:
+        poses = FramePoseVector()
+        poses.set_value(plant.GetBodyFrameIdOrThrow(plant.GetBodyByName("camera").index()),
+                        RigidTransform(X_WC))
+    else:
+        plant_context = plant.CreateDefaultContext()  # (the plant is not in the diagram)
+        plant.SetPositions(plant_context, np.asarray(q, float))
+        poses = plant.get_geometry_pose_output_port().Eval(plant_context)
     scene_graph.get_source_pose_port(plant.get_source_id()).FixValue(sg_context, poses)
     s_context = sensor.GetMyContextFromRoot(context)
     color = np.array(sensor.color_image_output_port().Eval(s_context).data)[..., :3]
@@ -103,18 +124,24 @@ def render_at(scene: Scene, X_WC: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndarray,
                         goal_depth: np.ndarray | None = None):
     """The servo loop as a Diagram with named subsystems (``scene_graph``,
-    ``camera_sensor``, ``camera_kinematics``, ``controller``, ``noise`` when
-    ``options.noise > 0``, and the logs ``pose_log``, ``twist_log``, ``step_log``) and the
-    exported outputs ``X_WC``, ``twist`` and ``status``; reach parts with
-    ``GetSubsystemByName``."""
+    ``camera_sensor``, ``camera_kinematics`` (a :class:`CameraKinematics`, or in an eye-in-hand
+    scene the :class:`ArmKinematics` carrying the camera), ``controller``, ``noise`` when
+    ``options.noise > 0``, and the logs ``pose_log``, ``twist_log``, ``step_log``, and
+    ``q_log`` eye-in-hand) and the exported outputs ``X_WC``, ``twist`` and ``status`` (and
+    ``q``, ``arm_events`` eye-in-hand); reach parts with ``GetSubsystemByName``."""
     from pydrake.common import RandomDistribution
     from pydrake.systems.primitives import RandomSource
     from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
     builder = DiagramBuilder()
     plant, scene_graph, _, sensor = add_scene(builder, scene)
-    kinematics = builder.AddNamedSystem("camera_kinematics", CameraKinematics(
-        X_WC0=scene.X_WC_initial, dt=options.dt, noise_sigma=options.noise))
+    if scene.arm is None:
+        kinematics = builder.AddNamedSystem("camera_kinematics", CameraKinematics(
+            X_WC0=scene.X_WC_initial, dt=options.dt, noise_sigma=options.noise))
+    else:
+        kinematics = builder.AddNamedSystem("camera_kinematics", ArmKinematics(
+            camera=camera_kinematics(scene.arm.robot, scene.arm.X_FC), q0=scene.arm.q_initial,
+            dt=options.dt, noise_sigma=options.noise))
     if options.noise > 0:
         noise = builder.AddNamedSystem("noise", RandomSource(RandomDistribution.kGaussian, 6,
                                                               options.dt))
@@ -140,14 +167,20 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
     builder.Connect(sensor.color_image_output_port(), controller.GetInputPort("color_image"))
     builder.Connect(sensor.depth_image_32F_output_port(), controller.GetInputPort("depth_image"))
     builder.Connect(controller.GetOutputPort("twist"), kinematics.GetInputPort("twist"))
-    for name, port in (("pose_log", kinematics.GetOutputPort("X_WC")),
-                       ("twist_log", controller.GetOutputPort("twist")),
-                       ("step_log", controller.GetOutputPort("step_record"))):
+    logs = [("pose_log", kinematics.GetOutputPort("X_WC")),
+            ("twist_log", controller.GetOutputPort("twist")),
+            ("step_log", controller.GetOutputPort("step_record"))]
+    if scene.arm is not None:
+        logs.append(("q_log", kinematics.GetOutputPort("q")))
+    for name, port in logs:
         log = builder.AddNamedSystem(name, VectorLogSink(port.size(), publish_period=options.dt))
         builder.Connect(port, log.get_input_port())
     builder.ExportOutput(kinematics.GetOutputPort("X_WC"), "X_WC")
     builder.ExportOutput(controller.GetOutputPort("twist"), "twist")
     builder.ExportOutput(controller.GetOutputPort("status"), "status")
+    if scene.arm is not None:
+        builder.ExportOutput(kinematics.GetOutputPort("q"), "q")
+        builder.ExportOutput(kinematics.GetOutputPort("events"), "arm_events")
     return builder.Build()
 
 
@@ -208,9 +241,21 @@ def run_servo(scene: Scene, options: ServoOptions | None = None, progress=None) 
     X = logged("pose_log").reshape(-1, 4, 4)[: K + 1]
     final_t, final_r = pose_error(X[-1], scene.X_WC_goal)
     init_t, init_r = pose_error(X[0], scene.X_WC_goal)
-    meta = {"scene": scene.name, "options": asdict(options), "versions": package_versions(),
-            "goal_positions": free_body_positions(scene.X_WC_goal).tolist(),
+    meta = {"scene": scene.name, "kind": scene.kind, "options": asdict(options),
+            "versions": package_versions(),
             "final_translation_error_m": final_t, "final_rotation_error_deg": final_r}
+    q = None
+    if scene.arm is None:
+        meta["goal_positions"] = free_body_positions(scene.X_WC_goal).tolist()
+    else:
+        q = logged("q_log")[: K + 1]
+        robot = camera_kinematics(scene.arm.robot, scene.arm.X_FC).robot
+        arm = diagram.GetSubsystemByName("camera_kinematics")
+        events = arm.GetOutputPort("events").Eval(arm.GetMyContextFromRoot(context))
+        meta.update(robot=scene.arm.robot, goal_positions=scene.arm.q_goal.tolist(),
+                    arm_events=dict(zip(ARM_EVENTS, map(int, events[:-1]))),
+                    min_singular_value=float(events[-1]),
+                    within_joint_limits=robot.within_limits(q))
 
     def column(name, count):
         return records[:count, RECORD_FIELDS.index(name)]
@@ -221,4 +266,4 @@ def run_servo(scene: Scene, options: ServoOptions | None = None, progress=None) 
         t_flow=column("t_flow", K), loss=column("loss", K), status=status.label,
         final_translation_error=final_t, final_rotation_error_deg=final_r,
         initial_translation_error=init_t, initial_rotation_error_deg=init_r,
-        wall_time=time.perf_counter() - start, meta=meta)
+        wall_time=time.perf_counter() - start, meta=meta, q=q)

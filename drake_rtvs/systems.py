@@ -1,4 +1,5 @@
-"""Drake systems of the servo loop: the camera's kinematics and the visual-servo controller.
+"""Drake systems of the servo loop: the camera's kinematics (free-flying, or on an arm's flange)
+and the visual-servo controller.
 
 Everything a run changes lives in the Context: the camera pose, the held twist, the step record
 and the status are discrete state, the control law (its network, optimiser and previous image) is
@@ -15,6 +16,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
+from drake_rtvs.eye_in_hand import ARM_EVENTS, CameraOnArm
 from drake_rtvs.perception.photometric import (
     ServoStatus,
     photometric_error,
@@ -72,6 +74,70 @@ class CameraKinematics(LeafSystem):
     def _calc_positions(self, context, output):
         X = context.get_discrete_state_vector().CopyToVector().reshape(4, 4)
         output.SetFromVector(free_body_positions(X))
+
+
+class ArmKinematics(LeafSystem):
+    """A velocity-controlled arm carrying the camera: once per period (at mid-period, after the
+    controller's tick) the camera twist (+ sigma n, as in :class:`CameraKinematics`) becomes
+    joint velocities by :meth:`CameraOnArm.step` (Drake's ``DoDifferentialInverseKinematics``
+    under the position, velocity and acceleration limits) and q <- q + v dt.
+
+    ``events`` counts the steps at a joint limit, near a singular configuration, with the twist
+    scaled down, and refused by the solver (:data:`ARM_EVENTS`), and ends with the smallest
+    Jacobian singular value met.
+
+    .. pydrake_system::
+
+        name: ArmKinematics
+        input_ports:
+        - twist
+        - noise (optional)
+        output_ports:
+        - positions
+        - X_WC
+        - q
+        - events
+    """
+
+    def __init__(self, *, camera: CameraOnArm, q0: np.ndarray, dt: float,
+                 noise_sigma: float = 0.0):
+        super().__init__()
+        self._camera = camera
+        self._dt = dt
+        self._sigma = noise_sigma
+        n = camera.robot.num_positions
+        q0 = np.asarray(q0, float)
+        if q0.shape != (n,):
+            raise ValueError(f"q0 has shape {q0.shape}; {camera.robot.name} has {n} joints")
+        self._twist = self.DeclareVectorInputPort("twist", 6)
+        self._noise = self.DeclareVectorInputPort("noise", 6)
+        self._q = self.DeclareDiscreteState(q0)
+        self._v = self.DeclareDiscreteState(n)
+        self._events = self.DeclareDiscreteState(np.r_[np.zeros(len(ARM_EVENTS)), np.inf])
+        self.DeclarePeriodicDiscreteUpdateEvent(dt, dt / 2, self._update)
+        self.DeclareStateOutputPort("positions", self._q)
+        self.DeclareVectorOutputPort("X_WC", 16, self._calc_pose,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareStateOutputPort("q", self._q)
+        self.DeclareStateOutputPort("events", self._events)
+
+    def _update(self, context, discrete_state):
+        twist = self._twist.Eval(context).copy()
+        if self._sigma > 0 and self._noise.HasValue(context):
+            twist += self._sigma * self._noise.Eval(context)
+        q = context.get_discrete_state(self._q).value()
+        v = context.get_discrete_state(self._v).value()
+        step = self._camera.step(q, v, twist, self._dt)
+        events = context.get_discrete_state(self._events).value().copy()
+        events[:-1] += step.events
+        events[-1] = min(events[-1], step.sigma_min)
+        discrete_state.get_mutable_vector(self._q).SetFromVector(step.q_next)
+        discrete_state.get_mutable_vector(self._v).SetFromVector(step.v)
+        discrete_state.get_mutable_vector(self._events).SetFromVector(events)
+
+    def _calc_pose(self, context, output):
+        output.SetFromVector(self._camera.pose(context.get_discrete_state(self._q).value())
+                             .ravel())
 
 
 class VisualServoController(LeafSystem):

@@ -25,7 +25,7 @@ def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed:
     import torch
 
     from drake_rtvs.scenes.scene import load_scene
-    from drake_rtvs.servo import ServoOptions, render_at, run_servo
+    from drake_rtvs.servo import ServoOptions, render_at, render_goal, run_servo
 
     torch.set_num_threads(1)
     if variant not in VARIANTS:
@@ -34,6 +34,9 @@ def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed:
     run = run_servo(scene, ServoOptions(**VARIANTS[variant], noise=noise, max_steps=max_steps,
                                         seed=seed))
     below = np.flatnonzero(run.photometric_error < CONVERGED)
+    final = render_at(scene, run.X_WC[-1]) if run.q is None else render_at(scene, q=run.q[-1])
+    arm = {} if run.q is None else {
+        "q": run.q, "within_limits": run.meta["within_joint_limits"], **run.meta["arm_events"]}
     return {"scene": scene_name, "controller": variant, "noise": noise, "status": run.status,
             "steps": run.steps,
             "steps_to_threshold": int(below[0]) if len(below) else float("nan"),
@@ -43,13 +46,14 @@ def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed:
             "final_t": run.final_translation_error, "final_r": run.final_rotation_error_deg,
             "length": run.trajectory_length, "velocity": run.velocity, "loss": run.loss,
             # Fig. 3.5: the images at termination and at the goal (half resolution)
-            "final_image": render_at(scene, run.X_WC[-1])[0][::2, ::2],
-            "goal_image": render_at(scene, scene.X_WC_goal)[0][::2, ::2]}
+            "final_image": final[0][::2, ::2], "goal_image": render_goal(scene)[0][::2, ::2],
+            **arm}
 
 
 def depth_mse_job(scene_name: str) -> dict:
     """Table 3.1: scale-aligned MSE of the two-view inverse-depth proxy against the truth, raw
-    and normalised, for a small known step from the scene's initial pose."""
+    and normalised, for a small known step from the scene's initial pose (eye-in-hand: the
+    arm's differential-IK step for that twist, and the camera motion it delivers)."""
     from drake_rtvs.perception.flow import make_flow
     from drake_rtvs.perception.flow_depth import (
         inverse_depth_from_image,
@@ -66,8 +70,21 @@ def depth_mse_job(scene_name: str) -> dict:
     scene = load_scene(scene_name)
     k = intrinsics(scene)
     step = np.array([0.03, 0.01, 0.02, 0.0, 0.01, 0.0])
-    first, _ = render_at(scene, scene.X_WC_initial)
-    second, depth = render_at(scene, apply_twist(scene.X_WC_initial, step, 1.0))
+    if scene.arm is None:
+        first, _ = render_at(scene, scene.X_WC_initial)
+        second, depth = render_at(scene, apply_twist(scene.X_WC_initial, step, 1.0))
+    else:
+        from drake_rtvs.eye_in_hand import camera_kinematics
+
+        arm = camera_kinematics(scene.arm.robot, scene.arm.X_FC)
+        q0 = scene.arm.q_initial
+        dt = 0.1
+        moved = arm.step(q0, np.zeros_like(q0), step / dt, dt)
+        X, J = arm.pose_and_jacobian(q0)
+        V = J @ moved.v * dt  # [w; v] in world, the motion the arm delivers (first order)
+        step = np.r_[X[:3, :3].T @ V[3:], X[:3, :3].T @ V[:3]]
+        first, _ = render_at(scene, q=q0)
+        second, depth = render_at(scene, q=moved.q_next)
     rows, cols = pixel_grid(k)
     flow = sample_flow(make_flow("dis")(first, second), rows, cols)
     rho = two_view_inverse_depth(flow, interaction_matrix(k, rows, cols, np.ones(len(rows))),
@@ -78,12 +95,14 @@ def depth_mse_job(scene_name: str) -> dict:
 
 
 def run_benchmark(scenes, controllers, out_dir, noise: float | list[float] = 0.1,
-                  max_steps: int = 3000, workers: int | None = None, seed: int = 0) -> dict:
+                  max_steps: int = 3000, workers: int | None = None, seed: int = 0,
+                  kind: str = "free") -> dict:
     """Runs every controller on every scene (and ``rtvs`` with each actuation ``noise`` sigma
-    > 0, Table 3.4), writes the tables and figures into ``out_dir``."""
+    > 0, Table 3.4), writes the tables and figures into ``out_dir``. Without ``scenes``, the
+    shipped scenes of ``kind`` ("free" or "eye-in-hand")."""
     from drake_rtvs.scenes.scene import load_scene, shipped_scenes
 
-    scenes = list(scenes or shipped_scenes())
+    scenes = list(scenes or shipped_scenes(kind))
     for name in scenes:
         load_scene(name)  # bad names fail before any work
     for c in controllers:
@@ -138,6 +157,16 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path) -> None:
     write_table(out / "runs", ["scene", "controller", "noise", "status", "steps", "steps_to_500",
                                "initial_t_m", "initial_r_deg", "final_t_m", "final_r_deg",
                                "control_s", "flow_s"], per_scene, "Every run")
+    arm_runs = [r for r in runs if "q" in r]
+    if arm_runs:
+        from drake_rtvs.eye_in_hand import ARM_EVENTS
+
+        write_table(out / "arm_events", ["scene", "controller", "noise", "status",
+                                         "within_joint_limits", *ARM_EVENTS],
+                    [[r["scene"], r["controller"], r["noise"], r["status"], r["within_limits"],
+                      *(r[e] for e in ARM_EVENTS)] for r in arm_runs],
+                    "Eye-in-hand runs: steps at a joint limit, near a singular configuration, "
+                    "with the twist scaled down and refused by differential IK")
     rows_34 = []
     for sigma in sorted({r["noise"] for r in runs if r["controller"] == "rtvs"}):
         sel = [r for r in runs if r["controller"] == "rtvs" and r["noise"] == sigma]

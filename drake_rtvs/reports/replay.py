@@ -1,11 +1,12 @@
 """Self-contained Meshcat replays of a servo run: the scene, the camera's path and frustum,
-and the goal pose."""
+and the goal pose; in an eye-in-hand scene the arm moves along the run's joint path too."""
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.geometry import MeshcatAnimation, MeshcatVisualizer, Rgba
 from pydrake.math import RigidTransform
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_base.meshcat_replay import frame_points, make_meshcat, write_static_html
@@ -25,25 +26,71 @@ def frustum_segments(scene: Scene, depth: float = 0.35) -> tuple[np.ndarray, np.
     return start.T, end.T
 
 
-def write_run_html(scene: Scene, X_WC: np.ndarray, path, dt: float, frame_rate: float = 20.0):
+def _show_collision_shapes(plant, scene_graph) -> None:
+    """Gives the arm's collision shapes the illustration role too: primitives render offline,
+    where a glTF mesh whose textures need a transcoder from the network (the Panda's) may not."""
+    from pydrake.geometry import IllustrationProperties
+
+    for index in range(plant.num_bodies()):
+        for geometry in plant.GetCollisionGeometriesForBody(plant.get_body(BodyIndex(index))):
+            props = IllustrationProperties()
+            props.AddProperty("phong", "diffuse", Rgba(0.85, 0.55, 0.2, 0.5))
+            scene_graph.AssignRole(plant.get_source_id(), geometry, props)
+
+
+def write_run_html(scene: Scene, X_WC: np.ndarray, path, dt: float, frame_rate: float = 20.0,
+                   q: np.ndarray | None = None):
+    """Writes the replay of camera poses ``X_WC`` (K+1, 4, 4), one every ``dt`` s; an
+    eye-in-hand scene needs the joint angles ``q`` (K+1, n) as well."""
+    if (scene.arm is None) != (q is None):
+        raise ValueError(f"scene {scene.name!r} ({scene.kind}): the replay "
+                         + ("takes no q" if scene.arm is None else "needs the run's q"))
     meshcat = make_meshcat()
     builder = DiagramBuilder()
-    _, scene_graph, _, _ = add_scene(builder, scene)
-    MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    plant, scene_graph, _, _ = add_scene(builder, scene)
+    if q is not None:
+        from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+        to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+        builder.Connect(to_pose.get_output_port(),
+                        scene_graph.get_source_pose_port(plant.get_source_id()))
+        builder.ExportInput(to_pose.get_input_port(), "q")
+        _show_collision_shapes(plant, scene_graph)
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
+    if q is not None:
+        diagram.get_input_port(0).FixValue(context, q[0])
     diagram.ForcedPublish(context)
     start, end = frustum_segments(scene)
     meshcat.SetLineSegments("goal/frustum", start, end, 3.0, Rgba(0.1, 0.8, 0.2, 1))
     meshcat.SetTransform("goal", RigidTransform(scene.X_WC_goal))
     meshcat.SetLineSegments("camera/frustum", start, end, 3.0, Rgba(0.9, 0.2, 0.1, 1))
     meshcat.SetLine("path", X_WC[:, :3, 3].T.copy(), 2.0, Rgba(0.9, 0.5, 0.1, 1))
-    frame_points(meshcat, np.vstack([X_WC[:, :3, 3], scene.X_WC_goal[:3, 3]]), margin=2.0,
-                 min_radius=1.0)
-    animation = MeshcatAnimation(frame_rate)
+    if q is None:
+        frame_points(meshcat, np.vstack([X_WC[:, :3, 3], scene.X_WC_goal[:3, 3]]), margin=2.0,
+                     min_radius=1.0)
+    else:  # the arm's base and the camera's path, seen from behind the arm (the desk in front)
+        frame_points(meshcat, np.vstack([X_WC[:, :3, 3], np.zeros((1, 3))]), margin=2.2,
+                     min_radius=0.4, direction=(-0.8, -1.0, 0.9))
     times = np.arange(len(X_WC)) * dt
-    for frame, t in enumerate(np.arange(0.0, times[-1] + 1e-9, 1.0 / frame_rate)):
-        k = min(int(round(t / dt)), len(X_WC) - 1)
-        animation.SetTransform(frame, "camera", RigidTransform(X_WC[k]))
-    meshcat.SetAnimation(animation)
+    frames = [min(int(round(t / dt)), len(X_WC) - 1)
+              for t in np.arange(0.0, times[-1] + 1e-9, 1.0 / frame_rate)]
+    if q is None:
+        animation = MeshcatAnimation(frame_rate)
+    else:  # the arm's geometry is recorded by the visualizer, the camera added to its recording
+        visualizer.StartRecording(set_transforms_while_recording=False)
+        for i, k in enumerate(frames):
+            context.SetTime(i / frame_rate)
+            diagram.get_input_port(0).FixValue(context, q[k])
+            diagram.ForcedPublish(context)
+        visualizer.StopRecording()
+        animation = visualizer.get_mutable_recording()
+    for i, k in enumerate(frames):
+        animation.SetTransform(animation.frame(i / frame_rate) if q is not None else i, "camera",
+                               RigidTransform(X_WC[k]))
+    if q is None:
+        meshcat.SetAnimation(animation)
+    else:
+        visualizer.PublishRecording()
     write_static_html(meshcat, path)

@@ -138,31 +138,141 @@ SCENES = {
 }
 
 
-def _yaml(scene: dict) -> str:
-    def vec(v):
-        return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+# --- eye-in-hand: a camera on the flange above a desk in front of the arm ----------------------
+#: The wrist camera's pose in the flange frame (X_FC): beside the flange axis, looking along it.
+WRIST_CAMERA = {"xyz": [0.05, 0.0, 0.04], "rpy_deg": [0.0, 0.0, 0.0]}
+#: The start-goal range every eye-in-hand scene must fall in (m, degrees).
+EYE_IN_HAND_RANGE = ((0.03, 0.3), (10.0, 30.0))
+D = "../textures/{}".format
 
+
+def _desk(top: str, wall: str, items) -> list[dict]:
+    """A desk top at z = 0 in front of the arm's base, the floor below, a wall behind it, and
+    textured boxes (size, x, y, texture, yaw) standing on the desk."""
+    objects = [
+        {"box": [1.2, 1.6, 0.04], "xyz": [0.6, 0.0, -0.02], "texture": D(f"{top}.png")},
+        {"box": [6.0, 6.0, 0.05], "xyz": [0.0, 0.0, -0.8], "texture": D("gravel.png")},
+        {"box": [0.05, 4.0, 2.5], "xyz": [1.4, 0.0, 0.4], "texture": D(f"{wall}.png")},
+    ]
+    for size, x, y, texture, yaw in items:
+        objects.append({"box": list(size), "xyz": [x, y, size[2] / 2], "rpy_deg": [0, 0, yaw],
+                        "texture": D(f"{texture}.png")})
+    return objects
+
+
+_PI = float(np.pi)
+EYE_IN_HAND_SCENES = {
+    "desk_panda_front": dict(
+        description="Panda, wrist camera over a desk: a 13 cm, 22-degree move.",
+        robot="panda", q_goal=[0.0, -0.4, 0.0, -2.2, 0.0, 1.9, 0.785],
+        q_initial=[0.12, -0.5, 0.1, -2.35, 0.05, 1.75, 0.65],
+        objects=_desk("ihc", "astronaut", [([0.15, 0.15, 0.2], 0.45, 0.15, "coffee", 0),
+                                           ([0.2, 0.12, 0.08], 0.55, -0.15, "chelsea", 15),
+                                           ([0.1, 0.1, 0.3], 0.75, 0.05, "rocket", 0)])),
+    "desk_panda_side": dict(
+        description="Panda, an oblique view across the desk to its left: 17 cm, 17 degrees.",
+        robot="panda", q_goal=[0.5, -0.1, 0.0, -1.9, 0.0, 2.2, 1.2],
+        q_initial=[0.15, -0.35, 0.1, -2.2, -0.15, 2.1, 1.0],
+        objects=_desk("coffee", "rocket", [([0.2, 0.2, 0.15], 0.6, 0.35, "astronaut", 20),
+                                           ([0.12, 0.12, 0.25], 0.8, 0.1, "ihc", 0),
+                                           ([0.25, 0.1, 0.1], 0.45, 0.5, "chelsea", -10)])),
+    "desk_panda_close": dict(
+        description="Panda, close over small objects: 10 cm, 14 degrees.",
+        robot="panda", q_goal=[-0.2, -0.2, 0.0, -2.4, 0.0, 2.3, 0.6],
+        q_initial=[-0.12, -0.22, 0.08, -2.45, 0.1, 2.1, 0.75],
+        objects=_desk("chelsea", "coffee", [([0.1, 0.1, 0.12], 0.5, -0.1, "rocket", 30),
+                                            ([0.12, 0.08, 0.06], 0.6, -0.25, "astronaut", 0),
+                                            ([0.08, 0.08, 0.16], 0.4, -0.22, "ihc", 0)])),
+    "desk_panda_limit": dict(
+        description="Panda, starting 0.05 rad from joint 7's limit: 10 cm, 15 degrees.",
+        robot="panda", q_goal=[0.0, 0.1, 0.0, -1.6, 0.0, 1.9, 2.45],
+        q_initial=[0.1, 0.2, 0.05, -1.45, 0.0, 1.8, 2.85],
+        objects=_desk("ihc", "chelsea", [([0.18, 0.18, 0.18], 0.65, 0.1, "coffee", 10),
+                                         ([0.1, 0.2, 0.1], 0.8, -0.15, "astronaut", 0),
+                                         ([0.12, 0.12, 0.3], 0.95, 0.2, "rocket", 0)])),
+    "desk_ur5e_front": dict(
+        description="UR5e, wrist camera over a desk: 5 cm, a 23-degree turn.",
+        robot="ur5e", q_goal=[_PI, -1.9, 1.9, -1.7, -1.571, 0.0],
+        q_initial=[_PI - 0.15, -1.8, 1.75, -1.5, -1.45, 0.2],
+        objects=_desk("coffee", "astronaut", [([0.15, 0.15, 0.2], 0.4, 0.2, "ihc", 0),
+                                              ([0.2, 0.12, 0.08], 0.35, -0.1, "chelsea", 25),
+                                              ([0.1, 0.1, 0.25], 0.55, 0.0, "rocket", 0)])),
+    "desk_ur5e_side": dict(
+        description="UR5e, over the desk's left half: a 23 cm, 19-degree move.",
+        robot="ur5e", q_goal=[_PI + 0.5, -1.5, 1.6, -1.9, -1.571, 0.0],
+        q_initial=[_PI + 0.15, -1.7, 1.55, -1.45, -1.75, -0.25],
+        objects=_desk("ihc", "rocket", [([0.2, 0.2, 0.15], 0.45, 0.35, "astronaut", 15),
+                                        ([0.12, 0.12, 0.2], 0.55, 0.2, "coffee", 0),
+                                        ([0.25, 0.1, 0.1], 0.35, 0.5, "chelsea", -20)])),
+    "desk_ur5e_close": dict(
+        description="UR5e, close over small objects: 6 cm, 13 degrees.",
+        robot="ur5e", q_goal=[_PI - 0.3, -2.0, 2.1, -1.9, -1.571, 0.3],
+        q_initial=[_PI - 0.25, -2.05, 2.1, -1.7, -1.45, 0.45],
+        objects=_desk("chelsea", "ihc", [([0.1, 0.1, 0.12], 0.4, -0.05, "rocket", 30),
+                                         ([0.12, 0.08, 0.06], 0.45, -0.2, "astronaut", 0),
+                                         ([0.08, 0.08, 0.16], 0.3, -0.15, "coffee", 0)])),
+    "desk_ur5e_limit": dict(
+        description="UR5e, starting 0.06 rad from the wrist's limit: 10 cm, 15 degrees.",
+        robot="ur5e", q_goal=[_PI, -1.5, 1.2, -1.3, -1.571, 5.9],
+        q_initial=[_PI + 0.15, -1.6, 1.3, -1.5, -1.5, 6.22],
+        objects=_desk("ihc", "coffee", [([0.18, 0.18, 0.18], 0.55, 0.15, "chelsea", 10),
+                                        ([0.1, 0.2, 0.1], 0.65, -0.05, "astronaut", 0),
+                                        ([0.12, 0.12, 0.3], 0.8, 0.2, "rocket", 0)])),
+}
+
+
+def _vec(v) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+
+
+def _yaml(scene: dict) -> str:
     lines = [f"# {scene['description']}",
              "# Generated by `drake-rtvs make-scenes`; textures from scikit-image's sample data.",
              f"description: {scene['description']!r}",
-             "camera: {width: 512, height: 384, fov_y_deg: 73.7}",
-             f"initial_pose: {{xyz: {vec(scene['initial']['xyz'])}, "
-             f"rpy_deg: {vec(scene['initial']['rpy_deg'])}}}",
-             f"goal_pose: {{xyz: {vec(scene['goal']['xyz'])}, "
-             f"rpy_deg: {vec(scene['goal']['rpy_deg'])}}}",
-             "objects:"]
+             "camera: {width: 512, height: 384, fov_y_deg: 73.7}"]
+    if "robot" in scene:
+        cam = scene.get("camera", WRIST_CAMERA)
+        lines += [f"robot: {{name: {scene['robot']}, q_initial: {_vec(scene['q_initial'])}, "
+                  f"q_goal: {_vec(scene['q_goal'])},",
+                  f"        camera: {{xyz: {_vec(cam['xyz'])}, rpy_deg: {_vec(cam['rpy_deg'])}}}}}"]
+    else:
+        lines += [f"initial_pose: {{xyz: {_vec(scene['initial']['xyz'])}, "
+                  f"rpy_deg: {_vec(scene['initial']['rpy_deg'])}}}",
+                  f"goal_pose: {{xyz: {_vec(scene['goal']['xyz'])}, "
+                  f"rpy_deg: {_vec(scene['goal']['rpy_deg'])}}}"]
+    lines.append("objects:")
     for obj in scene["objects"]:
         rpy = obj.get("rpy_deg", [0, 0, 0])
-        lines.append(f"  - {{box: {vec(obj['box'])}, xyz: {vec(obj['xyz'])}, rpy_deg: {vec(rpy)}, "
-                     f"texture: {obj['texture']}}}")
+        lines.append(f"  - {{box: {_vec(obj['box'])}, xyz: {_vec(obj['xyz'])}, "
+                     f"rpy_deg: {_vec(rpy)}, texture: {obj['texture']}}}")
     return "\n".join(lines) + "\n"
 
 
+def _check_eye_in_hand(path: Path) -> None:
+    """Fails when a generated eye-in-hand scene's start lies outside EYE_IN_HAND_RANGE."""
+    from drake_rtvs.scenes.scene import load_scene
+    from drake_rtvs.se3 import pose_error
+
+    scene = load_scene(str(path))
+    t, r = pose_error(scene.X_WC_initial, scene.X_WC_goal)
+    (t_lo, t_hi), (r_lo, r_hi) = EYE_IN_HAND_RANGE
+    if not (t_lo <= t <= t_hi and r_lo <= r <= r_hi):
+        raise ValueError(f"{path}: start {t:.3f} m / {r:.1f} deg from the goal, outside "
+                         f"{t_lo}-{t_hi} m / {r_lo}-{r_hi} deg")
+
+
 def make_scenes(folder: Path) -> list[Path]:
+    """Writes the textures, the free-camera scenes into ``folder`` and the eye-in-hand scenes
+    into ``folder/eye_in_hand``."""
     _write_textures(folder / "textures")
     paths = []
     for name, scene in SCENES.items():
         path = folder / f"{name}.yaml"
         save_text(path, _yaml(scene))
+        paths.append(path)
+    for name, scene in EYE_IN_HAND_SCENES.items():
+        path = folder / "eye_in_hand" / f"{name}.yaml"
+        save_text(path, _yaml(scene))
+        _check_eye_in_hand(path)
         paths.append(path)
     return paths

@@ -3,12 +3,16 @@
     camera: {width: 512, height: 384, fov_y_deg: 73.7}
     initial_pose: {xyz: [x, y, z], rpy_deg: [r, p, y]}   # X_WC, the camera frame in world
     goal_pose:    {xyz: [x, y, z], rpy_deg: [r, p, y]}
+    # or, eye-in-hand (instead of initial_pose / goal_pose): the camera on an arm's flange
+    robot: {name: panda, q_initial: [...], q_goal: [...], camera: {xyz: [...], rpy_deg: [...]}}
     objects:
       - {box: [sx, sy, sz], xyz: [...], rpy_deg: [...], texture: image.png}
       - {mesh: model.obj, xyz: [...], rpy_deg: [...], scale: 1.0}
 
 Camera frame as in Drake (+z optical axis, +x right, +y down); rpy is Drake's RollPitchYaw.
-Texture and mesh paths are relative to the YAML file.
+Texture and mesh paths are relative to the YAML file. In a ``robot`` block, ``camera`` is X_FC,
+the camera's pose in the robot's flange (end-effector) frame, and the initial and goal camera
+poses are the forward kinematics of ``q_initial`` and ``q_goal``.
 """
 
 import dataclasses
@@ -50,30 +54,70 @@ class ObjectConfig:
 
 
 @dataclasses.dataclass
+class RobotCameraConfig:
+    """An eye-in-hand camera: the arm (a name from ``models/robots.yaml``), its start and goal
+    configurations (rad) and the camera's pose X_FC in the flange frame."""
+
+    name: str = ""
+    q_initial: list[float] = dataclasses.field(default_factory=list)
+    q_goal: list[float] = dataclasses.field(default_factory=list)
+    camera: PoseConfig = dataclasses.field(default_factory=PoseConfig)
+
+
+@dataclasses.dataclass
 class SceneConfig:
     camera: CameraConfig = dataclasses.field(default_factory=CameraConfig)
-    initial_pose: PoseConfig = dataclasses.field(default_factory=PoseConfig)
-    goal_pose: PoseConfig = dataclasses.field(default_factory=PoseConfig)
+    initial_pose: PoseConfig | None = None
+    goal_pose: PoseConfig | None = None
+    robot: RobotCameraConfig | None = None
     objects: list[ObjectConfig] = dataclasses.field(default_factory=list)
     description: str = ""
 
 
 @dataclasses.dataclass
+class EyeInHand:
+    """The arm of an eye-in-hand scene: robot name, configurations and the camera mount X_FC."""
+
+    robot: str
+    q_initial: np.ndarray
+    q_goal: np.ndarray
+    X_FC: np.ndarray
+
+
+@dataclasses.dataclass
 class Scene:
-    """A validated scene: its config, folder (for relative paths) and poses as 4x4 matrices."""
+    """A validated scene: its config, folder (for relative paths) and poses as 4x4 matrices;
+    ``arm`` is set for an eye-in-hand scene (the camera rides the arm's flange)."""
 
     name: str
     path: Path
     config: SceneConfig
     X_WC_initial: np.ndarray
     X_WC_goal: np.ndarray
+    arm: EyeInHand | None = None
+
+    @property
+    def kind(self) -> str:
+        return "free" if self.arm is None else "eye-in-hand"
 
     def resolve(self, relative: str) -> Path:
         return (self.path.parent / relative).resolve()
 
 
-def shipped_scenes() -> list[str]:
-    return sorted(p.stem for p in SCENES_DIR.glob("*.yaml"))
+#: Shipped scenes by kind: free-flying camera scenes at the top level, eye-in-hand in a folder.
+SCENE_KINDS = ("free", "eye-in-hand")
+EYE_IN_HAND_DIR = SCENES_DIR / "eye_in_hand"
+
+
+def _scene_folder(kind: str) -> Path:
+    if kind not in SCENE_KINDS:
+        raise ValueError(f"unknown scene kind {kind!r}; choose one of {', '.join(SCENE_KINDS)}")
+    return SCENES_DIR if kind == "free" else EYE_IN_HAND_DIR
+
+
+def shipped_scenes(kind: str = "free") -> list[str]:
+    """Names of the shipped scenes of ``kind`` ("free" or "eye-in-hand")."""
+    return sorted(p.stem for p in _scene_folder(kind).glob("*.yaml"))
 
 
 def _vector(value, size: int, where: str) -> np.ndarray:
@@ -87,20 +131,31 @@ def load_scene(name_or_path: str) -> Scene:
     """A scene by shipped name (``drake-rtvs scenes``) or YAML path, validated."""
     path = Path(name_or_path)
     if not path.suffix and not path.exists():
-        path = SCENES_DIR / f"{name_or_path}.yaml"
-        if not path.exists():
+        candidates = [_scene_folder(kind) / f"{name_or_path}.yaml" for kind in SCENE_KINDS]
+        path = next((p for p in candidates if p.exists()), None)
+        if path is None:
+            names = shipped_scenes("free") + shipped_scenes("eye-in-hand")
             raise ConfigError(f"unknown scene {name_or_path!r}; shipped scenes: "
-                              f"{', '.join(shipped_scenes())}, or give a YAML path")
+                              f"{', '.join(names)}, or give a YAML path")
     config = load_typed(SceneConfig, path, "scene file")
     where = f"scene file {str(path)!r}"
     c = config.camera
     if c.width < 8 or c.height < 8 or not 1.0 < c.fov_y_deg < 179.0:
         raise ConfigError(f"{where}: camera needs width, height >= 8 and 1 < fov_y_deg < 179")
-    poses = []
-    for key in ("initial_pose", "goal_pose"):
-        pose = getattr(config, key)
-        poses.append(pose_from_xyz_rpy(_vector(pose.xyz, 3, f"{where}: {key}.xyz"),
-                                       _vector(pose.rpy_deg, 3, f"{where}: {key}.rpy_deg")))
+    has_poses = [config.initial_pose is not None, config.goal_pose is not None]
+    arm = None
+    if config.robot is not None:
+        if any(has_poses):
+            raise ConfigError(f"{where}: give either a robot block (eye-in-hand) or "
+                              "initial_pose and goal_pose (free camera), not both")
+        arm = _eye_in_hand(config.robot, where)
+        poses = [camera_pose_of(arm, arm.q_initial), camera_pose_of(arm, arm.q_goal)]
+    elif not all(has_poses):
+        raise ConfigError(f"{where}: needs initial_pose and goal_pose (a free camera) or a "
+                          "robot block (eye-in-hand)")
+    else:
+        poses = [_pose(getattr(config, key), f"{where}: {key}")
+                 for key in ("initial_pose", "goal_pose")]
     if not config.objects:
         raise ConfigError(f"{where}: objects is empty")
     for k, obj in enumerate(config.objects):
@@ -117,4 +172,35 @@ def load_scene(name_or_path: str) -> Scene:
             value = getattr(obj, key)
             if value is not None and not (path.parent / value).is_file():
                 raise ConfigError(f"{here}.{key}: file {str(path.parent / value)!r} not found")
-    return Scene(path.stem, path, config, poses[0], poses[1])
+    return Scene(path.stem, path, config, poses[0], poses[1], arm)
+
+
+def _pose(pose: PoseConfig, where: str) -> np.ndarray:
+    return pose_from_xyz_rpy(_vector(pose.xyz, 3, f"{where}.xyz"),
+                             _vector(pose.rpy_deg, 3, f"{where}.rpy_deg"))
+
+
+def _eye_in_hand(block: RobotCameraConfig, where: str) -> EyeInHand:
+    from drake_base.robots import get_robot, known_robots
+
+    if block.name not in known_robots():
+        raise ConfigError(f"{where}: robot.name {block.name!r} is not a known robot "
+                          f"({', '.join(known_robots())})")
+    robot = get_robot(block.name)
+    n = robot.num_positions
+    q = {}
+    for key in ("q_initial", "q_goal"):
+        q[key] = _vector(getattr(block, key), n, f"{where}: robot.{key} ({block.name})")
+        if not robot.within_limits(q[key]):
+            raise ConfigError(f"{where}: robot.{key} is outside {block.name}'s joint limits "
+                              f"[{np.round(robot.position_lower, 3).tolist()}, "
+                              f"{np.round(robot.position_upper, 3).tolist()}]")
+    return EyeInHand(block.name, q["q_initial"], q["q_goal"],
+                     _pose(block.camera, f"{where}: robot.camera"))
+
+
+def camera_pose_of(arm: EyeInHand, q) -> np.ndarray:
+    """X_WC of the eye-in-hand camera at configuration ``q`` (forward kinematics)."""
+    from drake_rtvs.eye_in_hand import camera_kinematics
+
+    return camera_kinematics(arm.robot, arm.X_FC).pose(q)

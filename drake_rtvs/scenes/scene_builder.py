@@ -1,8 +1,10 @@
-"""Builds a scene into a Drake Diagram: anchored textured geometry, a free-flying camera body
-carrying an ``RgbdSensor``, rendered by VTK (EGL, headless)."""
+"""Builds a scene into a Drake Diagram: anchored textured geometry and an ``RgbdSensor``, rendered
+by VTK (EGL, headless). The sensor rides a free-flying camera body, or, in an eye-in-hand scene,
+the flange of an arm in the same plant (the arm is rendered too and may enter the view)."""
 
 from __future__ import annotations
 
+import logging
 import os
 
 import numpy as np
@@ -50,16 +52,29 @@ WORLD_LIGHTS = [_light([0.4, 0.2, -1.0], 0.7), _light([1.0, -0.5, -0.3], 0.5),
                 _light([0.2, 0.1, 1.0], 0.4)]
 
 
+class _SkipBasisuWarning(logging.Filter):
+    """Drops VTK's notice that it ignores the Panda glTF's KTX2 (basisu) textures: it falls back
+    to the PNG textures the same files carry, once per mesh and render engine."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "KHR_texture_basisu" not in record.getMessage()
+
+
+logging.getLogger("drake").addFilter(_SkipBasisuWarning())
+
+
 def camera_info(scene: Scene) -> CameraInfo:
     c = scene.config.camera
     return CameraInfo(c.width, c.height, np.deg2rad(c.fov_y_deg))
 
 
 def add_scene(builder, scene: Scene):
-    """Adds SceneGraph, a MultibodyPlant with the scene and the camera body, and the sensor.
+    """Adds SceneGraph, a MultibodyPlant with the scene and the camera body (or the arm whose
+    flange carries the camera), and the sensor.
 
-    The plant is not simulated (the camera is moved kinematically): returns
-    (plant, scene_graph, camera_body, sensor)."""
+    The plant is not simulated (the camera or the arm is moved kinematically): returns
+    (plant, scene_graph, camera_body, sensor); its positions are the free camera body's
+    (:func:`free_body_positions`) or the arm's joint angles."""
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     params = RenderEngineVtkParams()
     params.backend = os.environ.get(BACKEND_ENV, "EGL")
@@ -83,13 +98,24 @@ def add_scene(builder, scene: Scene):
         instance.set_illustration_properties(illustration)
         instance.set_perception_properties(perception)
         plant.RegisterVisualGeometry(world, instance)
-    camera = plant.AddRigidBody("camera", SpatialInertia.SolidBoxWithMass(0.1, 0.05, 0.05, 0.05))
+    if scene.arm is None:
+        camera = plant.AddRigidBody("camera", SpatialInertia.SolidBoxWithMass(0.1, 0.05, 0.05,
+                                                                             0.05))
+        X_BC = RigidTransform()
+    else:
+        from drake_base.robots import get_robot
+
+        robot = get_robot(scene.arm.robot)
+        robot.add_to_plant(plant, scene_graph)
+        flange = robot.end_effector_frame(plant)
+        camera = flange.body()
+        X_BC = flange.GetFixedPoseInBodyFrame() @ RigidTransform(scene.arm.X_FC)
     plant.Finalize()
     c = scene.config.camera
     core = RenderCameraCore(RENDERER, camera_info(scene), ClippingRange(c.near, c.far),
                             RigidTransform())
     sensor = builder.AddNamedSystem("camera_sensor", RgbdSensor(
-        plant.GetBodyFrameIdOrThrow(camera.index()), RigidTransform(),
+        plant.GetBodyFrameIdOrThrow(camera.index()), X_BC,
         ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(c.near, c.far * 0.99))))
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
     return plant, scene_graph, camera, sensor
