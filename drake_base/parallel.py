@@ -1,25 +1,140 @@
-"""Running independent jobs on the local cores, with a progress bar, results in job order."""
+"""Running independent jobs on the local cores or on a dask cluster, results in job order.
+
+Engines (:data:`ENGINES`): ``local``, in this process for one worker and in spawned processes
+otherwise (Drake is not fork-safe); ``dask``, on a ``dask.distributed`` cluster: the scheduler
+address given, else ``$DASK_SCHEDULER_ADDRESS``, else a local cluster of ``workers`` processes.
+"""
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 
 from drake_base.progress import progress_bar
 
+ENGINES = ("local", "dask")
 
-def run_parallel(jobs: Sequence[tuple[Callable, tuple]], workers: int | None = None,
-                 desc: str = "") -> list:
+#: Times a local pool is started on the unfinished jobs when its workers die.
+POOL_ATTEMPTS = 3
+
+Jobs = Sequence[tuple[Callable, tuple]]
+
+
+class WorkersLost(RuntimeError):
+    """Worker processes kept dying (killed, out of memory) before every job finished."""
+
+
+def check_engine(engine: str) -> None:
+    """Fails before any work on an unknown engine, or on ``dask`` without ``dask.distributed``."""
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; choose one of {', '.join(ENGINES)}")
+    if engine == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError as e:
+            raise ValueError(f"--engine dask needs dask.distributed, which cannot be imported "
+                             f"({e}); install it (pip install 'dask[distributed]') or use "
+                             f"--engine local") from None
+
+
+def run_jobs(jobs: Jobs, workers: int | None = None, engine: str = "local",
+             scheduler: str | None = None,
+             on_done: Callable[[int, object], None] | None = None) -> list:
+    """``[fn(*args) for fn, args in jobs]`` on ``engine`` with ``workers`` processes (default:
+    all cores); ``on_done(k, result)`` runs in this process as each job ``k`` finishes, in
+    whatever order (to store the result, advance a bar). A job that raises cancels the jobs not
+    yet started; the results of those still running are delivered, then the error is raised.
+    Lost workers: a local pool is restarted on the unfinished jobs (:data:`POOL_ATTEMPTS` pools
+    in all, then :class:`WorkersLost`); dask reschedules their jobs (twice at most)."""
+    check_engine(engine)
+    results: list = [None] * len(jobs)
+
+    def done(k: int, result) -> None:
+        results[k] = result
+        if on_done is not None:
+            on_done(k, result)
+
+    if jobs:
+        if engine == "dask":
+            _run_dask(jobs, workers, scheduler, done)
+        else:
+            _run_local(jobs, workers or os.cpu_count() or 1, done)
+    return results
+
+
+def run_parallel(jobs: Jobs, workers: int | None = None, desc: str = "") -> list:
     """``[fn(*args) for fn, args in jobs]`` in spawned processes (Drake is not fork-safe); the
     bar advances as jobs finish, whatever their order."""
-    workers = workers or os.cpu_count() or 1
+    with progress_bar(total=len(jobs), desc=desc) as bar:
+        return run_jobs(jobs, workers, on_done=lambda _k, _result: bar.update())
+
+
+def _run_local(jobs: Jobs, workers: int, done: Callable[[int, object], None]) -> None:
     if workers == 1:
-        return [fn(*args) for fn, args in progress_bar(jobs, desc=desc)]
-    results: list = [None] * len(jobs)
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(fn, *args): k for k, (fn, args) in enumerate(jobs)}
-        for future in progress_bar(as_completed(futures), total=len(jobs), desc=desc):
-            results[futures[future]] = future.result()
-    return results
+        for k, (fn, args) in enumerate(jobs):
+            done(k, fn(*args))
+        return
+    left = list(range(len(jobs)))
+    for _attempt in range(POOL_ATTEMPTS):
+        finished: set[int] = set()
+        try:
+            _run_pool(jobs, left, workers, done, finished)
+            return
+        except BrokenProcessPool:
+            left = [k for k in left if k not in finished]
+    raise WorkersLost(f"worker processes keep dying; {len(left)} of {len(jobs)} jobs unfinished")
+
+
+def _run_pool(jobs: Jobs, indices: list[int], workers: int, done, finished: set[int]) -> None:
+    with ProcessPoolExecutor(min(workers, len(indices)), mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(jobs[k][0], *jobs[k][1]): k for k in indices}
+        error = None
+        try:
+            for future in as_completed(futures):
+                if future.cancelled():
+                    continue
+                try:
+                    result = future.result()
+                except BrokenProcessPool:
+                    raise
+                except Exception as e:  # noqa: BLE001 - raised below, once the running jobs end
+                    if error is None:
+                        error = e
+                        for other in futures:
+                            other.cancel()  # only those not started yet
+                    continue
+                done(futures[future], result)
+                finished.add(futures[future])
+        except BaseException:
+            for other in futures:
+                other.cancel()
+            raise
+        if error is not None:
+            raise error
+
+
+def _run_dask(jobs: Jobs, workers: int | None, scheduler: str | None, done) -> None:
+    from dask.distributed import Client, LocalCluster
+    from dask.distributed import as_completed as dask_as_completed
+
+    address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+    cluster = None
+    if address:
+        client = Client(address)
+    else:
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                               processes=True, dashboard_address=None)
+        client = Client(cluster)
+    try:
+        # Lost workers are handled by dask: their jobs are rescheduled (retries=2).
+        futures = [client.submit(fn, *args, pure=False, retries=2) for fn, args in jobs]
+        index = {future.key: k for k, future in enumerate(futures)}
+        for future in dask_as_completed(futures):
+            done(index[future.key], future.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

@@ -273,8 +273,9 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     config = BenchmarkConfig(robots=args.robots, pairs=args.pairs, layouts=args.layouts,
                              sizes=args.sizes, sequencers=args.sequencers,
                              executors=args.executors, boxes=args.boxes, seed=args.seed,
-                             exact_max_objects=args.exact_max_objects, workers=args.workers)
-    run_benchmark(config, args.out_dir)
+                             exact_max_objects=args.exact_max_objects, workers=args.workers,
+                             engine=args.engine, scheduler=args.scheduler)
+    run_benchmark(config, args.out_dir)  # an engine that cannot run fails before any work
     return 0
 
 
@@ -325,11 +326,11 @@ def _add_executor_options(p) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from drake_base.parallel import ENGINES
     from drake_base.robots import known_robots
     from drake_pickplace.execution.executors import EXECUTORS
     from drake_pickplace.execution.planning import SEQUENCERS
     from drake_pickplace.ground_truth.arc_length import SOLVERS
-    from drake_pickplace.ground_truth.dataset import ENGINES
     from drake_pickplace.ground_truth.task_space import BOXES
     from drake_pickplace.learning.networks import FEATURES
     from drake_pickplace.learning.training import LOSSES, LR_SCHEDULES
@@ -350,6 +351,14 @@ def build_parser() -> argparse.ArgumentParser:
     def out_dir_option(p, default: str) -> None:
         p.add_argument("--out-dir", default=default, help="folder for the tables and figures")
 
+    def engine_options(p) -> None:
+        """``--engine`` and ``--scheduler``: where the jobs run (drake_base.parallel.run_jobs)."""
+        p.add_argument("--engine", default="local", choices=ENGINES,
+                       help="local process pool or a dask.distributed cluster")
+        p.add_argument("--scheduler", default=None,
+                       help="dask scheduler address (default: $DASK_SCHEDULER_ADDRESS or a local "
+                            "cluster)")
+
     p = add_subcommand(sub, "robots", "print each robot's joints and limits")
     p.add_argument("--robot", choices=robots, help="only this robot (default: all)")
     p.set_defaults(func=_cmd_robots)
@@ -367,11 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--solver", default="snopt", choices=SOLVERS, help="nonlinear solver")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: all cores)")
-    p.add_argument("--engine", default="local", choices=ENGINES,
-                   help="local process pool or a dask.distributed cluster")
-    p.add_argument("--scheduler", default=None,
-                   help="dask scheduler address (default: $DASK_SCHEDULER_ADDRESS or a local "
-                        "cluster)")
+    engine_options(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the sampled points and starts")
     p.add_argument("--chunk-size", type=positive_int, default=50,
                    help="pairs per resumable unit of work")
@@ -550,6 +555,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_reproduce)
 
     p = add_subcommand(sub, "benchmark", "Tables 4.1, 4.2 and Figs. 4.5/4.6 for every robot")
+    p.description += (
+        ". Resumes: each finished job (one layout's rows: robot, box, size, layout index; or one "
+        "start-goal pair's) is kept in OUT_DIR/benchmark.parts/ with the run's settings, and a "
+        "rerun with the same settings (--workers, --engine and --scheduler may differ) skips the "
+        "finished jobs and writes the same tables. A rerun into the same --out-dir with other "
+        "settings is refused with an error naming the folder and the settings that differ: "
+        "delete the folder or choose another --out-dir. The folder is removed once every table "
+        "is written.")
     robot_option(p, many=True)
     p.add_argument("--pairs", type=int, default=1000,
                    help="start-goal pairs for Figs. 4.5/4.6 (0: none)")
@@ -567,6 +580,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the exact sequencer only up to this many objects (it is slow)")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: all cores)")
+    engine_options(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the layouts and pairs")
     out_dir_option(p, "out/benchmark")
     p.set_defaults(func=_cmd_benchmark)

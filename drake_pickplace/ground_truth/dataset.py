@@ -18,23 +18,25 @@ import math
 import os
 import shutil
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 
 from drake_base.atomic_io import save_npz
 from drake_base.chunked_output import ChunkedOutput
+from drake_base.parallel import (
+    ENGINES,  # noqa: F401 - the engines, importable from here too
+    WorkersLost,
+    check_engine,
+    run_jobs,
+)
 from drake_base.progress import progress_bar
 from drake_base.robots import get_robot, known_robots
 from drake_base.versions import package_versions
 from drake_pickplace.ground_truth.arc_length import SOLVERS, ArcLengthSolver
 from drake_pickplace.ground_truth.task_space import BOXES, get_box
 
-ENGINES = ("local", "dask")
 ARRAYS = ("x_start", "x_goal", "q_start", "q_goal", "arc_length", "success", "status")
 
 
@@ -137,63 +139,21 @@ class DatasetWriter(ChunkedOutput):
 
     def run(self, workers: int | None = None, engine: str = "local",
             scheduler: str | None = None, progress: bool = True) -> Path:
-        if engine not in ENGINES:
-            raise ValueError(f"unknown engine {engine!r}; choose one of {', '.join(ENGINES)}")
+        check_engine(engine)  # an unknown engine, or dask not installed: before any work
         self._prepare_parts()
         pending = self.pending()
         done = self.config.pairs - sum(self.config.chunk_pairs(c) for c in pending)
         bar = progress_bar(total=self.config.pairs, initial=done, unit="pair", disable=not progress,
                    desc=f"{self.config.robot} arc lengths", smoothing=0.1)
+        jobs = [(_run_chunk, (self.config, c, str(self.chunk_path(c)))) for c in pending]
         try:
-            if engine == "local":
-                self._run_local(pending, workers or os.cpu_count() or 1, bar)
-            else:
-                self._run_dask(pending, workers, scheduler, bar)
+            run_jobs(jobs, workers, engine, scheduler, on_done=lambda _k, pairs: bar.update(pairs))
+        except WorkersLost as e:
+            raise WorkersLost(f"{e}; finished chunks are kept in {self.parts}, rerun to "
+                              f"continue") from None
         finally:
             bar.close()
         return self.merge()
-
-    def _run_local(self, pending: list[int], workers: int, bar) -> None:
-        if workers == 1:
-            for c in pending:
-                bar.update(_run_chunk(self.config, c, str(self.chunk_path(c))))
-            return
-        for _attempt in range(3):  # a killed worker breaks the pool: restart on what is left
-            try:
-                with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-                    futures = [pool.submit(_run_chunk, self.config, c, str(self.chunk_path(c)))
-                               for c in pending]
-                    for future in as_completed(futures):
-                        bar.update(future.result())
-                return
-            except BrokenProcessPool:
-                pending = self.pending()
-        raise RuntimeError("worker processes keep dying; finished chunks are kept in "
-                           f"{self.parts}, rerun to continue")
-
-    def _run_dask(self, pending: list[int], workers: int | None, scheduler: str | None,
-                  bar) -> None:
-        from dask.distributed import Client, LocalCluster
-        from dask.distributed import as_completed as dask_as_completed
-
-        address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
-        cluster = None
-        if address:
-            client = Client(address)
-        else:
-            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
-                                   threads_per_worker=1, processes=True, dashboard_address=None)
-            client = Client(cluster)
-        try:
-            # Lost workers are handled by dask: their tasks are rescheduled (retries=2).
-            futures = [client.submit(_run_chunk, self.config, c, str(self.chunk_path(c)),
-                                     pure=False, retries=2) for c in pending]
-            for future in dask_as_completed(futures):
-                bar.update(future.result())
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
 
     def merge(self) -> Path:
         missing = self.pending()

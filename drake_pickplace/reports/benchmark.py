@@ -2,18 +2,32 @@
 
 Layout ``k`` of size ``m`` in box ``b`` is drawn from the generator seeded with
 ``(seed, m, k, box index)``, so every sequencer x executor pair sees the same layouts. Layouts and
-start-goal pairs run in parallel processes. A plan that fails (a target not reached, a step
-budget exhausted) is counted as failed in the tables, never dropped silently.
+start-goal pairs run in parallel (engine ``local`` or ``dask``, as the ``dataset`` command). A
+plan that fails (a target not reached, a step budget exhausted) is counted as failed in the
+tables, never dropped silently.
+
+Resumable: each finished job (the rows of one layout: robot, box, size, layout index; or of one
+start-goal pair) is stored atomically in ``OUT_DIR/benchmark.parts/ROBOT/BOX/`` beside the
+settings of the run (``config.json``). An interrupted run continues with the jobs still missing
+when rerun with the same settings (workers and engine may differ) and writes the same tables,
+since every table is built from the stored rows; a rerun with other settings is refused, naming
+the folder and the settings that differ. Once every table is written the parts folder is removed.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import json
+import shutil
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from drake_base.parallel import run_parallel
+from drake_base.atomic_io import save_json
+from drake_base.chunked_output import claim_parts
+from drake_base.parallel import check_engine, run_jobs
+from drake_base.progress import progress_bar
 from drake_base.robots import known_robots
 from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
@@ -37,6 +51,18 @@ class BenchmarkConfig:
     seed: int = 0
     exact_max_objects: int = 10
     workers: int | None = None
+    engine: str = "local"
+    scheduler: str | None = None
+
+    def settings(self) -> dict:
+        """The settings an interrupted run must be resumed with: all but :data:`HOW_TO_RUN`."""
+        return {k: v for k, v in asdict(self).items() if k not in HOW_TO_RUN}
+
+
+#: Settings that change how the jobs are run, never their rows: free to change on a resume.
+HOW_TO_RUN = ("workers", "engine", "scheduler")
+#: The folder of the finished jobs of an unfinished run, inside the output folder.
+PARTS = "benchmark.parts"
 
 
 _CACHE: dict = {}
@@ -118,29 +144,65 @@ def pair_job(robot_name: str, box: str, index: int, seed: int, executors) -> lis
     return rows
 
 
-def _parallel(jobs, workers, desc) -> list[dict]:
-    return [row for rows in run_parallel(jobs, workers, desc) for row in rows]
+@dataclass
+class _Group:
+    """The jobs behind one entry of the results (a robot and box's pairs or layouts): one file
+    of rows per job, and what is written from all the rows."""
+
+    key: str
+    jobs: dict[Path, tuple]  # file of the rows -> (function, arguments)
+    write: Callable[[list[dict]], None]  # the tables and figures from all the rows
+    left: int = 0
+
+    def rows(self) -> list[dict]:
+        return [row for path in self.jobs for row in json.loads(path.read_text())]
 
 
 def run_benchmark(config: BenchmarkConfig, out_dir) -> dict:
+    """Runs the jobs of ``config`` not yet finished in ``out_dir`` (see the module's doc) and
+    writes each robot and box's tables as soon as its jobs are done; the rows by robot and box."""
+    check_engine(config.engine)  # before any work
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    results = {}
+    parts = claim_parts(out / PARTS, config.settings())
+    groups = []
     for robot in config.robots:
         for box in config.boxes:
-            tag = f"{robot}_{box}"
+            tag, folder = f"{robot}_{box}", parts / robot / box
             if config.pairs > 0:
-                jobs = [(pair_job, (robot, box, k, config.seed, config.executors))
-                        for k in range(config.pairs)]
-                pairs = _parallel(jobs, config.workers, f"{tag} pairs")
-                results[f"{tag}_pairs"] = pairs
-                _pairs_outputs(pairs, config.executors, out / f"fig_4_5_pairs_{tag}", tag)
-            jobs = [(layout_job, (robot, box, size, k, config.seed, config.sequencers,
-                                  config.executors, config.exact_max_objects))
-                    for size in config.sizes for k in range(config.layouts)]
-            rows = _parallel(jobs, config.workers, f"{tag} layouts")
-            results[tag] = rows
-            _layout_outputs(rows, config, out, tag)
+                groups.append(_Group(f"{tag}_pairs", {
+                    folder / f"pair_{k:05d}.json": (pair_job, (robot, box, k, config.seed,
+                                                                config.executors))
+                    for k in range(config.pairs)},
+                    lambda rows, tag=tag: _pairs_outputs(rows, config.executors,
+                                                         out / f"fig_4_5_pairs_{tag}", tag)))
+            groups.append(_Group(tag, {
+                folder / f"layout_{size}_{k:04d}.json": (
+                    layout_job, (robot, box, size, k, config.seed, config.sequencers,
+                                 config.executors, config.exact_max_objects))
+                for size in config.sizes for k in range(config.layouts)},
+                lambda rows, tag=tag: _layout_outputs(rows, config, out, tag)))
+    pending = [(group, path) for group in groups for path in group.jobs if not path.is_file()]
+    for group, _ in pending:
+        group.left += 1
+    for group in groups:
+        if group.left == 0:
+            group.write(group.rows())  # finished before an interruption: written again
+
+    total = sum(len(group.jobs) for group in groups)
+    with progress_bar(total=total, initial=total - len(pending), desc="benchmark jobs") as bar:
+        def store(k: int, rows: list[dict]) -> None:
+            group, path = pending[k]
+            save_json(path, rows)
+            bar.update()
+            group.left -= 1
+            if group.left == 0:
+                group.write(group.rows())
+
+        run_jobs([group.jobs[path] for group, path in pending], config.workers, config.engine,
+                 config.scheduler, on_done=store)
+    results = {group.key: group.rows() for group in groups}
+    shutil.rmtree(parts)
     return results
 
 
