@@ -6,6 +6,7 @@ Public API (stable; each name loads its module on first use)::
         load_scene, shipped_scenes, Scene,
         ServoOptions, ServoRun, run_servo, render_at, build_servo_diagram,
         CameraKinematics, VisualServoController,     # Drake systems
+        ArmKinematics, CameraOnArm, camera_kinematics,  # eye-in-hand: the camera on an arm
         CONTROLLER_NAMES, CONVERGED, ServoStatus,
         write_run_html,                              # Meshcat replay of a run
     )
@@ -24,6 +25,9 @@ _API = {
     "build_servo_diagram": "drake_rtvs.servo",
     "CameraKinematics": "drake_rtvs.systems",
     "VisualServoController": "drake_rtvs.systems",
+    "ArmKinematics": "drake_rtvs.systems",
+    "CameraOnArm": "drake_rtvs.eye_in_hand",
+    "camera_kinematics": "drake_rtvs.eye_in_hand",
     "CONTROLLER_NAMES": "drake_rtvs.control.registry",
     "CONVERGED": "drake_rtvs.perception.photometric",
     "ServoStatus": "drake_rtvs.perception.photometric",

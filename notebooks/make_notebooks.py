@@ -152,6 +152,36 @@ VISUAL_SERVOING = [
         "context = controller.GetMyContextFromRoot(simulator.get_context())\n"
         "print('status', controller.status(context).label, 'twist',\n"
         "      diagram.GetOutputPort('twist').Eval(simulator.get_context()).round(3))"),
+    new_markdown_cell(
+        "## Eye-in-hand: the camera on the arm\n"
+        "An eye-in-hand scene (`models/scenes/eye_in_hand/`) has a `robot` block instead of the "
+        "two camera poses: the arm, its start and goal joint angles and the camera's pose in "
+        "the flange frame. The `RgbdSensor` rides the flange in the same plant as the arm, and "
+        "the controller's camera twist becomes joint velocities through Drake's "
+        "`DoDifferentialInverseKinematics` under the arm's position, velocity and acceleration "
+        "limits (the `camera_kinematics` subsystem is then an `ArmKinematics`)."),
+    new_code_cell(
+        "from IPython.display import IFrame\n"
+        "from drake_rtvs import shipped_scenes\n"
+        "print(shipped_scenes('eye-in-hand'))\n"
+        "desk = load_scene('desk_panda_close')\n"
+        "print(desk.kind, desk.arm.robot, 'q_initial', desk.arm.q_initial)\n"
+        "desk_goal, desk_depth = render_at(desk, q=desk.arm.q_goal)\n"
+        "arm_diagram = build_servo_diagram(desk, ServoOptions(controller='rtvs'), desk_goal,\n"
+        "                                  desk_depth)\n"
+        "print([s.get_name() for s in arm_diagram.GetSystems()])\n"
+        "arm_simulator = Simulator(arm_diagram)\n"
+        "arm_simulator.AdvanceTo(2.0 if QUICK else 40.0)\n"
+        "arm_context = arm_simulator.get_context()\n"
+        "q_path = arm_diagram.GetSubsystemByName('q_log').FindLog(arm_context).data().T\n"
+        "X_path = arm_diagram.GetSubsystemByName('pose_log').FindLog(arm_context).data().T\n"
+        "X_path = X_path.reshape(-1, 4, 4)\n"
+        "print('joint angles now', arm_diagram.GetOutputPort('q').Eval(arm_context).round(3))\n"
+        "print('camera error (m)', np.linalg.norm(X_path[-1, :3, 3] - desk.X_WC_goal[:3, 3]))\n"
+        "print('events (limit, singular, scaled, refused, min singular value)',\n"
+        "      arm_diagram.GetOutputPort('arm_events').Eval(arm_context))\n"
+        "write_run_html(desk, X_path, 'out/eye_in_hand_replay.html', 0.1, q=q_path)\n"
+        "IFrame('out/eye_in_hand_replay.html', width=800, height=500)"),
 ]
 
 

@@ -59,3 +59,19 @@ def test_servo_replay_shows_the_scene(tmp_path):
     write_run_html(scene, np.array(X), html, 0.1)
     image = screenshot(html, tmp_path / "run.png", tmp_path)
     assert content_fraction(image) > 0.03
+
+
+def test_eye_in_hand_replay_shows_the_arm(tmp_path):
+    from drake_rtvs import load_scene, write_run_html
+    from drake_rtvs.eye_in_hand import camera_kinematics
+
+    scene = load_scene("desk_panda_front")
+    camera = camera_kinematics("panda", scene.arm.X_FC)
+    q = np.linspace(scene.arm.q_initial, scene.arm.q_goal, 11)
+    X = np.array([camera.pose(qk) for qk in q])
+    html = tmp_path / "arm.html"
+    write_run_html(scene, X, html, 0.1, q=q)
+    image = screenshot(html, tmp_path / "arm.png", tmp_path)
+    assert content_fraction(image) > 0.03
+    with pytest.raises(ValueError, match="needs the run's q"):
+        write_run_html(scene, X, html, 0.1)

@@ -1,5 +1,6 @@
 """``drake-rtvs reproduce``: every RTVS table and figure of the thesis (Tables 3.1-3.4, Figs.
-3.3-3.6) and the demo, regenerated stage by stage into one folder."""
+3.3-3.6), the same tables eye-in-hand, and the demo, regenerated stage by stage into one
+folder."""
 
 from __future__ import annotations
 
@@ -11,7 +12,13 @@ def stages(quick: bool) -> list[Stage]:
     budget, for a first look in a few minutes."""
     bench = (["--scenes", "gallery_easy", "photo_wall", "--controllers", "rtvs", "dfvs",
               "--max-steps", "400", "--noise", "0.05"] if quick else [])
+    arm = (["--scenes", "desk_panda_limit", "desk_ur5e_close", "--controllers", "rtvs",
+            "--max-steps", "400"] if quick else ["--controllers", "rtvs", "rtvs-thesis", "dfvs",
+                                                 "photovs"])
     return [Stage("rtvs", ("benchmark", "--out-dir", "{out}", *bench),
                   "Tables 3.1-3.4, Figs. 3.3-3.6"),
+            Stage("rtvs_eye_in_hand", ("benchmark", "--eye-in-hand", "--noise", "0",
+                                       "--out-dir", "{out}", *arm),
+                  "the same tables with the camera on the arm"),
             Stage("rtvs_demo", ("demo", "--out-dir", "{out}"), "the RTVS demo")]
 
