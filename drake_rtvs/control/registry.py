@@ -12,12 +12,15 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0}
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (coarse
 #: phase on SIFT matches, DCEM's mean velocity, settling), the thesis's RTVS and DFVS, one row
 #: per addition (``rtvs-no-coarse``: mean velocity, no coarse phase; ``rtvs-best``: coarse phase,
-#: best sample), and the depth ablations (raw flow depth without eq. 3.7, true depth, an oracle).
+#: best sample; ``rtvs-orb``: the coarse phase on ORB instead of SIFT matches, a fifth of the
+#: detection time), and the depth ablations (raw flow depth without eq. 3.7, true depth, an
+#: oracle).
 VARIANTS = {name: {"controller": name} for name in CONTROLLER_NAMES}
 VARIANTS.update({
     "rtvs-thesis": {"controller": "rtvs", **THESIS},
     "rtvs-no-coarse": {"controller": "rtvs", "front_end": "flow"},
     "rtvs-best": {"controller": "rtvs", "dcem_velocity": "best"},
+    "rtvs-orb": {"controller": "rtvs", "front_end": "orb-coarse"},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-raw": {"controller": "rtvs", "depth": "flow"},
     "rtvs-true": {"controller": "rtvs", "depth": "true"},
