@@ -87,11 +87,14 @@ def relative_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
     if len(current_px) < max(min_inliers, 5):
         return None
     K = _matrix(k)
-    E, mask = cv2.findEssentialMat(current_px, goal_px, K, cv2.RANSAC, 0.999, threshold_px)
-    if E is None or E.shape != (3, 3):
+    try:
+        E, mask = cv2.findEssentialMat(current_px, goal_px, K, cv2.RANSAC, 0.999, threshold_px)
+        if E is None or E.shape != (3, 3):
+            return None
+        count, R, t, mask, points = cv2.recoverPose(
+            E, current_px, goal_px, K, distanceThresh=1e3, mask=mask)
+    except cv2.error:  # a degenerate sample (e.g. the 5-point solver's polynomial vanishes)
         return None
-    count, R, t, mask, points = cv2.recoverPose(
-        E, current_px, goal_px, K, distanceThresh=1e3, mask=mask)
     inliers = mask.ravel() > 0
     if inliers.sum() < min_inliers:
         return None

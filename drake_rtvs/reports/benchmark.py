@@ -10,11 +10,12 @@ threshold, the thesis's count.
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
 
-from drake_base.parallel import run_parallel
+from drake_base.parallel import run_jobs, run_parallel
 from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
 from drake_rtvs.control.registry import VARIANTS
@@ -115,11 +116,51 @@ def run_benchmark(scenes, controllers, out_dir, noise: float | list[float] = 0.1
     if "rtvs" in controllers:
         jobs += [(servo_job, (s, "rtvs", sigma, max_steps, seed)) for sigma in sigmas
                  for s in scenes]
-    runs = run_parallel(jobs, workers, "servo runs")
+    runs = _resumable_runs(jobs, workers, out / PARTS, {"max_steps": max_steps, "seed": seed})
     depth = run_parallel([(depth_mse_job, (s,)) for s in scenes], workers, "flow depth")
     _tables(runs, depth, controllers, scenes, noise, out)
     _figures(runs, controllers, scenes, out)
+    shutil.rmtree(out / PARTS, ignore_errors=True)
     return {"runs": runs, "depth": depth}
+
+
+#: Finished runs of an interrupted benchmark, one file a run, kept until every table is written.
+PARTS = "benchmark.parts"
+
+
+def _resumable_runs(jobs, workers, parts: Path, settings: dict) -> list[dict]:
+    """The servo runs of ``jobs``, each kept in ``parts`` as it finishes, so a rerun after an
+    interruption (or a crash of one run) runs only the missing ones. Runs are keyed by scene,
+    controller and noise; ``settings`` (budget, seed) must match those the folder holds."""
+    import pickle
+
+    from drake_base.atomic_io import atomic_path
+    from drake_base.chunked_output import claim_parts
+    from drake_base.progress import progress_bar
+
+    claim_parts(parts, settings)
+
+    def path(args) -> Path:
+        scene, variant, sigma = args[:3]
+        return parts / f"{Path(scene).stem}__{variant}__{sigma:g}.pkl"
+
+    runs: list = [None] * len(jobs)
+    todo = []
+    for k, (_fn, args) in enumerate(jobs):
+        if path(args).exists():
+            runs[k] = pickle.loads(path(args).read_bytes())
+        else:
+            todo.append(k)
+    with progress_bar(total=len(jobs), initial=len(jobs) - len(todo), desc="servo runs") as bar:
+        def done(i: int, run: dict) -> None:
+            k = todo[i]
+            with atomic_path(path(jobs[k][1])) as tmp:
+                tmp.write_bytes(pickle.dumps(run))
+            runs[k] = run
+            bar.update()
+
+        run_jobs([jobs[k] for k in todo], workers, on_done=done)
+    return runs
 
 
 def _tables(runs, depth, controllers, scenes, noise, out: Path) -> None:
