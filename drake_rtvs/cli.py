@@ -161,7 +161,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "thesis (steps)")
     p.set_defaults(func=_cmd_servo)
 
-    p = add_subcommand(sub, "benchmark", "Tables 3.1-3.4 and Figs. 3.3, 3.6")
+    p = add_subcommand(sub, "benchmark", "Tables 3.1-3.4 and Figs. 3.3-3.6. Resumes: each "
+                       "finished run is kept in OUT_DIR/benchmark.parts/ until every table is "
+                       "written, and a rerun with the same --max-steps and --seed runs only the "
+                       "missing ones (other settings are refused)")
     p.add_argument("--scenes", nargs="+", default=None,
                    help="scene names or YAML paths (default: every shipped free-camera scene, "
                         "or with --eye-in-hand every shipped eye-in-hand scene)")
