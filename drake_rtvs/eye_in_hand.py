@@ -55,11 +55,7 @@ class CameraOnArm:
 
     def pose(self, q) -> np.ndarray:
         """X_WC (4, 4) at configuration ``q`` (n,)."""
-        R_WF, p_WC, _, _ = self._chain.pose_and_jacobians(np.asarray(q, float))
-        X = np.eye(4)
-        X[:3, :3] = R_WF @ self._R_FC
-        X[:3, 3] = p_WC
-        return X
+        return self.pose_and_jacobian(q)[0]
 
     def pose_and_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """X_WC and the camera frame's spatial-velocity Jacobian J (6, n), rows [w_WC; v_WC]
