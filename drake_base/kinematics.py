@@ -91,6 +91,13 @@ class SerialChainKinematics:
             raise ValueError(f"q has {q.shape[1]} entries; the robot has {self.num_positions}")
         return q, single
 
+    def rotation_and_position(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """The end-effector frame's rotation R_WE and the controlled point, batched like
+        :meth:`position` (no Jacobians)."""
+        q, single = self._as_batch(q)
+        _, p, R = self._frames(q)
+        return (R[0], p[0]) if single else (R, p)
+
     def position(self, q) -> np.ndarray:
         """End-effector point in world, (3,) for one q or (B, 3) for a batch."""
         q, single = self._as_batch(q)

@@ -138,3 +138,24 @@ def _run_dask(jobs: Jobs, workers: int | None, scheduler: str | None, done) -> N
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def run_resumable(jobs: dict, save: Callable, workers: int | None = None,
+                  engine: str = "local", scheduler: str | None = None, desc: str = "",
+                  on_stored: Callable | None = None) -> list:
+    """Runs the jobs of ``jobs`` ({part file: (fn, args)}) whose file does not exist yet, each
+    result stored by ``save(path, result)`` in this process as it finishes, then
+    ``on_stored(path, result)``; the bar counts the finished files too. Returns the paths it
+    ran, in order: a rerun after an interruption runs only the missing ones."""
+    from pathlib import Path
+
+    pending = [path for path in jobs if not Path(path).is_file()]
+    with progress_bar(total=len(jobs), initial=len(jobs) - len(pending), desc=desc) as bar:
+        def done(k: int, result) -> None:
+            save(pending[k], result)
+            bar.update()
+            if on_stored is not None:
+                on_stored(pending[k], result)
+
+        run_jobs([jobs[path] for path in pending], workers, engine, scheduler, on_done=done)
+    return pending

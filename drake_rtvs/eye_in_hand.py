@@ -55,16 +55,20 @@ class CameraOnArm:
 
     def pose(self, q) -> np.ndarray:
         """X_WC (4, 4) at configuration ``q`` (n,)."""
-        return self.pose_and_jacobian(q)[0]
+        R_WF, p_WC = self._chain.rotation_and_position(np.asarray(q, float))
+        return self._camera_pose(R_WF, p_WC)
 
     def pose_and_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """X_WC and the camera frame's spatial-velocity Jacobian J (6, n), rows [w_WC; v_WC]
         expressed in world (Drake's SpatialVelocity order)."""
         R_WF, p_WC, Jv, Jw = self._chain.pose_and_jacobians(np.asarray(q, float))
+        return self._camera_pose(R_WF, p_WC), np.vstack([Jw, Jv])
+
+    def _camera_pose(self, R_WF: np.ndarray, p_WC: np.ndarray) -> np.ndarray:
         X = np.eye(4)
         X[:3, :3] = R_WF @ self._R_FC
         X[:3, 3] = p_WC
-        return X, np.vstack([Jw, Jv])
+        return X
 
     def _parameters(self, dt: float):
         from pydrake.multibody.inverse_kinematics import DifferentialInverseKinematicsParameters

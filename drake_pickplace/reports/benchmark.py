@@ -26,8 +26,7 @@ import numpy as np
 
 from drake_base.atomic_io import save_json
 from drake_base.chunked_output import claim_parts
-from drake_base.parallel import check_engine, run_jobs
-from drake_base.progress import progress_bar
+from drake_base.parallel import check_engine, run_resumable
 from drake_base.robots import known_robots
 from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
@@ -182,25 +181,22 @@ def run_benchmark(config: BenchmarkConfig, out_dir) -> dict:
                                  config.executors, config.exact_max_objects))
                 for size in config.sizes for k in range(config.layouts)},
                 lambda rows, tag=tag: _layout_outputs(rows, config, out, tag)))
-    pending = [(group, path) for group in groups for path in group.jobs if not path.is_file()]
-    for group, _ in pending:
-        group.left += 1
+    group_of = {path: group for group in groups for path in group.jobs}
+    for path in group_of:
+        if not path.is_file():
+            group_of[path].left += 1
     for group in groups:
         if group.left == 0:
             group.write(group.rows())  # finished before an interruption: written again
 
-    total = sum(len(group.jobs) for group in groups)
-    with progress_bar(total=total, initial=total - len(pending), desc="benchmark jobs") as bar:
-        def store(k: int, rows: list[dict]) -> None:
-            group, path = pending[k]
-            save_json(path, rows)
-            bar.update()
-            group.left -= 1
-            if group.left == 0:
-                group.write(group.rows())
+    def stored(path: Path, _rows: list[dict]) -> None:
+        group = group_of[path]
+        group.left -= 1
+        if group.left == 0:
+            group.write(group.rows())
 
-        run_jobs([group.jobs[path] for group, path in pending], config.workers, config.engine,
-                 config.scheduler, on_done=store)
+    run_resumable({path: group.jobs[path] for path, group in group_of.items()}, save_json,
+                  config.workers, config.engine, config.scheduler, "benchmark jobs", stored)
     results = {group.key: group.rows() for group in groups}
     shutil.rmtree(parts)
     return results

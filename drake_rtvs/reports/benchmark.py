@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_base.parallel import run_jobs, run_parallel
+from drake_base.parallel import run_parallel, run_resumable
 from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
 from drake_rtvs.control.registry import VARIANTS
@@ -136,31 +136,17 @@ def _resumable_runs(jobs, workers, parts: Path, settings: dict) -> list[dict]:
 
     from drake_base.atomic_io import atomic_path
     from drake_base.chunked_output import claim_parts
-    from drake_base.progress import progress_bar
 
     claim_parts(parts, settings)
 
-    def path(args) -> Path:
-        scene, variant, sigma = args[:3]
-        return parts / f"{Path(scene).stem}__{variant}__{sigma:g}.pkl"
+    def save(path: Path, run: dict) -> None:
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(pickle.dumps(run))
 
-    runs: list = [None] * len(jobs)
-    todo = []
-    for k, (_fn, args) in enumerate(jobs):
-        if path(args).exists():
-            runs[k] = pickle.loads(path(args).read_bytes())
-        else:
-            todo.append(k)
-    with progress_bar(total=len(jobs), initial=len(jobs) - len(todo), desc="servo runs") as bar:
-        def done(i: int, run: dict) -> None:
-            k = todo[i]
-            with atomic_path(path(jobs[k][1])) as tmp:
-                tmp.write_bytes(pickle.dumps(run))
-            runs[k] = run
-            bar.update()
-
-        run_jobs([jobs[k] for k in todo], workers, on_done=done)
-    return runs
+    files = {parts / f"{Path(args[0]).stem}__{args[1]}__{args[2]:g}.pkl": (fn, args)
+             for fn, args in jobs}
+    run_resumable(files, save, workers, desc="servo runs")
+    return [pickle.loads(path.read_bytes()) for path in files]
 
 
 def _tables(runs, depth, controllers, scenes, noise, out: Path) -> None:

@@ -45,6 +45,10 @@ def error_image(final: np.ndarray, goal: np.ndarray) -> np.ndarray:
     return diff.sum(axis=2) / (3 * 255.0)
 
 
+#: Fig. 3.5's longest side in pixels.
+FIG_3_5_MAX_PX = 1600
+
+
 def fig_3_5(finals: dict[tuple[str, str], tuple[np.ndarray, np.ndarray, float]], stem,
             title: str = "") -> Path:
     """``finals``: (scene, controller) -> (final image, goal image, final photometric error).
@@ -74,5 +78,7 @@ def fig_3_5(finals: dict[tuple[str, str], tuple[np.ndarray, np.ndarray, float]],
                 ax.set_ylabel(scene, fontsize=8)
     fig.suptitle(title or "Fig. 3.5: |I_final - I_goal| at termination, final error below")
     fig.tight_layout()
+    # At most FIG_3_5_MAX_PX on the long side: a grid of error images compresses poorly.
+    dpi = min(110, int(FIG_3_5_MAX_PX / max(fig.get_size_inches())))
     return save_figure(fig, stem, ["scene", "controller", "final_photometric_error"], rows,
-                       "Fig. 3.5: final photometric error per scene and controller")
+                       "Fig. 3.5: final photometric error per scene and controller", dpi=dpi)
