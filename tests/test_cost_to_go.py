@@ -171,8 +171,8 @@ def test_value_ik_controller_step(panda):
     np.testing.assert_array_equal(held[n:n + 3], goal)
     assert np.all(np.abs(qd) <= panda.acceleration_limit * 0.02 + 1e-9)  # from rest
     direction = (held[:n] - q) / np.linalg.norm(held[:n] - q)
-    # Toward the solution; from rest each joint is clipped to its acceleration bound on its own.
-    assert np.dot(qd / np.linalg.norm(qd), direction) > 0.5
+    # Along the straight line to the solution, even when the acceleration bounds bind.
+    assert np.dot(qd / np.linalg.norm(qd), direction) > 1 - 1e-9
     system.GetInputPort("goal").FixValue(context, panda.fk(q))  # at the goal: hold still
     qd = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
     np.testing.assert_array_equal(qd, 0.0)
@@ -216,3 +216,49 @@ def test_value_sequencer_plan(tmp_path, ur5e):
     assert sorted(plan.order) == [0, 1, 2] and plan.meta["sequencer"] == "value"
     plan.save(tmp_path / "p.npz")
     assert json.loads(str(np.load(tmp_path / "p.npz")["meta"]))["executor"] == "value-ik"
+
+
+@pytest.mark.parametrize("robot_name", ["panda", "ur5e"])
+def test_lookahead_never_lengthens_its_horizon(robot_name, request):
+    from drake_pickplace.execution.value_ik import (
+        LookaheadProgram,
+        chain_length,
+        exact_solution,
+        lookahead_solution,
+    )
+
+    robot = request.getfixturevalue(robot_name)
+    settings = ExecutorSettings()
+    cost = get_cost_to_go(robot_name)
+    rng = np.random.default_rng(3)
+    moved = 0
+    for _ in range(4):
+        targets = NEAR_BOX.sample(2, rng)
+        q = robot.nominal_q
+        first, _ = exact_solution(robot, q, targets[0], q, settings)
+        second, _ = exact_solution(robot, first, targets[1], first, settings)
+        end, changed = lookahead_solution(robot, cost, q, targets, first, settings)
+        assert np.linalg.norm(robot.fk(end) - targets[0]) <= 1e-6 and robot.within_limits(end)
+        # Over the two legs: never longer than ending at the nearest solution first.
+        after, _ = exact_solution(robot, end, targets[1], second, settings)
+        assert (chain_length(q, np.array([end, after]))
+                <= chain_length(q, np.array([first, second])) + 1e-6)
+        moved += changed
+    assert moved > 0  # it does move ends on these pairs
+    with pytest.raises(ValueError, match="at least 2"):
+        LookaheadProgram(robot, 1)
+
+
+def test_value_ik_lookahead_counts_and_validates(panda):
+    from drake_pickplace.execution.value_ik import value_ik
+
+    settings = ExecutorSettings()
+    targets = NEAR_BOX.sample(4, np.random.default_rng(2))
+    greedy = value_ik(panda, panda.nominal_q, targets, settings, lookahead=0)
+    ahead = value_ik(panda, panda.nominal_q, targets, settings, lookahead=1)
+    assert greedy.stats["lookahead_legs"] == 0
+    assert 0 < ahead.stats["lookahead_legs"] <= len(targets) - 1  # never the last leg
+    for legs in (greedy, ahead):
+        assert np.linalg.norm(panda.fk(legs[-1][-1]) - targets[-1]) <= settings.tolerance
+    with pytest.raises(ValueError, match="lookahead"):
+        value_ik(panda, panda.nominal_q, targets, settings, lookahead=-1)

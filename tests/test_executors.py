@@ -146,9 +146,22 @@ def test_joint_step_keeps_limits_and_lands_on_the_target(panda):
     path = np.array(path)
     assert np.linalg.norm(path[-1] - q_target) < 1e-9
     assert panda.within_limits(path)
-    # straight in joint space: the path is as long as the line (up to the first steps' turn)
-    assert np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)) < 1.02 * np.linalg.norm(
-        q_target - path[0])
+    # straight in joint space from rest: the path is exactly as long as the line
+    assert np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)) == pytest.approx(
+        np.linalg.norm(q_target - path[0]), rel=1e-9)
+
+
+def test_line_velocity_stays_on_the_line_inside_the_box():
+    from drake_pickplace.execution.metric_ik import line_velocity
+
+    u = np.array([0.6, -0.8, 0.0])
+    v = line_velocity(u, 2.0, np.array([-1.0, -0.4, -1.0]), np.ones(3))
+    np.testing.assert_allclose(v, 0.5 * u)  # joint 1's lower bound binds: -0.8 s >= -0.4
+    v = line_velocity(u, 0.1, -np.ones(3), np.ones(3))
+    np.testing.assert_allclose(v, 0.1 * u)  # the speed binds
+    # No point of the line in the box (the previous velocity pointed elsewhere): the clip.
+    v = line_velocity(u, 1.0, np.array([0.7, -1.0, 0.2]), np.array([1.0, 1.0, 1.0]))
+    np.testing.assert_allclose(v, [0.7, -0.8, 0.2])
 
 
 #: Layouts where metric IK used to miss a target (issue 13): the README demo's depot return on

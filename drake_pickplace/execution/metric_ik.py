@@ -136,7 +136,22 @@ class MetricIkStep:
         speed = min(distance / dt, float(np.min(r.velocity_limit / direction)),
                     float(np.min(np.sqrt(r.acceleration_limit * distance / direction))))
         lower, upper = self.bounds(q, qd_prev)
-        return np.clip(speed * error / distance, lower, upper)
+        return line_velocity(error / distance, speed, lower, upper)
+
+
+def line_velocity(direction: np.ndarray, speed: float, lower: np.ndarray,
+                  upper: np.ndarray) -> np.ndarray:
+    """s * direction with the largest s in [0, speed] inside the box [lower, upper], so the arm
+    stays on its line; where no such s exists (the previous velocity points elsewhere and the
+    acceleration bounds exclude the line), the box's clip of speed * direction."""
+    moving = np.abs(direction) > 1e-12
+    ends = np.stack([lower[moving], upper[moving]]) / direction[moving]
+    low = max(0.0, float(np.max(ends.min(axis=0), initial=0.0)))
+    high = min(speed, float(np.min(ends.max(axis=0), initial=speed)))
+    still_ok = bool(np.all((lower[~moving] <= 0.0) & (upper[~moving] >= 0.0)))
+    if still_ok and low <= high:
+        return high * direction
+    return np.clip(speed * direction, lower, upper)
 
 
 def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,

@@ -12,6 +12,13 @@ program fail, the leg falls back to the target's nearest IK solution (``ik_solut
 ``Legs.stats["fallback_legs"]`` counts it; a leg fails only when the target has no IK solution.
 By default (``HANDOVER`` infinite) the correction runs at the leg's first step: the network
 chooses the branch and the warm start, the exact program the configuration, the steps the line.
+
+Lookahead (``lookahead`` targets, default 1): the leg ends not at the configuration nearest the
+arm but where this leg plus the cost-to-go of the next targets is least,
+min_{q_1} ||q_1 - q|| + V(q_1, x_2) (+ ...), solved exactly as one program over q_1 .. q_{H+1}
+(:class:`LookaheadProgram`) warm-started at the greedy chain (the network's branches, corrected).
+It is kept only when it is shorter over the horizon than that chain, so it never does worse
+there; ``Legs.stats["lookahead_legs"]`` counts the legs whose end it moved.
 """
 
 from __future__ import annotations
@@ -25,8 +32,13 @@ from drake_base.robots import Robot
 from drake_pickplace.execution.ik_based import ik_solutions_for
 from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, Legs
 from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep
-from drake_pickplace.ground_truth.arc_length import nearest_solution
+from drake_pickplace.ground_truth.arc_length import POSITION_TOLERANCE, nearest_solution
 from drake_pickplace.ground_truth.ik_seeds import project_to_point
+
+#: Targets looked ahead by default (0: the greedy nearest solution of each target).
+LOOKAHEAD = 1
+#: Smooths the norm at zero in the lookahead's costs (coincident configurations).
+_NORM_EPS = 1e-8
 
 #: Joint distance (rad) between the arm and the predicted q* at which the exact correction starts.
 #: The default, infinity, corrects at the leg's first step: the prediction picks the branch and
@@ -42,6 +54,7 @@ STALL_STEPS = 10
 ARRIVED = 1e-9
 
 _REFINERS: dict = {}
+_LOOKAHEADS: dict = {}
 
 
 def value_ik_velocity(step: MetricIkStep, cost_to_go, q: np.ndarray, qd_prev: np.ndarray,
@@ -81,27 +94,110 @@ def exact_solution(robot: Robot, q: np.ndarray, x_goal: np.ndarray, q_init: np.n
     return nearest_solution(solutions, q, robot.position_lower, robot.position_upper), True
 
 
+class LookaheadProgram:
+    """min sum_k ||q_k - q_{k-1}|| over q_1 .. q_H (q_0 = the arm, fixed by its bounds),
+    FK(q_k) = x_k, the joint limits: the first leg plus the exact cost-to-go of the next
+    ``H - 1`` targets, one SNOPT program per (robot, H) re-targeted at every call."""
+
+    def __init__(self, robot: Robot, horizon: int):
+        from pydrake.multibody.inverse_kinematics import PositionConstraint
+        from pydrake.solvers import MathematicalProgram, SnoptSolver
+        from pydrake.symbolic import sqrt
+
+        if horizon < 2:
+            raise ValueError(f"a lookahead spans at least 2 targets, got {horizon}")
+        plant, n = robot.plant, robot.num_positions
+        prog = MathematicalProgram()
+        self._q = prog.NewContinuousVariables(horizon + 1, n, "q")
+        self._start = prog.AddBoundingBoxConstraint(np.zeros(n), np.zeros(n), self._q[0])
+        self._positions = []
+        # The constraints keep pointers to their contexts: the program holds them.
+        self._contexts = [plant.CreateDefaultContext() for _ in range(horizon)]
+        for k in range(1, horizon + 1):
+            position = PositionConstraint(plant, plant.world_frame(), np.zeros(3), np.zeros(3),
+                                          robot.end_effector_frame(), np.zeros(3),
+                                          self._contexts[k - 1])
+            prog.AddConstraint(position, self._q[k])
+            prog.AddBoundingBoxConstraint(robot.position_lower, robot.position_upper, self._q[k])
+            self._positions.append(position)
+            with np.errstate(invalid="ignore"):  # symbolic arrays trip numpy's float flags
+                d = self._q[k] - self._q[k - 1]
+                prog.AddCost(sqrt(d.dot(d) + _NORM_EPS))
+        self._prog, self._solver, self.robot = prog, SnoptSolver(), robot
+
+    def solve(self, q: np.ndarray, targets: np.ndarray, init: np.ndarray
+              ) -> tuple[np.ndarray, bool]:
+        """(q_1 .. q_H (H, n), feasible to the targets and limits) from the chain ``init``."""
+        q = np.asarray(q, float)
+        self._start.evaluator().set_bounds(q, q)
+        for position, x in zip(self._positions, np.asarray(targets, float)):
+            position.set_bounds(x, x)
+        guess = np.zeros(self._prog.num_vars())
+        self._prog.SetDecisionVariableValueInVector(self._q, np.vstack([q[None], init]), guess)
+        result = self._solver.Solve(self._prog, guess)
+        chain = result.GetSolution(self._q)[1:]
+        robot = self.robot
+        miss = np.linalg.norm(robot.fk(chain) - targets, axis=1)
+        ok = bool(result.is_success() and np.all(np.isfinite(chain))
+                  and all(robot.within_limits(c) for c in chain)
+                  and np.all(miss <= POSITION_TOLERANCE))
+        return chain, ok
+
+
+def chain_length(q: np.ndarray, chain: np.ndarray) -> float:
+    """Joint arc length of the straight lines q -> chain[0] -> chain[1] -> ..."""
+    return float(np.linalg.norm(np.diff(np.vstack([q[None], chain]), axis=0), axis=1).sum())
+
+
+def lookahead_solution(robot: Robot, cost_to_go, q: np.ndarray, targets: np.ndarray,
+                       first: np.ndarray, settings: ExecutorSettings) -> tuple[np.ndarray, bool]:
+    """Where the leg to ``targets[0]`` should end given the next targets: the greedy chain
+    (``first`` = the corrected solution of ``targets[0]``, then each next target's corrected
+    nearest solution from the network's branch) improved by :class:`LookaheadProgram`;
+    (end configuration, whether the program moved it)."""
+    chain = [np.asarray(first, float)]
+    for x in targets[1:]:
+        _, q_star = cost_to_go.predict(chain[-1], x)
+        q_star = np.clip(q_star, robot.position_lower, robot.position_upper)
+        chain.append(exact_solution(robot, chain[-1], x, q_star, settings)[0])
+    chain = np.array(chain)
+    key = (robot.name, len(targets))
+    if key not in _LOOKAHEADS:
+        _LOOKAHEADS[key] = LookaheadProgram(robot, len(targets))
+    better, ok = _LOOKAHEADS[key].solve(q, targets, chain)
+    if ok and chain_length(q, better) < chain_length(q, chain) - 1e-9:
+        return better[0], True
+    return chain[0], False
+
+
 def run_value_leg(step: MetricIkStep, cost_to_go, q_start: np.ndarray, x_goal: np.ndarray,
-                  settings: ExecutorSettings, handover: float = HANDOVER
-                  ) -> tuple[np.ndarray, dict]:
-    """Waypoints of one leg (first = ``q_start``) and its counts (steps, step times, ...)."""
+                  settings: ExecutorSettings, handover: float = HANDOVER,
+                  next_targets: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+    """Waypoints of one leg (first = ``q_start``) and its counts (steps, step times, ...);
+    with ``next_targets`` the corrected end is moved by :func:`lookahead_solution`."""
     robot, dt = step.robot, step.options.dt
     q = np.array(q_start, float)
     qd = np.zeros_like(q)
     path, times = [q.copy()], []
-    q_target, fallback, steps = None, False, 0
+    q_target, fallback, steps, moved = None, False, 0, False
     best, since_best = np.inf, 0
     for _ in range(settings.max_steps):
         steps += 1
         if q_target is None:
             start = time.perf_counter()
-            qd, q_star = value_ik_velocity(step, cost_to_go, q, qd, x_goal)
+            qd_star, q_star = value_ik_velocity(step, cost_to_go, q, qd, x_goal)
             times.append(time.perf_counter() - start)
             ahead = float(np.linalg.norm(q_star - q))
             best, since_best = (ahead, 0) if ahead < 0.99 * best else (best, since_best + 1)
             if ahead <= handover or since_best >= STALL_STEPS:
                 q_target, fallback = exact_solution(robot, q, x_goal, q_star, settings)
-                qd = step.joint_step(q, qd, q_target)
+                if next_targets is not None and len(next_targets) and not fallback:
+                    q_target, moved = lookahead_solution(
+                        robot, cost_to_go, q, np.vstack([x_goal, next_targets]), q_target,
+                        settings)
+                qd = step.joint_step(q, qd, q_target)  # from the previous velocity
+            else:
+                qd = qd_star
         else:
             qd = step.joint_step(q, qd, q_target)
         q = np.clip(q + qd * dt, robot.position_lower, robot.position_upper)
@@ -120,23 +216,29 @@ def run_value_leg(step: MetricIkStep, cost_to_go, q_start: np.ndarray, x_goal: n
             path.append(q.copy())
             steps += 1
         fallback = True
-    return np.array(path), {"steps": steps, "step_times": times, "fallback": fallback}
+    return np.array(path), {"steps": steps, "step_times": times, "fallback": fallback,
+                            "lookahead": moved}
 
 
 def value_ik(robot: Robot, q0, targets, settings: ExecutorSettings, cost_to_go=None,
-             handover: float = HANDOVER) -> Legs:
-    """Every target in turn; ``cost_to_go`` defaults to the network shipped for ``robot``."""
+             handover: float = HANDOVER, lookahead: int = LOOKAHEAD) -> Legs:
+    """Every target in turn, each leg's end chosen ``lookahead`` targets ahead (0: greedy);
+    ``cost_to_go`` defaults to the network shipped for ``robot``."""
+    if lookahead < 0:
+        raise ValueError(f"lookahead must be at least 0, got {lookahead}")
     if cost_to_go is None:
         from drake_pickplace.learning.cost_to_go import get_cost_to_go
 
         cost_to_go = get_cost_to_go(robot.name)
     step = MetricIkStep(robot, MetricIkOptions(dt=settings.dt, tolerance=settings.tolerance,
                                                max_steps=settings.max_steps))
-    legs = Legs(stats={"steps": 0, "fallback_legs": 0})
+    legs = Legs(stats={"steps": 0, "fallback_legs": 0, "lookahead_legs": 0})
     q = np.asarray(q0, float)
-    for k, x in enumerate(np.asarray(targets, float)):
+    targets = np.asarray(targets, float)
+    for k, x in enumerate(targets):
+        ahead = targets[k + 1:k + 1 + lookahead] if lookahead else None
         try:
-            path, counts = run_value_leg(step, cost_to_go, q, x, settings, handover)
+            path, counts = run_value_leg(step, cost_to_go, q, x, settings, handover, ahead)
         except ExecutionError as e:
             raise ExecutionError(k, str(e).split(": ", 1)[-1]) from None
         if np.linalg.norm(robot.fk(path[-1]) - x) > settings.tolerance:
@@ -145,5 +247,6 @@ def value_ik(robot: Robot, q0, targets, settings: ExecutorSettings, cost_to_go=N
         legs.append(path)
         legs.stats["steps"] += counts["steps"]
         legs.stats["fallback_legs"] += int(counts["fallback"])
+        legs.stats["lookahead_legs"] += int(counts["lookahead"])
         q = path[-1]
     return legs
