@@ -262,3 +262,24 @@ def test_value_ik_lookahead_counts_and_validates(panda):
         assert np.linalg.norm(panda.fk(legs[-1][-1]) - targets[-1]) <= settings.tolerance
     with pytest.raises(ValueError, match="lookahead"):
         value_ik(panda, panda.nominal_q, targets, settings, lookahead=-1)
+
+
+def test_value_ik_controller_looks_ahead_with_next_goal(panda):
+    from drake_pickplace.execution.systems import ValueIkController
+    from drake_pickplace.execution.value_ik import lookahead_solution
+
+    system = ValueIkController(panda)
+    context = system.CreateDefaultContext()
+    q = panda.nominal_q
+    goals = NEAR_BOX.sample(2, np.random.default_rng(5))
+    system.GetInputPort("measured_position").FixValue(context, q)
+    system.GetInputPort("goal").FixValue(context, goals[0])
+    alone = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(1).CopyToVector()
+    system.GetInputPort("next_goal").FixValue(context, goals[1])
+    ahead = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(1).CopyToVector()
+    n = panda.num_positions
+    expected, _ = lookahead_solution(panda, get_cost_to_go("panda"), q, goals, alone[:n],
+                                     ExecutorSettings())
+    np.testing.assert_allclose(ahead[:n], expected, atol=1e-9)
+    assert np.linalg.norm(ahead[:n] - alone[:n]) > 1e-3  # the next goal moved this leg's end
+    assert np.linalg.norm(panda.fk(ahead[:n]) - goals[0]) < 1e-6

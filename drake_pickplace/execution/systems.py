@@ -106,6 +106,7 @@ class ValueIkController(LeafSystem):
         input_ports:
         - measured_position
         - goal
+        - next_goal (optional)
         output_ports:
         - commanded_velocity
 
@@ -113,7 +114,9 @@ class ValueIkController(LeafSystem):
     (:func:`~drake_pickplace.execution.value_ik.value_ik_velocity`); once the prediction is
     within ``HANDOVER`` rad (by default at the first update) it solves the exact refine program
     once, warm-started at the prediction, and heads for that solution
-    (held in a second discrete state group: the solution, its goal and a flag). The joint
+    (held in a second discrete state group: the solution, its goal and a flag). With
+    ``next_goal`` connected, that solution is moved to where this leg plus the cost-to-go of the
+    next goal is least (:func:`~drake_pickplace.execution.value_ik.lookahead_solution`). The joint
     velocity is the first discrete state group; zero once the flange is within tolerance of
     ``goal``.
     """
@@ -135,13 +138,19 @@ class ValueIkController(LeafSystem):
         n = robot.num_positions
         self._q = self.DeclareVectorInputPort("measured_position", n)
         self._goal = self.DeclareVectorInputPort("goal", 3)
+        self._next_goal = self.DeclareVectorInputPort("next_goal", 3)
         velocity = self.DeclareDiscreteState(n)
         self.DeclareDiscreteState(n + 4)  # the corrected solution, its goal, whether it is set
         self.DeclarePeriodicDiscreteUpdateEvent(self._settings.dt, 0.0, self._update)
         self.DeclareStateOutputPort("commanded_velocity", velocity)
 
     def _update(self, context, discrete_state):
-        from drake_pickplace.execution.value_ik import HANDOVER, exact_solution, value_ik_velocity
+        from drake_pickplace.execution.value_ik import (
+            HANDOVER,
+            exact_solution,
+            lookahead_solution,
+            value_ik_velocity,
+        )
 
         q = self._q.Eval(context)
         goal = self._goal.Eval(context)
@@ -155,7 +164,11 @@ class ValueIkController(LeafSystem):
         else:
             qd, q_star = value_ik_velocity(self._step, self._cost_to_go, q, qd_prev, goal)
             if np.linalg.norm(q_star - q) <= HANDOVER:
-                target, _ = exact_solution(self._robot, q, goal, q_star, self._settings)
+                target, fallback = exact_solution(self._robot, q, goal, q_star, self._settings)
+                if self._next_goal.HasValue(context) and not fallback:
+                    targets = np.vstack([goal, self._next_goal.Eval(context)])
+                    target, _ = lookahead_solution(self._robot, self._cost_to_go, q, targets,
+                                                   target, self._settings)
                 held = np.concatenate([target, goal, [1.0]])
                 qd = self._step.joint_step(q, qd_prev, target)
         discrete_state.get_mutable_vector(0).SetFromVector(qd)
