@@ -283,3 +283,25 @@ def test_value_ik_controller_looks_ahead_with_next_goal(panda):
     np.testing.assert_allclose(ahead[:n], expected, atol=1e-9)
     assert np.linalg.norm(ahead[:n] - alone[:n]) > 1e-3  # the next goal moved this leg's end
     assert np.linalg.norm(panda.fk(ahead[:n]) - goals[0]) < 1e-6
+
+
+@pytest.mark.parametrize("robot_name", ["panda", "ur5e"])
+def test_corrected_value_on_heldout_samples(robot_name, request):
+    """value-ik's V (network q* + exact correction) on 40 held-out rows: the issue's 3% median
+    (measured on 1,000 rows: 0.00% for both robots, ``benchmarks/cost_to_go_heldout.py``)."""
+    from drake_base.packages import MODELS_DIR
+    from drake_pickplace.execution.value_ik import corrected_value
+
+    robot = request.getfixturevalue(robot_name)
+    cost = get_cost_to_go(robot_name)
+    data, _ = load_cost_to_go_dataset(
+        MODELS_DIR / "datasets" / f"{robot_name}_cost_to_go_heldout.npz")
+    rows = np.flatnonzero(data["success"])[:40]
+    settings = ExecutorSettings()
+    rel = []
+    for k in rows:
+        value, solution = corrected_value(robot, cost, data["q"][k], data["x"][k], settings)
+        assert np.linalg.norm(robot.fk(solution) - data["x"][k]) <= settings.tolerance
+        assert robot.within_limits(solution)
+        rel.append(abs(value - data["value"][k]) / data["value"][k])
+    assert np.median(rel) < 0.03

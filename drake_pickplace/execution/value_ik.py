@@ -170,6 +170,16 @@ def lookahead_solution(robot: Robot, cost_to_go, q: np.ndarray, targets: np.ndar
     return chain[0], False
 
 
+def corrected_value(robot: Robot, cost_to_go, q: np.ndarray, x: np.ndarray,
+                    settings: ExecutorSettings) -> tuple[float, np.ndarray]:
+    """V(q, x) as value-ik acts on it: the network's q* as the branch and warm start of the
+    exact correction (:func:`exact_solution`); (joint distance, the corrected solution)."""
+    _, q_star = cost_to_go.predict(q, x)
+    q_star = np.clip(q_star, robot.position_lower, robot.position_upper)
+    solution, _ = exact_solution(robot, q, x, q_star, settings)
+    return float(np.linalg.norm(solution - q)), solution
+
+
 def run_value_leg(step: MetricIkStep, cost_to_go, q_start: np.ndarray, x_goal: np.ndarray,
                   settings: ExecutorSettings, handover: float = HANDOVER,
                   next_targets: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
