@@ -190,3 +190,19 @@ def test_metric_ik_arrives_where_it_used_to_fail(robot_name, layout_index, targe
     stats = plan.meta["executor_stats"]
     assert 1 <= stats["recovery_legs"] <= 2 * layout.num_objects + 1
     assert 0 < stats["recovery_steps"] < stats["steps"]
+
+
+def test_ik_solutions_near_the_base_axis(panda):
+    """A reachable point 3.6 cm from the Panda's base axis (in a 50-object benchmark layout):
+    the first 24 starts of the executors' seeding find no solution there, the further rounds do;
+    without them (``max_start_factor=1``) the target would count as unreachable."""
+    from drake_pickplace.execution.ik_based import ik_solutions_for
+    from drake_pickplace.ground_truth.ik_solutions import IkSolutions
+
+    x = np.array([0.0175, -0.0318, 0.2628])
+    solutions = ik_solutions_for(panda, x, ExecutorSettings())
+    assert len(solutions) >= 1
+    assert np.all(np.linalg.norm(panda.fk(solutions) - x, axis=1) <= 1e-6)
+    assert panda.within_limits(solutions)
+    with pytest.raises(ValueError, match="max_start_factor"):
+        IkSolutions(panda, max_start_factor=0)

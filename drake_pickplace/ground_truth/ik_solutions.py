@@ -15,11 +15,21 @@ from pydrake.solvers import SnoptSolver
 from drake_base.robots import Robot
 from drake_pickplace.ground_truth.ik_seeds import distinct_solutions, project_to_point
 
+#: The executors' ``max_start_factor``: a target with no solution from ``starts`` starts gets
+#: rounds of ``starts`` more until this many times ``starts`` have been tried (near the base
+#: axis few random starts project onto it: 4-8% of them for Panda points 2-6 cm from the axis).
+MAX_START_FACTOR = 16
+
 
 class IkSolutions:
-    def __init__(self, robot: Robot, starts: int = 24, seed: int = 0):
+    def __init__(self, robot: Robot, starts: int = 24, seed: int = 0,
+                 max_start_factor: int = 1):
+        if starts < 1 or max_start_factor < 1:
+            raise ValueError(f"starts and max_start_factor must be at least 1, got {starts} "
+                             f"and {max_start_factor}")
         self.robot = robot
         self.starts = starts
+        self.max_start_factor = max_start_factor
         self._rng = np.random.default_rng(seed)
         plant = robot.plant
         self._ik = InverseKinematics(plant, with_joint_limits=True)
@@ -33,11 +43,23 @@ class IkSolutions:
         self._rng = np.random.default_rng(seed)
 
     def solve(self, x: np.ndarray, tolerance: float = 1e-6) -> np.ndarray:
-        """Distinct solutions (K, n) for target ``x``; empty if none was found."""
+        """Distinct solutions (K, n) for target ``x``; empty if none was found from
+        ``max_start_factor * starts`` starts (the first ``starts``, then rounds of as many more
+        while none is found)."""
         robot = self.robot
         x = np.asarray(x, float)
-        seeds = np.concatenate([robot.nominal_q[None],
+        first = np.concatenate([robot.nominal_q[None],
                                 robot.random_configurations(self.starts - 1, self._rng)])
+        out = self._solve_from(first, x, tolerance)
+        for _ in range(self.max_start_factor - 1):
+            if len(out):
+                break
+            out = self._solve_from(robot.random_configurations(self.starts, self._rng), x,
+                                   tolerance)
+        return out
+
+    def _solve_from(self, seeds: np.ndarray, x: np.ndarray, tolerance: float) -> np.ndarray:
+        robot = self.robot
         seeds, error = project_to_point(robot, seeds, x)
         seeds = distinct_solutions(seeds[error < 1e-3], 1e-3)
         self._position.evaluator().set_bounds(x, x)
