@@ -60,10 +60,14 @@ _LOOKAHEADS: dict = {}
 def value_ik_velocity(step: MetricIkStep, cost_to_go, q: np.ndarray, qd_prev: np.ndarray,
                       x_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One step: the joint velocity toward the predicted q*(q, x_goal), and that prediction."""
-    _, q_star = cost_to_go.predict(q, x_goal)
-    lower, upper = step.robot.position_lower, step.robot.position_upper
-    q_star = np.clip(q_star, lower, upper)
+    q_star = predicted_solution(step.robot, cost_to_go, q, x_goal)
     return step.joint_step(q, qd_prev, q_star), q_star
+
+
+def predicted_solution(robot: Robot, cost_to_go, q: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The network's nearest solution q*(q, x), clipped to the joint limits."""
+    _, q_star = cost_to_go.predict(q, x)
+    return np.clip(q_star, robot.position_lower, robot.position_upper)
 
 
 def _refiner(robot: Robot):
@@ -157,9 +161,7 @@ def lookahead_solution(robot: Robot, cost_to_go, q: np.ndarray, targets: np.ndar
     (end configuration, whether the program moved it)."""
     chain = [np.asarray(first, float)]
     for x in targets[1:]:
-        _, q_star = cost_to_go.predict(chain[-1], x)
-        q_star = np.clip(q_star, robot.position_lower, robot.position_upper)
-        chain.append(exact_solution(robot, chain[-1], x, q_star, settings)[0])
+        chain.append(corrected_value(robot, cost_to_go, chain[-1], x, settings)[1])
     chain = np.array(chain)
     key = (robot.name, len(targets))
     if key not in _LOOKAHEADS:
@@ -174,9 +176,8 @@ def corrected_value(robot: Robot, cost_to_go, q: np.ndarray, x: np.ndarray,
                     settings: ExecutorSettings) -> tuple[float, np.ndarray]:
     """V(q, x) as value-ik acts on it: the network's q* as the branch and warm start of the
     exact correction (:func:`exact_solution`); (joint distance, the corrected solution)."""
-    _, q_star = cost_to_go.predict(q, x)
-    q_star = np.clip(q_star, robot.position_lower, robot.position_upper)
-    solution, _ = exact_solution(robot, q, x, q_star, settings)
+    solution, _ = exact_solution(robot, q, x, predicted_solution(robot, cost_to_go, q, x),
+                                 settings)
     return float(np.linalg.norm(solution - q)), solution
 
 
