@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 
@@ -45,8 +45,9 @@ def run_jobs(jobs: Jobs, workers: int | None = None, engine: str = "local",
              on_done: Callable[[int, object], None] | None = None) -> list:
     """``[fn(*args) for fn, args in jobs]`` on ``engine`` with ``workers`` processes (default:
     all cores); ``on_done(k, result)`` runs in this process as each job ``k`` finishes, in
-    whatever order (to store the result, advance a bar). A job that raises cancels the jobs not
-    yet started; the results of those still running are delivered, then the error is raised.
+    whatever order (to store the result, advance a bar). A job that raises stops the submission
+    of further jobs (at most ``workers`` run at a time); the results of those still running are
+    delivered, then the error is raised.
     Lost workers: a local pool is restarted on the unfinished jobs (:data:`POOL_ATTEMPTS` pools
     in all, then :class:`WorkersLost`); dask reschedules their jobs (twice at most)."""
     check_engine(engine)
@@ -89,31 +90,38 @@ def _run_local(jobs: Jobs, workers: int, done: Callable[[int, object], None]) ->
 
 
 def _run_pool(jobs: Jobs, indices: list[int], workers: int, done, finished: set[int]) -> None:
+    """Runs ``indices`` with at most ``workers`` jobs submitted at a time, so a job that raises
+    stops the submission there: which jobs run after an error never depends on the speed of
+    the machine (a pool given every job at once queues some ahead of its workers)."""
+    pending = iter(indices)
+    error = None
     with ProcessPoolExecutor(min(workers, len(indices)), mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(jobs[k][0], *jobs[k][1]): k for k in indices}
-        error = None
-        try:
-            for future in as_completed(futures):
-                if future.cancelled():
-                    continue
+        running: dict = {}
+
+        def submit_next() -> None:
+            k = next(pending, None)
+            if k is not None:
+                running[pool.submit(jobs[k][0], *jobs[k][1])] = k
+
+        for _ in range(min(workers, len(indices))):
+            submit_next()
+        while running:
+            ready, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in ready:
+                k = running.pop(future)
                 try:
                     result = future.result()
                 except BrokenProcessPool:
                     raise
                 except Exception as e:  # noqa: BLE001 - raised below, once the running jobs end
-                    if error is None:
-                        error = e
-                        for other in futures:
-                            other.cancel()  # only those not started yet
+                    error = error or e
                     continue
-                done(futures[future], result)
-                finished.add(futures[future])
-        except BaseException:
-            for other in futures:
-                other.cancel()
-            raise
-        if error is not None:
-            raise error
+                done(k, result)
+                finished.add(k)
+                if error is None:
+                    submit_next()
+    if error is not None:
+        raise error
 
 
 def _run_dask(jobs: Jobs, workers: int | None, scheduler: str | None, done) -> None:

@@ -147,10 +147,11 @@ def test_run_jobs_in_order_and_a_failed_job_stops_the_pool():
     assert done == [0, 1]
     with pytest.raises(ValueError, match="unknown engine"):
         parallel.run_jobs(jobs, 1, engine="spark")
-    # One pool worker: a job that raises cancels the jobs not started, the error comes out.
+    # One pool worker: a job that raises stops the submission, the error comes out; which
+    # jobs ran does not depend on how fast the machine is.
     delivered, finished = [], set()
     jobs = [(math.sqrt, (4.0,)), (operator.truediv, (1, 0))] + [(math.sqrt, (1.0,))] * 6
     with pytest.raises(ZeroDivisionError):
         parallel._run_pool(jobs, list(range(len(jobs))), 1,
                            lambda k, r: delivered.append(k), finished)
-    assert delivered[0] == 0 and 1 not in delivered and len(delivered) < len(jobs) - 1
+    assert delivered == [0] and finished == {0}
