@@ -73,6 +73,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     get_robot(args.robot)
     check_writable(args.out)
+    if args.displacement != "xyz" and args.model != "delan":
+        raise ValueError(f"--displacement {args.displacement} is a DeLaN option; --model "
+                         f"{args.model} has none")
     data, metas = load_datasets(args.data)
     if metas[0].get("robot") != args.robot:
         raise ValueError(f"dataset {args.data[0]!r} is for robot {metas[0].get('robot')!r}, "
@@ -82,7 +85,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
                          seed=args.seed, diagonal=args.diagonal, hidden=args.hidden,
                          features=args.features, symmetric=args.symmetric,
                          learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
-                         batch_size=args.batch_size, loss=args.loss)
+                         batch_size=args.batch_size, loss=args.loss,
+                         displacement=args.displacement)
     model, kwargs, metrics, _ = train(data, config)
     training = {"data": [str(path) for path in args.data], "dataset_meta": metas,
                 "command": "drake-pickplace " + " ".join(sys.argv[1:])}
@@ -332,7 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_pickplace.execution.planning import SEQUENCERS
     from drake_pickplace.ground_truth.arc_length import SOLVERS
     from drake_pickplace.ground_truth.task_space import BOXES
-    from drake_pickplace.learning.networks import FEATURES
+    from drake_pickplace.learning.networks import DISPLACEMENTS, FEATURES
     from drake_pickplace.learning.training import LOSSES, LR_SCHEDULES
     from drake_pickplace.learning.value_functions import COSTS, NETWORKS
 
@@ -434,6 +438,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "from and cos/sin of the angle around the base) (default: xyz)")
     p.add_argument("--symmetric", action="store_true",
                    help="build v(a, b) = v(b, a) into the network (default: off, as the method)")
+    p.add_argument("--displacement", choices=list(DISPLACEMENTS), default="xyz",
+                   help="DeLaN: the displacement its quadratic form acts on: xyz, x_i - x_j (the "
+                        "method), or cylindrical, (angle around the base, distance from it, "
+                        "height) differences (default: xyz)")
     p.add_argument("--hidden", type=positive_int, default=64,
                    help="width of both hidden layers (default: 64, as the method)")
     p.add_argument("--learning-rate", type=positive_float, default=1e-4,

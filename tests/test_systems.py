@@ -21,6 +21,7 @@ def test_value_function_outputs(panda):
     H = system.GetOutputPort("metric").Eval(context).reshape(3, 3)
     np.testing.assert_allclose(H, cost.metric(x, goal), rtol=1e-6)
     assert np.all(np.linalg.eigvalsh(H) > 0)
+    np.testing.assert_allclose(system.GetOutputPort("error").Eval(context), x - goal)
 
 
 def test_metric_ik_controller_step(panda):
@@ -37,6 +38,13 @@ def test_metric_ik_controller_step(panda):
     dt = system._step.options.dt
     assert np.linalg.norm(panda.fk(q + qd * dt) - goal) < np.linalg.norm(panda.fk(q) - goal)
     assert np.all(np.abs(qd) <= panda.velocity_limit + 1e-9)
+    # The error input, when connected, is what H weighs instead of flange - goal.
+    system.GetInputPort("error").FixValue(context, panda.fk(q) - goal)
+    same = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    np.testing.assert_allclose(same, qd, atol=1e-9)
+    system.GetInputPort("error").FixValue(context, -(panda.fk(q) - goal))
+    away = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    assert np.linalg.norm(panda.fk(q + away * dt) - goal) > np.linalg.norm(panda.fk(q) - goal)
     system.GetInputPort("goal").FixValue(context, panda.fk(q))  # at the goal: hold still
     qd = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
     np.testing.assert_array_equal(qd, 0.0)

@@ -53,12 +53,17 @@ def test_metric_is_positive_definite_and_v_vanishes_on_diagonal(diagonal):
 
 
 MODEL_OPTIONS = [{}, {"features": "polar"}, {"features": "polar", "symmetric": True}]
+CYLINDRICAL = {"features": "polar", "symmetric": True, "displacement": "cylindrical"}
 
 
 @pytest.mark.parametrize("kind", [DelanValue, MlpValue])
-@pytest.mark.parametrize("options", MODEL_OPTIONS)
+@pytest.mark.parametrize("options", [*MODEL_OPTIONS, "cylindrical"])
 @pytest.mark.parametrize("block", [networks.PAIR_BLOCK, 20])
 def test_cost_matrix_matches_pairwise_evaluation(kind, options, block, monkeypatch):
+    if options == "cylindrical":
+        if kind is MlpValue:
+            pytest.skip("the displacement is a DeLaN option")
+        options = CYLINDRICAL
     monkeypatch.setattr(networks, "PAIR_BLOCK", block)  # 20: several blocks of 2 rows
     torch.manual_seed(0)
     model = kind(**options).eval()
@@ -87,8 +92,45 @@ def test_symmetric_delan_is_symmetric_with_a_definite_metric(features):
                               atol=1e-6)
 
 
+def test_cylindrical_displacement_turns_around_the_base():
+    """d = (angle the short way round, radial, height differences): two points on a circle
+    around the base axis are apart by their angle, not by their chord, and J (the derivative)
+    maps the xyz error metric IK weighs back onto d."""
+    a = torch.tensor([[0.5, 0.0, 0.3], [0.0, 0.4, 0.2]], dtype=torch.float64)
+    b = torch.tensor([[-0.5, 1e-9, 0.3], [0.4, 0.0, 0.5]], dtype=torch.float64)
+    d = networks.displacement(a, b, "cylindrical")
+    assert torch.allclose(d[0], torch.tensor([-np.pi, 0.0, 0.0], dtype=torch.float64), atol=1e-8)
+    assert torch.allclose(d[1], torch.tensor([np.pi / 2, 0.0, -0.3], dtype=torch.float64))
+    assert torch.equal(networks.displacement(b, a, "cylindrical")[1], -d[1])
+    for x, y in zip(_points(20, 3).double(), _points(20, 4).double()):
+        J = networks.displacement_jacobian(x, "cylindrical")
+        numeric = torch.autograd.functional.jacobian(
+            lambda p, y=y: networks.displacement(p, y, "cylindrical"), x)
+        assert torch.allclose(J, numeric, atol=1e-9)
+        e = networks.displacement_in_xyz(x, y, "cylindrical")
+        assert torch.allclose(J @ e, networks.displacement(x, y, "cylindrical"), atol=1e-9)
+
+
+def test_cylindrical_delan_metric_and_error_give_v():
+    torch.manual_seed(0)
+    model = DelanValue(**CYLINDRICAL).eval()
+    a, b = _points(300, 1), _points(300, 2)
+    with torch.no_grad():
+        assert torch.allclose(model(a, b), model(b, a), rtol=1e-6)
+        H, e = model.metric(a, b), model.error(a, b)
+        assert torch.allclose(H, H.transpose(-1, -2), atol=1e-6)
+        assert torch.linalg.eigvalsh(H.double()).min() > 0
+        assert torch.allclose(model(a, b), torch.einsum("ni,nij,nj->n", e, H, e), rtol=1e-4,
+                              atol=1e-6)
+    with pytest.raises(ValueError, match="displacement must be one of"):
+        DelanValue(displacement="spherical")
+    with pytest.raises(ValueError, match="is a DeLaN option"):
+        TrainConfig(model="mlp", displacement="cylindrical").model_kwargs()
+
+
 @pytest.mark.parametrize("options", [{}, {"features": "polar", "symmetric": True,
-                                      "lr_schedule": "cosine", "loss": "relative"}])
+                                      "lr_schedule": "cosine", "loss": "relative"},
+                                     {"features": "polar", "displacement": "cylindrical"}])
 def test_training_is_deterministic_and_learns(panda, options):
     rng = np.random.default_rng(0)
     x_i, x_j = rng.uniform(-0.5, 0.5, (2, 400, 3))

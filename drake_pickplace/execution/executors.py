@@ -25,7 +25,8 @@ Executor = Callable[[np.ndarray, np.ndarray], list[np.ndarray]]
 def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = None,
                   metric_cost=None) -> Executor:
     """``executor(q0, targets) -> legs`` for ``name``; ``metric_cost`` (a cost with
-    ``.metric``) feeds metric IK, the shipped DeLaN of ``robot`` by default."""
+    ``.metric`` and optionally ``.error``) feeds metric IK, the shipped DeLaN of ``robot`` by
+    default."""
     settings = settings or ExecutorSettings()
     if name not in EXECUTORS:
         raise ValueError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")
@@ -35,7 +36,8 @@ def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = N
 
             metric_cost = get_cost(robot.name, "delan")
         return lambda q0, targets: reactive.metric_ik(robot, q0, targets, settings,
-                                                      metric_cost.metric)
+                                                      metric_cost.metric,
+                                                      getattr(metric_cost, "error", None))
     if name == "value-ik":
         from drake_pickplace.execution.value_ik import value_ik
 

@@ -95,14 +95,16 @@ class MetricIkStep:
         return lower, np.maximum(upper, lower)
 
     def solve(self, q: np.ndarray, qd_prev: np.ndarray, x_goal: np.ndarray, H: np.ndarray,
-              w_rel: float | None = None) -> np.ndarray:
-        """The joint velocity for this period (the program's qdot)."""
+              w_rel: float | None = None, error: np.ndarray | None = None) -> np.ndarray:
+        """The joint velocity for this period (the program's qdot). ``error``: the xyz error H
+        weighs, x - x_goal by default (the method); a metric on another displacement passes
+        its xyz equivalent (e.g. the cylindrical DeLaN's, ``NetworkCost.error``)."""
         o = self.options
         w_rel = o.w_rel if w_rel is None else w_rel
         dt = o.dt
         R, x, Jv, Jw = self.robot.kinematics.pose_and_jacobians(q)
         A = dt * Jv
-        e = x - x_goal
+        e = x - x_goal if error is None else np.asarray(error, float)
         Q = A.T @ H @ A
         g = A.T @ H @ e
         if o.keep_pointing_down:
@@ -156,10 +158,12 @@ def line_velocity(direction: np.ndarray, speed: float, lower: np.ndarray,
 
 def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
             qd_start: np.ndarray | None = None,
-            ik_solutions: Callable[[np.ndarray], np.ndarray] | None = None) -> LegResult:
+            ik_solutions: Callable[[np.ndarray], np.ndarray] | None = None,
+            error: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> LegResult:
     """Steps from ``q_start`` until FK is within tolerance of ``x_goal`` or the budget ends.
 
-    ``metric(x, x_goal) -> H`` (3x3) is evaluated at the current position every step;
+    ``metric(x, x_goal) -> H`` (3x3) is evaluated at the current position every step, and
+    ``error(x, x_goal)`` (optional; x - x_goal without it) the error it weighs;
     ``ik_solutions(x_goal) -> (K, n)`` (optional) enables the recovery from a stall."""
     o = step.options
     robot = step.robot
@@ -198,7 +202,8 @@ def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
                 w_rel = max(w_rel * 0.3, 1e-3)
         start = time.perf_counter()
         if q_target is None:
-            qd = step.solve(q, qd, x_goal, metric(x, x_goal), w_rel)
+            qd = step.solve(q, qd, x_goal, metric(x, x_goal), w_rel,
+                            None if error is None else error(x, x_goal))
         else:
             qd = step.joint_step(q, qd, q_target)
             recovery += 1

@@ -23,8 +23,10 @@ from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep, r
 MAX_FLANGE_SPEED = 1.0
 
 
-def metric_ik(robot: Robot, q0, targets, settings: ExecutorSettings, metric) -> Legs:
-    """``metric(x, x_goal) -> H``: the DeLaN metric (or any other, e.g. identity). A stalled leg
+def metric_ik(robot: Robot, q0, targets, settings: ExecutorSettings, metric,
+              error=None) -> Legs:
+    """``metric(x, x_goal) -> H``: the DeLaN metric (or any other, e.g. identity);
+    ``error(x, x_goal)``: the xyz error it weighs (default x - x_goal). A stalled leg
     recovers on the joint line to the target's nearest IK solution (memoised, as the IK-based
     executors use them); ``stats`` counts the legs and steps that did."""
     step = MetricIkStep(robot, MetricIkOptions(dt=settings.dt, w_rel=settings.w_rel,
@@ -38,7 +40,7 @@ def metric_ik(robot: Robot, q0, targets, settings: ExecutorSettings, metric) -> 
         return ik_solutions_for(robot, goal, settings)
 
     for k, x in enumerate(targets):
-        leg = run_leg(step, metric, q, x, ik_solutions=solutions)
+        leg = run_leg(step, metric, q, x, ik_solutions=solutions, error=error)
         if not leg.reached:
             raise ExecutionError(k, f"metric IK did not reach {np.round(x, 4).tolist()} within "
                                     f"{settings.max_steps} steps ({leg.recovery_steps} of them "

@@ -18,8 +18,10 @@ class ValueFunction(LeafSystem):
         output_ports:
         - value
         - metric
+        - error
 
-    ``value`` is sqrt(v) (radians of joint travel); ``metric`` is H (3x3, row-major, 9 entries).
+    ``value`` is sqrt(v) (radians of joint travel); ``metric`` is H (3x3, row-major, 9 entries);
+    ``error`` is the xyz error H weighs (position - goal, or the cylindrical DeLaN's equivalent).
     """
 
     def __init__(self, cost):
@@ -31,6 +33,7 @@ class ValueFunction(LeafSystem):
         self._goal = self.DeclareVectorInputPort("goal", 3)
         self.DeclareVectorOutputPort("value", 1, self._calc_value)
         self.DeclareVectorOutputPort("metric", 9, self._calc_metric)
+        self.DeclareVectorOutputPort("error", 3, self._calc_error)
 
     def _inputs(self, context):
         return self._position.Eval(context), self._goal.Eval(context)
@@ -43,6 +46,10 @@ class ValueFunction(LeafSystem):
         x, goal = self._inputs(context)
         output.SetFromVector(np.asarray(self._cost.metric(x, goal)).ravel())
 
+    def _calc_error(self, context, output: BasicVector):
+        x, goal = self._inputs(context)
+        output.SetFromVector(np.asarray(self._cost.error(x, goal)))
+
 
 class MetricIKController(LeafSystem):
     """The metric-IK executor as a controller: holds a joint-velocity command between ticks.
@@ -54,6 +61,7 @@ class MetricIKController(LeafSystem):
         - measured_position
         - goal
         - metric
+        - error (optional)
         output_ports:
         - commanded_velocity
         - flange_position
@@ -61,7 +69,8 @@ class MetricIKController(LeafSystem):
     Every ``dt`` it solves one :class:`~drake_pickplace.execution.metric_ik.MetricIkStep` with the
     metric H
     read from ``metric`` (9 entries, e.g. a :class:`ValueFunction`'s output fed with this
-    system's ``flange_position``) and stores the joint velocity as its discrete state; the
+    system's ``flange_position``), and the error it weighs from ``error`` when connected
+    (flange position - goal otherwise), and stores the joint velocity as its discrete state; the
     command is zero once the flange is within tolerance of ``goal``. No direct feedthrough from
     the inputs to ``commanded_velocity``, so the loop through the value function is not algebraic.
     """
@@ -76,6 +85,7 @@ class MetricIKController(LeafSystem):
         self._q = self.DeclareVectorInputPort("measured_position", n)
         self._goal = self.DeclareVectorInputPort("goal", 3)
         self._metric = self.DeclareVectorInputPort("metric", 9)
+        self._error = self.DeclareVectorInputPort("error", 3)
         state = self.DeclareDiscreteState(n)
         self.DeclarePeriodicDiscreteUpdateEvent(self._step.options.dt, 0.0, self._update)
         self.DeclareStateOutputPort("commanded_velocity", state)
@@ -93,7 +103,8 @@ class MetricIKController(LeafSystem):
             qd = np.zeros_like(q)
         else:
             H = self._metric.Eval(context).reshape(3, 3)
-            qd = self._step.solve(q, qd_prev, goal, H)
+            error = self._error.Eval(context) if self._error.HasValue(context) else None
+            qd = self._step.solve(q, qd_prev, goal, H, error=error)
         discrete_state.get_mutable_vector().SetFromVector(qd)
 
 
@@ -199,6 +210,7 @@ def build_metric_ik_diagram(robot, cost, goal: np.ndarray, *, q0: np.ndarray | N
     builder.Connect(goal_source.get_output_port(), value.GetInputPort("goal"))
     builder.Connect(controller.GetOutputPort("flange_position"), value.GetInputPort("position"))
     builder.Connect(value.GetOutputPort("metric"), controller.GetInputPort("metric"))
+    builder.Connect(value.GetOutputPort("error"), controller.GetInputPort("error"))
     builder.ExportOutput(integrator.get_output_port(), "q")
     builder.ExportOutput(controller.GetOutputPort("flange_position"), "flange_position")
     if meshcat is not None:

@@ -13,6 +13,12 @@ Options beside the thesis's configuration (``features="xyz", symmetric=False``, 
   (the ridge of Fig. 4.2) is a simple function of the inputs.
 * ``symmetric=True``: v(a, b) = v(b, a) exactly, the mean over both orders (for the DeLaN the
   mean of H(a, b) and H(b, a), still positive definite).
+* ``displacement="cylindrical"`` (DeLaN): the quadratic form acts on the displacement in
+  cylindrical coordinates around the base's z axis, d = (theta_i - theta_j, r_i - r_j,
+  z_i - z_j), the angle difference taken the short way round, instead of x_i - x_j: turning the
+  base joint by d theta costs d theta whatever the radius, and the straight line in xyz between
+  two points on either side of the base is no measure of the motion between them. H is then the
+  metric of d; :meth:`DelanValue.metric` returns it pulled back to xyz at x_i (J^T H J).
 
 The first layer takes the two points' features side by side, so for a cost matrix it is split
 into its x_i and x_j halves and evaluated once per point (:meth:`DelanValue.cost_matrix`).
@@ -25,6 +31,7 @@ from torch import nn
 
 DIAGONALS = ("softplus", "relu")
 FEATURES = {"xyz": 3, "polar": 6}
+DISPLACEMENTS = ("xyz", "cylindrical")
 #: Pairs per block of :meth:`DelanValue.cost_matrix`: its two (block, hidden) buffers stay in a
 #: core's L2 cache (2048 x 64 floats: 0.5 MB each; measured best of 512-16384 on this machine).
 PAIR_BLOCK = 2048
@@ -37,6 +44,44 @@ def point_features(x: torch.Tensor, features: str) -> torch.Tensor:
         return x
     r = torch.hypot(x[..., 0], x[..., 1]).clamp_min(1e-6)[..., None]
     return torch.cat([x, r, x[..., :2] / r], dim=-1)
+
+
+def displacement(x_i: torch.Tensor, x_j: torch.Tensor, kind: str) -> torch.Tensor:
+    """The displacement (.., 3) from x_j to x_i (positions (.., 3), m) that the DeLaN's quadratic
+    form acts on: x_i - x_j, or (theta_i - theta_j in (-pi, pi], r_i - r_j, z_i - z_j)."""
+    if kind == "xyz":
+        return x_i - x_j
+    cross = x_i[..., 1] * x_j[..., 0] - x_i[..., 0] * x_j[..., 1]
+    dot = x_i[..., 0] * x_j[..., 0] + x_i[..., 1] * x_j[..., 1]
+    r_i, r_j = torch.hypot(x_i[..., 0], x_i[..., 1]), torch.hypot(x_j[..., 0], x_j[..., 1])
+    return torch.stack([torch.atan2(cross, dot), r_i - r_j, x_i[..., 2] - x_j[..., 2]], dim=-1)
+
+
+def displacement_jacobian(x: torch.Tensor, kind: str) -> torch.Tensor:
+    """d displacement(x, x_j) / d x (.., 3, 3) at positions x (.., 3)."""
+    J = torch.zeros(*x.shape[:-1], 3, 3, dtype=x.dtype)
+    if kind == "xyz":
+        return J + torch.eye(3, dtype=x.dtype)
+    r2 = (x[..., 0] ** 2 + x[..., 1] ** 2).clamp_min(1e-12)
+    r = torch.sqrt(r2)
+    J[..., 0, 0], J[..., 0, 1] = -x[..., 1] / r2, x[..., 0] / r2
+    J[..., 1, 0], J[..., 1, 1] = x[..., 0] / r, x[..., 1] / r
+    J[..., 2, 2] = 1.0
+    return J
+
+
+def displacement_in_xyz(x_i: torch.Tensor, x_j: torch.Tensor, kind: str) -> torch.Tensor:
+    """The xyz vector e at x_i (.., 3) whose first-order image is the displacement, J(x_i) e =
+    displacement(x_i, x_j): x_i - x_j, or the angle along the circle through x_i plus the radial
+    and height differences. e^T (J^T H J) e = d^T H d, so the metric pulled back to xyz acts on
+    it as H on d (metric IK's error)."""
+    if kind == "xyz":
+        return x_i - x_j
+    d = displacement(x_i, x_j, kind)
+    r = torch.hypot(x_i[..., 0], x_i[..., 1]).clamp_min(1e-12)
+    c, s = x_i[..., 0] / r, x_i[..., 1] / r
+    return torch.stack([-s * r * d[..., 0] + c * d[..., 1], c * r * d[..., 0] + s * d[..., 1],
+                        d[..., 2]], dim=-1)
 
 
 class Normalizer(nn.Module):
@@ -76,7 +121,8 @@ class _PairNetwork(nn.Module):
 
 
 class DelanValue(_PairNetwork):
-    """v(x_i, x_j) = (x_i - x_j)^T H (x_i - x_j), H = L L^T + eps I, L = L_d + L_o.
+    """v(x_i, x_j) = d^T H d, H = L L^T + eps I, L = L_d + L_o, d = x_i - x_j (the method) or
+    the cylindrical displacement (:func:`displacement`).
 
     L_d is diagonal and positive by construction (softplus + eps by default, or the method's
     ReLU), L_o strictly lower triangular from a linear head; the input is (x_i, x_j), two hidden
@@ -86,11 +132,14 @@ class DelanValue(_PairNetwork):
     kind = "delan"
 
     def __init__(self, hidden: int = 64, diagonal: str = "softplus", eps: float = 1e-3,
-                 features: str = "xyz", symmetric: bool = False):
+                 features: str = "xyz", symmetric: bool = False, displacement: str = "xyz"):
         super().__init__(features, symmetric)
         if diagonal not in DIAGONALS:
             raise ValueError(f"diagonal must be one of {DIAGONALS}, got {diagonal!r}")
+        if displacement not in DISPLACEMENTS:
+            raise ValueError(f"displacement must be one of {DISPLACEMENTS}, got {displacement!r}")
         self.diagonal = diagonal
+        self.displacement = displacement
         self.eps = eps
         self.layer1 = nn.Linear(2 * FEATURES[features], hidden)
         self.layer2 = nn.Linear(hidden, hidden)
@@ -120,7 +169,7 @@ class DelanValue(_PairNetwork):
 
     def forward(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
         """v (..,) for positions (.., 3) each; in squared radians."""
-        dx = x_i - x_j
+        dx = displacement(x_i, x_j, self.displacement)
         v = self._quadratic(*self._factors(x_i, x_j), dx, self.eps)
         if self.symmetric:
             v = 0.5 * (v + self._quadratic(*self._factors(x_j, x_i), dx, self.eps))
@@ -135,12 +184,21 @@ class DelanValue(_PairNetwork):
         return L @ L.transpose(-1, -2) + self.eps * torch.eye(3, dtype=d.dtype)
 
     def metric(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
-        """H (.., 3, 3), symmetric positive definite."""
+        """H (.., 3, 3) of xyz displacements at x_i, symmetric positive definite (positive
+        semi-definite on the base axis for the cylindrical displacement)."""
         H = self._metric(x_i, x_j)
-        return 0.5 * (H + self._metric(x_j, x_i)) if self.symmetric else H
+        H = 0.5 * (H + self._metric(x_j, x_i)) if self.symmetric else H
+        if self.displacement == "xyz":
+            return H
+        J = displacement_jacobian(x_i, self.displacement)
+        return J.transpose(-1, -2) @ H @ J
 
     def arc_length(self, x_i, x_j):
         return torch.sqrt(self(x_i, x_j))
+
+    def error(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
+        """The xyz error (.., 3) that :meth:`metric` weighs (:func:`displacement_in_xyz`)."""
+        return displacement_in_xyz(x_i, x_j, self.displacement)
 
     @torch.inference_mode()
     def cost_matrix(self, points: torch.Tensor) -> torch.Tensor:
@@ -175,7 +233,11 @@ class DelanValue(_PairNetwork):
             d = torch.nn.functional.softplus(d) + self.eps
         else:
             d = d.relu()
-        dx = (points.T[:, :, None] - points.T[:, None, :]).reshape(3, P * P)
+        if self.displacement == "xyz":
+            dx = (points.T[:, :, None] - points.T[:, None, :]).reshape(3, P * P)
+        else:
+            dx = displacement(points[:, None, :], points[None, :, :], self.displacement)
+            dx = dx.reshape(P * P, 3).T.contiguous()
         v = self._quadratic(d.T, o.T, dx.T, self.eps).view(P, P)
         return torch.sqrt(self._symmetrize(v))
 

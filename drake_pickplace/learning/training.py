@@ -40,11 +40,17 @@ class TrainConfig:
     symmetric: bool = False
     lr_schedule: str = "constant"
     loss: str = "mse"
+    displacement: str = "xyz"
 
     def model_kwargs(self) -> dict:
         kwargs = {"hidden": self.hidden, "features": self.features, "symmetric": self.symmetric}
         if self.model == "delan":
             kwargs["diagonal"] = self.diagonal
+            if self.displacement != "xyz":
+                kwargs["displacement"] = self.displacement
+        elif self.displacement != "xyz":
+            raise ValueError(f"displacement {self.displacement!r} is a DeLaN option; the "
+                             f"{self.model!r} model has none")
         return kwargs
 
 

@@ -31,6 +31,9 @@ class EuclideanCost:
     def metric(self, x, x_goal) -> np.ndarray:
         return np.eye(3)
 
+    def error(self, x, x_goal) -> np.ndarray:
+        return np.asarray(x, float) - np.asarray(x_goal, float)
+
 
 class NetworkCost:
     """A trained value network (``delan`` or ``mlp``); torch inference, float32."""
@@ -67,6 +70,16 @@ class NetworkCost:
             H = self.model.metric(torch.as_tensor(np.asarray(x), dtype=torch.float32),
                                   torch.as_tensor(np.asarray(x_goal), dtype=torch.float32))
         return H.double().numpy()
+
+    def error(self, x, x_goal) -> np.ndarray:
+        """The xyz error that H weighs: x - x_goal, or for a DeLaN on the cylindrical
+        displacement its first-order xyz equivalent (so e^T H e = v to first order)."""
+        if getattr(self.model, "displacement", "xyz") == "xyz":
+            return np.asarray(x, float) - np.asarray(x_goal, float)
+        with torch.inference_mode():
+            e = self.model.error(torch.as_tensor(np.asarray(x), dtype=torch.float64),
+                                 torch.as_tensor(np.asarray(x_goal), dtype=torch.float64))
+        return e.numpy()
 
 
 class ExactCost:
