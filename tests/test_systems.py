@@ -21,7 +21,9 @@ def test_value_function_outputs(panda):
     H = system.GetOutputPort("metric").Eval(context).reshape(3, 3)
     np.testing.assert_allclose(H, cost.metric(x, goal), rtol=1e-6)
     assert np.all(np.linalg.eigvalsh(H) > 0)
-    np.testing.assert_allclose(system.GetOutputPort("error").Eval(context), x - goal)
+    e = system.GetOutputPort("error").Eval(context)
+    np.testing.assert_allclose(e, cost.error(x, goal), rtol=1e-6)
+    np.testing.assert_allclose(np.sqrt(e @ H @ e), value[0], rtol=1e-4)
 
 
 def test_metric_ik_controller_step(panda):

@@ -205,7 +205,9 @@ def test_value_function_system_in_diagram():
     value = system.GetOutputPort("value").Eval(context)
     H = system.GetOutputPort("metric").Eval(context).reshape(3, 3)
     assert value[0] == pytest.approx(cost.arc_length(x[None], goal[None])[0], rel=1e-6)
-    assert value[0] == pytest.approx(np.sqrt((x - goal) @ H @ (x - goal)), rel=1e-4)
+    e = system.GetOutputPort("error").Eval(context)  # the shipped DeLaN: cylindrical
+    assert value[0] == pytest.approx(np.sqrt(e @ H @ e), rel=1e-4)
+    assert not np.allclose(e, x - goal)
 
 
 def test_bad_checkpoints_are_rejected(tmp_path):

@@ -234,10 +234,13 @@ class DelanValue(_PairNetwork):
         else:
             d = d.relu()
         if self.displacement == "xyz":
-            dx = (points.T[:, :, None] - points.T[:, None, :]).reshape(3, P * P)
-        else:
-            dx = displacement(points[:, None, :], points[None, :, :], self.displacement)
-            dx = dx.reshape(P * P, 3).T.contiguous()
+            coordinates = points.T
+        else:  # (theta, r, z) a point, the angle differences wrapped below
+            coordinates = torch.stack([torch.atan2(points[:, 1], points[:, 0]),
+                                       torch.hypot(points[:, 0], points[:, 1]), points[:, 2]])
+        dx = (coordinates[:, :, None] - coordinates[:, None, :]).reshape(3, P * P)
+        if self.displacement == "cylindrical":
+            dx[0] = torch.remainder(dx[0] + torch.pi, 2 * torch.pi) - torch.pi
         v = self._quadratic(d.T, o.T, dx.T, self.eps).view(P, P)
         return torch.sqrt(self._symmetrize(v))
 

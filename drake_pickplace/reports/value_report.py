@@ -61,7 +61,9 @@ def evaluate_heldout(robot: str, kind: str, checkpoint=None, dataset=None,
 
 def _configuration(meta: dict) -> str:
     c = meta["metrics"]["config"]
-    return (f"{c.get('features', 'xyz')}{', symmetric' if c.get('symmetric') else ''}, "
+    displacement = c.get("displacement", "xyz")
+    return (f"{c.get('features', 'xyz')}{', symmetric' if c.get('symmetric') else ''}"
+            f"{f', {displacement} displacement' if displacement != 'xyz' else ''}, "
             f"{c.get('loss', 'mse')} loss, lr {c['learning_rate']:g} "
             f"{c.get('lr_schedule', 'constant')}, width {c['hidden']}")
 
