@@ -175,6 +175,15 @@ def test_thesis_configuration_delan_beats_mlp_on_heldout_pairs(robot):
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
+def test_shipped_delan_beats_mlp_on_heldout_pairs(robot):
+    """Same data and training; the DeLaN's cylindrical displacement is what makes the difference
+    (models/value_functions/README.md: 47% / 7% lower held-out MSE)."""
+    delan, mlp = evaluate_heldout(robot, "delan"), evaluate_heldout(robot, "mlp")
+    assert delan["mse"] < mlp["mse"] and delan["median_relative"] < mlp["median_relative"]
+    assert delan["p90_relative"] < mlp["p90_relative"]
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
 @pytest.mark.parametrize("kind", ["delan", "mlp"])
 def test_shipped_models_beat_thesis_configuration_on_heldout_pairs(robot, kind):
     new = evaluate_heldout(robot, kind)
