@@ -218,16 +218,21 @@ class DelanValue(_PairNetwork):
         b_heads = torch.cat([self.diag_head.bias, self.off_head.bias])
         rows = max(1, min(P, PAIR_BLOCK // max(P, 1)))
         h1, h2 = self._pair_buffers(rows * P, w.shape[0])
-        heads = torch.empty(P * P, 6)
+        # The heads come out transposed, (6, pairs): a 6-row product W x^T runs at twice the
+        # speed of x W^T with 6 columns, and the tail below wants rows of pairs anyway.
+        heads = torch.empty(6, P * P)
+        block = torch.empty(6, rows * P)
         for start in range(0, P, rows):
             stop = min(P, start + rows)
-            x1, x2 = h1[:(stop - start) * P], h2[:(stop - start) * P]
+            n = (stop - start) * P
+            x1, x2 = h1[:n], h2[:n]
             # relu(x + y) in one pass over the buffer (aten's fused add-relu kernel)
             _add_relu(a[start:stop, None, :], b[None, :, :], out=x1.view(stop - start, P, -1))
             torch.mm(x1, self.layer2.weight.T, out=x2)
             _add_relu(x2, self.layer2.bias, out=x2)
-            torch.addmm(b_heads, x2, w_heads.T, out=heads[start * P:stop * P])
-        heads = heads.T.contiguous()
+            torch.mm(w_heads, x2.T, out=block[:, :n])
+            heads[:, start * P:stop * P] = block[:, :n]
+        heads += b_heads[:, None]
         d, o = heads[:3], heads[3:]
         if self.diagonal == "softplus":
             d = torch.nn.functional.softplus(d) + self.eps
