@@ -6,7 +6,10 @@ Each step solves, for the joint velocity qdot over one period dt,
     s.t. x_next = FK(q + qdot dt), joint position, velocity and acceleration limits,
 
 with H = H(x, x_f) from the DeLaN model evaluated at the current position (the method's
-simplification that makes the cost convex). The FK equality is linearised at the current q
+simplification that makes the cost convex). For a DeLaN on the cylindrical displacement
+(``displacement="cylindrical"``, the shipped default) x_next - x_f stands for e + J qdot dt, e its
+xyz equivalent of the displacement (``NetworkCost.error``): the step then lowers the network's
+own v to first order, turning around the base instead of cutting across it. The FK equality is linearised at the current q
 (x_next = x + J qdot dt, one SQP step, re-linearised every step), so each step is a box-constrained
 QP in n variables solved by OSQP in a program built once and updated in place.
 
