@@ -17,7 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CODE_PACKAGES = ("drake_base", "drake_pickplace", "drake_rtvs")
 DATA_PACKAGE, DATA_FOLDER = "drake_planning_models", "models"
-MAX_WHEEL_BYTES = 20_000_000  # the models are ~9 MB; drake_models meshes would not fit
+MAX_WHEEL_BYTES = 32_000_000  # models + datasets ~23 MB; with drake_models (17 MB) it would not fit
 
 
 def _run(cmd: list, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
