@@ -56,14 +56,11 @@ MODEL_OPTIONS = [{}, {"features": "polar"}, {"features": "polar", "symmetric": T
 CYLINDRICAL = {"features": "polar", "symmetric": True, "displacement": "cylindrical"}
 
 
-@pytest.mark.parametrize("kind", [DelanValue, MlpValue])
-@pytest.mark.parametrize("options", [*MODEL_OPTIONS, "cylindrical"])
+@pytest.mark.parametrize("kind,options", [
+    *((kind, options) for kind in (DelanValue, MlpValue) for options in MODEL_OPTIONS),
+    (DelanValue, CYLINDRICAL)])
 @pytest.mark.parametrize("block", [networks.PAIR_BLOCK, 20])
 def test_cost_matrix_matches_pairwise_evaluation(kind, options, block, monkeypatch):
-    if options == "cylindrical":
-        if kind is MlpValue:
-            pytest.skip("the displacement is a DeLaN option")
-        options = CYLINDRICAL
     monkeypatch.setattr(networks, "PAIR_BLOCK", block)  # 20: several blocks of 2 rows
     torch.manual_seed(0)
     model = kind(**options).eval()
