@@ -10,6 +10,9 @@ from drake_base.robots import Robot
 
 #: Toppra enforces the limits at grid points; this margin keeps the samples in between inside.
 LIMIT_MARGIN = 0.98
+#: Knot spacings (rad along the path) tried in turn until Toppra finds a parameterisation; the
+#: first three were the whole ladder before, so every leg they retime keeps its samples.
+KNOT_SPACINGS = (0.01, 0.05, 0.15, 0.1, 0.25, 0.4)
 
 
 def path_parameter(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -27,9 +30,10 @@ def retime_leg(robot: Robot, waypoints: np.ndarray, sample_dt: float = 0.02
     s, q = path_parameter(waypoints)
     if len(s) < 2:
         return np.zeros(1), q[:1]
-    # A dense, kinked path can defeat Toppra's acceleration bound at a knot: retry on coarser
-    # knots (the path keeps every waypoint's neighbourhood within the spacing).
-    for spacing in (0.01, 0.05, 0.15):
+    # A dense, kinked path can defeat Toppra's acceleration bound at a knot (e.g. where a joint
+    # stops at its position limit and the others go on): retry on coarser knots (the path keeps
+    # every waypoint's neighbourhood within the spacing).
+    for spacing in KNOT_SPACINGS:
         keep = _thin(s, spacing)
         result = _solve(robot, s[keep], q[keep], sample_dt)
         if result is not None:
