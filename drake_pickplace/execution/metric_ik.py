@@ -9,9 +9,10 @@ with H = H(x, x_f) from the DeLaN model evaluated at the current position (the m
 simplification that makes the cost convex). For a DeLaN on the cylindrical displacement
 (``displacement="cylindrical"``, the shipped default) x_next - x_f stands for e + J qdot dt, e its
 xyz equivalent of the displacement (``NetworkCost.error``): the step then lowers the network's
-own v to first order, turning around the base instead of cutting across it. The FK equality is linearised at the current q
-(x_next = x + J qdot dt, one SQP step, re-linearised every step), so each step is a box-constrained
-QP in n variables solved by OSQP in a program built once and updated in place.
+own v to first order, turning around the base instead of cutting across it. The FK equality is
+linearised at the current q (x_next = x + J qdot dt, one SQP step, re-linearised every step), so
+each step is a box-constrained QP in n variables solved by OSQP in a program built once and
+updated in place.
 
 w is relative: w = w_rel * lambda_max(dt^2 J^T H J), so the step blends the H-weighted
 Gauss-Newton step (w_rel -> 0, an end-effector straight line like differential IK) with the
