@@ -73,13 +73,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     get_robot(args.robot)
     check_writable(args.out)
-    if args.displacement != "xyz" and args.model != "delan":
-        raise ValueError(f"--displacement {args.displacement} is a DeLaN option; --model "
-                         f"{args.model} has none")
-    data, metas = load_datasets(args.data)
-    if metas[0].get("robot") != args.robot:
-        raise ValueError(f"dataset {args.data[0]!r} is for robot {metas[0].get('robot')!r}, "
-                         f"not {args.robot!r}")
     config = TrainConfig(model=args.model, max_epochs=args.epochs,
                          patience=None if args.no_early_stopping else args.patience,
                          seed=args.seed, diagonal=args.diagonal, hidden=args.hidden,
@@ -87,6 +80,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
                          learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
                          batch_size=args.batch_size, loss=args.loss,
                          displacement=args.displacement)
+    config.model_kwargs()  # a wrong option fails here, before the data is read
+    data, metas = load_datasets(args.data)
+    if metas[0].get("robot") != args.robot:
+        raise ValueError(f"dataset {args.data[0]!r} is for robot {metas[0].get('robot')!r}, "
+                         f"not {args.robot!r}")
     model, kwargs, metrics, _ = train(data, config)
     training = {"data": [str(path) for path in args.data], "dataset_meta": metas,
                 "command": "drake-pickplace " + " ".join(sys.argv[1:])}
