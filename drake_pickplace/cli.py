@@ -81,6 +81,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
                          batch_size=args.batch_size, loss=args.loss,
                          displacement=args.displacement)
     config.model_kwargs()  # a wrong option fails here, before the data is read
+    if args.threads is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)
     data, metas = load_datasets(args.data)
     if metas[0].get("robot") != args.robot:
         raise ValueError(f"dataset {args.data[0]!r} is for robot {metas[0].get('robot')!r}, "
@@ -451,6 +455,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "error (default: mse)")
     p.add_argument("--batch-size", type=positive_int, default=256,
                    help="pairs per Adam step (default: 256, as the method)")
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="torch CPU threads (default: torch's, one per core); use 1 when other "
+                        "jobs share the cores: two trainings of torch's default on two cores "
+                        "ran 30 times slower here than with one thread each")
     p.add_argument("--seed", type=int, default=0, help="seed of the weights and batches")
     p.set_defaults(func=_cmd_train)
 
