@@ -61,3 +61,25 @@ def test_progress_to_a_log_is_a_few_lines(tmp_path):
     lines = (tmp_path / "log.txt").read_text().replace("\r", "\n").strip().splitlines()
     assert bar.mininterval == LOG_INTERVAL_S
     assert len(lines) <= 3, lines
+
+
+def test_train_threads_sets_torch_threads_and_writes_a_checkpoint(tmp_path):
+    """`train --threads 1` trains with one torch thread (here one epoch on a shipped file)."""
+    import torch
+
+    from drake_base.packages import MODELS_DIR
+    from drake_pickplace.cli import main
+    from drake_pickplace.learning.checkpoints import load_checkpoint
+
+    before = torch.get_num_threads()
+    out = tmp_path / "mlp.pt"
+    try:
+        torch.set_num_threads(2)
+        assert main(["train", "--robot", "ur5e", "--data",
+                     str(MODELS_DIR / "datasets" / "ur5e_seed_box_s1.npz"), "--model", "mlp",
+                     "--epochs", "1", "--threads", "1", "--out", str(out)]) == 0
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+    _, meta = load_checkpoint(out, "ur5e", "mlp")
+    assert meta["metrics"]["epochs"] == 1
