@@ -52,7 +52,7 @@ def _cmd_servo(args) -> int:
     options = ServoOptions(controller=args.controller, depth=args.depth, flow=args.flow,
                            max_steps=args.max_steps, noise=args.noise, seed=args.seed,
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
-                           settle_steps=args.settle_steps)
+                           settle_steps=args.settle_steps, depth_memory=args.depth_memory)
     bar = progress_bar(total=args.max_steps, desc=f"{args.controller} on {scene.name}",
                        unit="step")
 
@@ -96,7 +96,8 @@ def _cmd_benchmark(args) -> int:
     _quiet_torch()
     run_benchmark(args.scenes, args.controllers, args.out_dir, noise=args.noise,
                   max_steps=args.max_steps, workers=args.workers, seed=args.seed,
-                  kind="eye-in-hand" if args.eye_in_hand else "free")
+                  kind="eye-in-hand" if args.eye_in_hand else "free",
+                  noise_controllers=args.noise_controllers)
     return 0
 
 
@@ -159,6 +160,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop below the photometric threshold once the error has not improved "
                         "by 10%% for this many steps; 0 stops at the first crossing, the "
                         "thesis (steps)")
+    p.add_argument("--depth-memory", type=nonnegative_float, default=defaults.depth_memory,
+                   help="flow depth over the recent steps, forgotten as the camera moves this "
+                        "fraction of the scene depth (e.g. 0.05); 0: the last two images alone, "
+                        "the thesis")
     p.set_defaults(func=_cmd_servo)
 
     p = add_subcommand(sub, "benchmark", "Tables 3.1-3.4 and Figs. 3.3-3.6. Resumes: each "
@@ -177,6 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", type=nonnegative_float, nargs="+", default=[0.05, 0.1],
                    help="sigmas of the Table 3.4 noisy RTVS runs, one row each (m/s, rad/s "
                         "per axis)")
+    p.add_argument("--noise-controllers", nargs="+", default=["rtvs"], choices=list(VARIANTS),
+                   help="rows that also run with each --noise sigma (among --controllers)")
     p.add_argument("--max-steps", type=positive_int, default=defaults.max_steps,
                    help="control-step budget per run")
     p.add_argument("--workers", type=positive_int, default=None,

@@ -36,6 +36,9 @@ from drake_rtvs.systems import (
 class ServoOptions:
     controller: str = "rtvs"
     depth: str = "flow-normalised"
+    #: Flow depth over the recent steps, forgotten as the camera moves this fraction of the
+    #: scene depth; 0: from the last two images alone (the thesis).
+    depth_memory: float = 0.0
     flow: str = "dis"
     dt: float = 0.1  # control period (s)
     max_speed: float = 0.5  # m/s at |v| = 1
@@ -155,7 +158,8 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
     kwargs = dict(options.law_kwargs)
     if options.controller == "photovs" and goal_depth is not None:
         kwargs.setdefault("goal_depth", float(np.median(goal_depth[np.isfinite(goal_depth)])))
-    law_options = LawOptions(depth=options.depth, flow=options.flow, seed=options.seed,
+    law_options = LawOptions(depth=options.depth, depth_memory=options.depth_memory,
+                             flow=options.flow, seed=options.seed,
                              front_end=options.front_end,
                              dcem=DcemOptions(seed=options.seed, apply=options.dcem_velocity))
     law = make_law(options.controller, intrinsics(scene), goal_image, step_scale, law_options,

@@ -19,6 +19,26 @@ def test_benchmark_writes_every_table(tmp_path):
     assert not (tmp_path / PARTS).exists()
 
 
+def test_noisy_rows_of_table_3_4_per_controller(tmp_path):
+    """Any row can also run with actuation noise: Table 3.4 has one line per (row, sigma); a
+    noisy row without its noise-free row is refused before any run."""
+    import csv
+
+    from drake_rtvs.reports.benchmark import run_benchmark
+
+    with pytest.raises(ValueError, match="dfvs-multiview.*not among the controllers"):
+        run_benchmark(["gallery_easy"], ["dfvs"], tmp_path / "bad", noise=[0.05],
+                      noise_controllers=["dfvs-multiview"], max_steps=3, workers=1)
+    assert not (tmp_path / "bad").exists()
+    result = run_benchmark(["gallery_easy"], ["dfvs-multiview"], tmp_path, noise=[0.05],
+                           noise_controllers=["dfvs-multiview"], max_steps=3, workers=1)
+    assert sorted(r["noise"] for r in result["runs"]) == [0.0, 0.05]
+    with open(tmp_path / "table_3_4.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["controller"], float(r["noise_sigma"])) for r in rows] == [
+        ("dfvs-multiview", 0.0), ("dfvs-multiview", 0.05)]
+
+
 def test_benchmark_resumes_from_finished_runs(tmp_path):
     from drake_rtvs.reports.benchmark import _resumable_runs
 

@@ -5,6 +5,7 @@ import torch
 from drake_rtvs.control.dcem import DcemController, DcemOptions, FlowQuadratic
 from drake_rtvs.perception.flow import make_flow
 from drake_rtvs.perception.flow_depth import (
+    AccumulatedInverseDepth,
     normalise,
     scale_aligned_mse,
     sigmoid_squash,
@@ -77,6 +78,42 @@ def test_two_view_inverse_depth_recovers_truth():
     # no translation: no information; previous estimates are kept
     kept = two_view_inverse_depth(flow.ravel(), L1, np.r_[0, 0, 0, step[3:]], previous=1 / Z)
     np.testing.assert_allclose(kept, 1 / Z)
+
+
+def test_accumulated_inverse_depth_averages_out_actuation_noise():
+    """The commanded step is what the depth proxy knows; the executed one differs by noise. One
+    large step then small steps as large as their noise (the end of an approach): the two-view
+    estimate follows the last, mostly-noise step, the accumulated one stays near the truth."""
+    rng = np.random.default_rng(3)
+    rows, cols, Z, p_C = _points(rng, 200)
+    L1 = interaction_matrix(K, rows, cols, np.ones(len(rows)))
+
+    def flow_of(executed):
+        return (project(apply_twist(np.eye(4), executed, 1.0), p_C, K)
+                - project(np.eye(4), p_C, K)).ravel()
+
+    commanded = [np.array([0.05, -0.02, 0.04, 0.01, -0.02, 0.005])]
+    commanded += [np.array([0.004, 0.003, -0.004, 0.0, 0.0, 0.0])] * 6
+    two_view = AccumulatedInverseDepth(memory=0.0, min_parallax_px=0.0)
+    multi_view = AccumulatedInverseDepth(memory=0.05, min_parallax_px=0.0)
+    for k, step in enumerate(commanded):
+        executed = step + (0 if k == 0 else 0.004 * rng.standard_normal(6) * [1, 1, 1, 0, 0, 0])
+        flow = flow_of(executed)
+        rho_two = two_view.update(flow, L1, step)
+        rho_multi = multi_view.update(flow, L1, step)
+        if k == 0:  # one exact step: the same least-squares estimate
+            np.testing.assert_allclose(rho_multi, rho_two)
+            assert np.median(np.abs(rho_two * Z - 1)) < 0.05
+    err_two = np.median(np.abs(rho_two * Z - 1))
+    err_multi = np.median(np.abs(rho_multi * Z - 1))
+    assert err_multi < 0.35 * err_two, (err_multi, err_two)
+    assert err_multi < 0.3
+    # memory 0 is the two-view proxy exactly
+    np.testing.assert_array_equal(
+        AccumulatedInverseDepth(0.0).update(flow, L1, commanded[-1]),
+        two_view_inverse_depth(flow, L1, commanded[-1]))
+    with pytest.raises(ValueError, match="memory"):
+        AccumulatedInverseDepth(-1.0)
 
 
 def test_dcem_moves_mu_and_sigma_and_solves_flow():

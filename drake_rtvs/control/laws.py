@@ -17,9 +17,9 @@ from drake_rtvs.perception import coarse
 from drake_rtvs.perception.flow import make_flow
 from drake_rtvs.perception.flow_depth import (
     DEPTH_MODES,
+    AccumulatedInverseDepth,
     inverse_depth_from_image,
     normalise,
-    two_view_inverse_depth,
 )
 from drake_rtvs.perception.interaction import (
     Intrinsics,
@@ -42,6 +42,9 @@ class LawOptions:
     seed: int = 0
     #: Inverse depth (1/m) assumed before the camera has moved (no two views yet).
     initial_inverse_depth: float = 0.5
+    #: Flow depth over the recent steps, forgotten as the camera moves this fraction of the
+    #: scene depth (:class:`AccumulatedInverseDepth`); 0: the last two images alone (the thesis).
+    depth_memory: float = 0.0
     front_end: str = "sift-coarse"
     #: Coarse phase: the fraction of the way to the goal commanded per step (before the clamp).
     coarse_gain: float = 0.2
@@ -92,7 +95,7 @@ class FlowLaw:
         self.previous: np.ndarray | None = None
         self.last_step: np.ndarray | None = None  # the commanded step (m, rad) since previous
         self.last_inverse_depth: np.ndarray | None = None
-        self._raw_inverse_depth: np.ndarray | None = None  # before normalisation
+        self._flow_depth = AccumulatedInverseDepth(o.depth_memory)  # before normalisation
         self._L_unit = interaction_matrix(intrinsics, self.rows, self.cols,
                                           np.ones(len(self.rows)))
 
@@ -179,9 +182,7 @@ class FlowLaw:
         start = time.perf_counter()
         flow_prev = sample_flow(self.flow(self.previous, image), self.rows, self.cols)
         seconds = time.perf_counter() - start
-        rho = two_view_inverse_depth(flow_prev, self._L_unit, self.last_step,
-                                     self._raw_inverse_depth)
-        self._raw_inverse_depth = rho
+        rho = self._flow_depth.update(flow_prev, self._L_unit, self.last_step)
         return (normalise(rho) if o.depth == "flow-normalised" else rho), seconds
 
     def record_step(self, v: np.ndarray) -> np.ndarray:

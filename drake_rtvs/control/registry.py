@@ -9,11 +9,17 @@ CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
 #: stopping at the first photometric error below the threshold.
 THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0}
 
+#: The multi-view flow depth of the ``*-multiview`` rows: forgotten as the camera moves 5% of the
+#: scene depth (``ServoOptions.depth_memory``).
+MULTIVIEW_DEPTH_MEMORY = 0.05
+
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (coarse
 #: phase on SIFT matches, DCEM's mean velocity, settling), the thesis's RTVS and DFVS, one row
 #: per addition (``rtvs-no-coarse``: mean velocity, no coarse phase; ``rtvs-best``: coarse phase,
 #: best sample; ``rtvs-orb``: the coarse phase on ORB instead of SIFT matches, a fifth of the
-#: detection time), and the depth ablations (raw flow depth without eq. 3.7, true depth, an
+#: detection time; ``rtvs-multiview`` / ``dfvs-multiview``: the flow depth accumulated over the
+#: recent steps instead of the last two images, which actuation noise corrupts), and the depth
+#: ablations (raw flow depth without eq. 3.7, true depth, an
 #: oracle).
 VARIANTS = {name: {"controller": name} for name in CONTROLLER_NAMES}
 VARIANTS.update({
@@ -22,6 +28,8 @@ VARIANTS.update({
     "rtvs-best": {"controller": "rtvs", "dcem_velocity": "best"},
     "rtvs-orb": {"controller": "rtvs", "front_end": "orb-coarse"},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
+    "rtvs-multiview": {"controller": "rtvs", "depth_memory": MULTIVIEW_DEPTH_MEMORY},
+    "dfvs-multiview": {"controller": "dfvs", "depth_memory": MULTIVIEW_DEPTH_MEMORY},
     "rtvs-raw": {"controller": "rtvs", "depth": "flow"},
     "rtvs-true": {"controller": "rtvs", "depth": "true"},
 })

@@ -58,6 +58,51 @@ def two_view_inverse_depth(flow_prev: np.ndarray, L_unit: np.ndarray, step: np.n
     return np.where(informative, rho, fill)
 
 
+class AccumulatedInverseDepth:
+    """Multi-view depth: the least-squares inverse depth over the recent steps, not the last one.
+
+    Per grid point rho = sum_k w_k a_k . b_k / sum_k w_k |a_k|^2 over the steps k so far (a_k the
+    predicted unit-depth translational flow of step k, b_k its measured minus rotational flow, as
+    in :func:`two_view_inverse_depth`), each older step's weight multiplied by
+    exp(-s / ``memory``) per step, s the fraction of the scene depth the camera moved (|t| times
+    the median inverse depth): the depth is forgotten as the camera moves, not as time passes.
+    A step counts by its parallax squared, so the small steps near the goal, where actuation
+    noise is as large as the commanded step and the two-view estimate is mostly noise, barely
+    move the depth that the large steps of the approach measured. ``memory = 0`` keeps only the
+    last step: the two-view proxy."""
+
+    def __init__(self, memory: float = 0.05, min_parallax_px: float = 0.5,
+                 max_inverse_depth: float = 20.0):
+        if memory < 0:
+            raise ValueError(f"depth memory must be >= 0, got {memory}")
+        self.memory, self.min_parallax_px = memory, min_parallax_px
+        self.max_inverse_depth = max_inverse_depth
+        self._num: np.ndarray | None = None
+        self._den: np.ndarray | None = None
+        self.rho: np.ndarray | None = None
+
+    def update(self, flow_prev: np.ndarray, L_unit: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """The inverse depth (P,) after the step ``step`` (6,: metres, radians) whose flow is
+        ``flow_prev`` (2P,)."""
+        if self.memory == 0 or self._num is None:
+            self.rho = two_view_inverse_depth(flow_prev, L_unit, step, self.rho,
+                                              self.min_parallax_px, self.max_inverse_depth)
+            a = (L_unit[:, :3] @ step[:3]).reshape(-1, 2)
+            self._den = np.sum(a * a, axis=1)
+            self._num = self.rho * self._den
+            return self.rho
+        a = (L_unit[:, :3] @ step[:3]).reshape(-1, 2)
+        b = (flow_prev - L_unit[:, 3:] @ step[3:]).reshape(-1, 2)
+        moved = float(np.linalg.norm(step[:3])) * float(np.median(self.rho))
+        keep = np.exp(-moved / self.memory)
+        self._num = keep * self._num + np.sum(a * b, axis=1)
+        self._den = keep * self._den + np.sum(a * a, axis=1)
+        informative = self._den >= self.min_parallax_px**2
+        rho = np.clip(self._num / np.maximum(self._den, 1e-12), 0.0, self.max_inverse_depth)
+        self.rho = np.where(informative, rho, self.rho)
+        return self.rho
+
+
 def scale_aligned_mse(proxy: np.ndarray, truth: np.ndarray) -> float:
     """MSE of ``proxy`` against ``truth`` after the best positive scale (a proxy has no units)."""
     proxy = np.asarray(proxy, float).ravel()

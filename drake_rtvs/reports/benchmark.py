@@ -97,28 +97,32 @@ def depth_mse_job(scene_name: str) -> dict:
 
 def run_benchmark(scenes, controllers, out_dir, noise: float | list[float] = 0.1,
                   max_steps: int = 3000, workers: int | None = None, seed: int = 0,
-                  kind: str = "free") -> dict:
-    """Runs every controller on every scene (and ``rtvs`` with each actuation ``noise`` sigma
-    > 0, Table 3.4), writes the tables and figures into ``out_dir``. Without ``scenes``, the
-    shipped scenes of ``kind`` ("free" or "eye-in-hand")."""
+                  kind: str = "free", noise_controllers=("rtvs",)) -> dict:
+    """Runs every controller on every scene (and those of ``noise_controllers`` among them with
+    each actuation ``noise`` sigma > 0, Table 3.4), writes the tables and figures into
+    ``out_dir``. Without ``scenes``, the shipped scenes of ``kind`` ("free" or
+    "eye-in-hand")."""
     from drake_rtvs.scenes.scene import load_scene, shipped_scenes
 
     scenes = list(scenes or shipped_scenes(kind))
     for name in scenes:
         load_scene(name)  # bad names fail before any work
-    for c in controllers:
+    for c in [*controllers, *noise_controllers]:
         if c not in VARIANTS:
             raise ValueError(f"unknown controller {c!r}; choose from {', '.join(VARIANTS)}")
+    absent = [c for c in noise_controllers if c not in controllers]
+    if absent and any(sigma > 0 for sigma in np.atleast_1d(noise).tolist()):
+        raise ValueError(f"noise controllers {absent} are not among the controllers "
+                         f"{list(controllers)}: a noisy row needs its noise-free row")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(servo_job, (s, c, 0.0, max_steps, seed)) for c in controllers for s in scenes]
     sigmas = [sigma for sigma in np.atleast_1d(noise).tolist() if sigma > 0]
-    if "rtvs" in controllers:
-        jobs += [(servo_job, (s, "rtvs", sigma, max_steps, seed)) for sigma in sigmas
-                 for s in scenes]
+    jobs += [(servo_job, (s, c, sigma, max_steps, seed)) for c in noise_controllers
+             if c in controllers for sigma in sigmas for s in scenes]
     runs = _resumable_runs(jobs, workers, out / PARTS, {"max_steps": max_steps, "seed": seed})
     depth = run_parallel([(depth_mse_job, (s,)) for s in scenes], workers, "flow depth")
-    _tables(runs, depth, controllers, scenes, noise, out)
+    _tables(runs, depth, controllers, scenes, noise, out, noise_controllers)
     _figures(runs, controllers, scenes, out)
     shutil.rmtree(out / PARTS, ignore_errors=True)
     return {"runs": runs, "depth": depth}
@@ -149,7 +153,8 @@ def _resumable_runs(jobs, workers, parts: Path, settings: dict) -> list[dict]:
     return [pickle.loads(path.read_bytes()) for path in files]
 
 
-def _tables(runs, depth, controllers, scenes, noise, out: Path) -> None:
+def _tables(runs, depth, controllers, scenes, noise, out: Path,
+            noise_controllers=("rtvs",)) -> None:
     clean = [r for r in runs if r["noise"] == 0.0]
     header = ["controller", "time_wo_flow_s", "time_w_flow_s", "iterations", "iterations_to_500",
               "total_time_s", "converged"]
@@ -195,23 +200,25 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path) -> None:
                     "Eye-in-hand runs: steps at a joint limit, near a singular configuration, "
                     "with the twist scaled down and refused by differential IK")
     rows_34 = []
-    for sigma in sorted({r["noise"] for r in runs if r["controller"] == "rtvs"}):
-        sel = [r for r in runs if r["controller"] == "rtvs" and r["noise"] == sigma]
+    noisy = [c for c in noise_controllers if c in controllers]
+    keys = {(r["controller"], r["noise"]) for r in runs if r["controller"] in noisy}
+    for c, sigma in sorted(keys, key=lambda key: (noisy.index(key[0]), key[1])):
+        sel = [r for r in runs if r["controller"] == c and r["noise"] == sigma]
         converged = [r for r in sel if r["status"] == "converged"]
-        rows_34.append([sigma, _mean([r["steps"] for r in converged]),
+        rows_34.append([c, sigma, _mean([r["steps"] for r in converged]),
                         _mean([r["steps_to_threshold"] for r in converged]),
                         _mean([np.sum(r["t_control"] + r["t_flow"]) for r in converged]),
                         _mean([r["final_t"] for r in converged]),
                         _mean([r["final_r"] for r in converged]), f"{len(converged)}/{len(sel)}"])
-    write_table(out / "table_3_4", ["noise_sigma", "iterations", "iterations_to_500",
+    write_table(out / "table_3_4", ["controller", "noise_sigma", "iterations", "iterations_to_500",
                                     "total_time_s", "final_t_m", "final_r_deg", "converged"],
-                rows_34, f"Table 3.4: RTVS without and with actuation noise (sigma = {noise})")
+                rows_34, f"Table 3.4: without and with actuation noise (sigma = {noise})")
     rows_31 = [[d["scene"], d["raw"], d["normalised"]] for d in depth]
     write_table(out / "table_3_1", ["scene", "mse_flow_depth", "mse_normalised"], rows_31,
                 "Table 3.1: scale-aligned MSE of the inverse-depth proxy (1/m^2)")
     for title, head, rows in (("Table 3.2", header, rows_32), ("Table 3.3", header_33, rows_33),
-                              ("Table 3.4", ["sigma", "iters", "iters_500", "total_s", "t_m",
-                                             "r_deg", "converged"], rows_34),
+                              ("Table 3.4", ["controller", "sigma", "iters", "iters_500",
+                                             "total_s", "t_m", "r_deg", "converged"], rows_34),
                               ("Table 3.1", ["scene", "raw", "normalised"], rows_31)):
         print(f"\n{title}\n" + to_markdown(head, rows))
 
