@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
+import sys
 
 
 def positive_int(text: str) -> int:
@@ -58,7 +60,10 @@ def add_subcommand(subparsers, name: str, help: str) -> argparse.ArgumentParser:
 
 def run_main(parser: argparse.ArgumentParser, argv=None) -> int:
     """Parses and dispatches to ``args.func``; input errors exit 2 with one clear line."""
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
+    # the command as given (provenance of what it writes), also when called as main(argv)
+    args.command_line = shlex.join([parser.prog, *argv])
     if not hasattr(args, "func"):
         parser.print_help()
         return 0

@@ -91,7 +91,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                          f"not {args.robot!r}")
     model, kwargs, metrics, _ = train(data, config)
     training = {"data": [str(path) for path in args.data], "dataset_meta": metas,
-                "command": "drake-pickplace " + " ".join(sys.argv[1:])}
+                "command": args.command_line}
     save_checkpoint(args.out, model, args.robot, kwargs, metrics, training)
     for split in ("train", "validation", "test"):
         m = metrics[split]
@@ -124,7 +124,7 @@ def _cmd_train_cost_to_go(args: argparse.Namespace) -> int:
                                  threads=args.threads)
     cost, metrics = train_cost_to_go(data, args.robot, config, heldout)
     training = {"data": args.data, "heldout": args.heldout, "dataset_meta": meta,
-                "command": "drake-pickplace " + " ".join(sys.argv[1:])}
+                "command": args.command_line}
     save_cost_to_go(args.out, cost, training)
     for split in ("train", "validation", "heldout"):
         if split in metrics:

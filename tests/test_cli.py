@@ -83,3 +83,5 @@ def test_train_threads_sets_torch_threads_and_writes_a_checkpoint(tmp_path):
         torch.set_num_threads(before)
     _, meta = load_checkpoint(out, "ur5e", "mlp")
     assert meta["metrics"]["epochs"] == 1
+    # the command recorded is the one given to main(), not the caller's (pytest's) command line
+    assert meta["training"]["command"].startswith("drake-pickplace train --robot ur5e")
