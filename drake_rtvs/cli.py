@@ -52,7 +52,8 @@ def _cmd_servo(args) -> int:
     options = ServoOptions(controller=args.controller, depth=args.depth, flow=args.flow,
                            max_steps=args.max_steps, noise=args.noise, seed=args.seed,
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
-                           settle_steps=args.settle_steps, depth_memory=args.depth_memory)
+                           settle_steps=args.settle_steps, depth_memory=args.depth_memory,
+                           dcem_precondition=args.dcem_precondition)
     bar = progress_bar(total=args.max_steps, desc=f"{args.controller} on {scene.name}",
                        unit="step")
 
@@ -160,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop below the photometric threshold once the error has not improved "
                         "by 10%% for this many steps; 0 stops at the first crossing, the "
                         "thesis (steps)")
+    p.add_argument("--dcem-precondition", action="store_true",
+                   help="rtvs: sample and train DCEM in whitened velocity coordinates, so one "
+                        "Adam step gains on every mode of the flow loss alike")
     p.add_argument("--depth-memory", type=nonnegative_float, default=defaults.depth_memory,
                    help="flow depth over the recent steps, forgotten as the camera moves this "
                         "fraction of the scene depth (e.g. 0.05); 0: the last two images alone, "

@@ -51,6 +51,8 @@ class ServoOptions:
     front_end: str = "sift-coarse"
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
+    #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
+    dcem_precondition: bool = False
     #: Converged once below the threshold and no 10% gain over this many steps (0: at the first
     #: crossing, the thesis).
     settle_steps: int = 30
@@ -161,7 +163,8 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
     law_options = LawOptions(depth=options.depth, depth_memory=options.depth_memory,
                              flow=options.flow, seed=options.seed,
                              front_end=options.front_end,
-                             dcem=DcemOptions(seed=options.seed, apply=options.dcem_velocity))
+                             dcem=DcemOptions(seed=options.seed, apply=options.dcem_velocity,
+                                             precondition=options.dcem_precondition))
     law = make_law(options.controller, intrinsics(scene), goal_image, step_scale, law_options,
                    **kwargs)
     controller = builder.AddNamedSystem("controller", VisualServoController(

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from drake_rtvs.control.dcem import DcemController, DcemOptions, FlowQuadratic
+from drake_rtvs.control.dcem import DcemController, DcemOptions, FlowQuadratic, whitening
 from drake_rtvs.perception.flow import make_flow
 from drake_rtvs.perception.flow_depth import (
     AccumulatedInverseDepth,
@@ -136,6 +136,36 @@ def test_dcem_moves_mu_and_sigma_and_solves_flow():
     direct = np.mean((10 * L @ v - target) ** 2)
     assert float(q(torch.tensor(v[None], dtype=torch.float32), 10.0)[0]) == pytest.approx(
         direct, rel=1e-3, abs=1e-3)
+
+
+def test_whitening_equalises_the_flow_loss_modes():
+    rng = np.random.default_rng(4)
+    U, _ = np.linalg.qr(rng.standard_normal((6, 6)))
+    A = (U * np.array([1e-5, 1e-3, 0.1, 1.0, 2.0, 5.0])) @ U.T
+    P = whitening(A, max_gain=100.0)
+    np.testing.assert_allclose(P, P.T, atol=1e-12)
+    eigenvalues = np.linalg.eigvalsh(P @ A @ P)
+    # every mode at the strongest one's curvature, except the one below 5 / 100^2, lifted that far
+    np.testing.assert_allclose(eigenvalues, [1e-5 * 5 / 5e-4, 5, 5, 5, 5, 5], rtol=1e-6)
+
+
+def test_preconditioned_dcem_corrects_a_weak_mode_sooner():
+    """A translation the flow barely tells from a rotation (a far, nearly planar scene): plain
+    DCEM's one Adam step a period corrects that mode slowly, the whitened one at the rate of the
+    others; both aim at the same least-squares velocity."""
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(5)
+    rows, cols, _, _ = _points(rng, 200)
+    L = interaction_matrix(K, rows, cols, np.full(len(rows), 1 / 20.0)) * 0.05
+    v_true = np.array([0.3, -0.2, 0.1, 0.05, 0.1, 0.05])
+    target = 10 * L @ v_true
+    errors = {}
+    for precondition in (False, True):
+        controller = DcemController(DcemOptions(seed=0, precondition=precondition))
+        for _ in range(150):
+            v, _ = controller.step(L, target)
+        errors[precondition] = float(np.linalg.norm(v - v_true))
+    assert errors[True] < 0.02 < errors[False], errors
 
 
 def test_numpy_mlp_matches_torch_autograd_and_adam():

@@ -57,6 +57,22 @@ class DcemOptions:
     #: to the flow loss's minimum along it (smooth, and it vanishes with the flow), or "best",
     #: the best sample (the thesis's Algorithm 1; it jitters with the sampling spread).
     apply: str = "mean"
+    #: Sample and train in whitened velocity coordinates u, v = P u with P = (L^T L)^(-1/2)
+    #: scaled to the strongest mode (:func:`whitening`): one Adam step then gains on every mode
+    #: of the flow loss alike, also on the nearly unobservable ones (a translation that the
+    #: flow barely tells from a rotation), which plain DCEM corrects slowest. False: v itself
+    #: (the thesis).
+    precondition: bool = False
+
+
+def whitening(A: np.ndarray, max_gain: float = 100.0) -> np.ndarray:
+    """P = U diag(sqrt(l_max / max(l, l_max / max_gain^2))) U^T for A = U diag(l) U^T: the
+    quadratic form u^T P A P u has every eigenvalue l_max (those below l_max / max_gain^2 lifted
+    only that far); P is symmetric and leaves the strongest mode as it is."""
+    eigenvalues, U = np.linalg.eigh(A)
+    top = max(float(eigenvalues[-1]), 1e-300)
+    gains = np.sqrt(top / np.maximum(eigenvalues, top / max_gain**2))
+    return (U * gains) @ U.T
 
 
 class FlowQuadratic:
@@ -69,6 +85,13 @@ class FlowQuadratic:
         self.c = float(target @ target)
         self.m = float(len(target))
         self._torch: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def transformed(self, P: np.ndarray) -> FlowQuadratic:
+        """The same loss as a function of u, v = P u."""
+        out = FlowQuadratic.__new__(FlowQuadratic)
+        out.A_np, out.b_np, out.c, out.m, out._torch = P.T @ self.A_np @ P, P.T @ self.b_np, \
+            self.c, self.m, None
+        return out
 
     def __call__(self, v: torch.Tensor, horizon: float) -> torch.Tensor:
         if self._torch is None:
@@ -183,16 +206,23 @@ class DcemController:
         """One MPC step: returns (the applied velocity in [-1, 1]^6, its flow loss)."""
         o = self.options
         loss_of = FlowQuadratic(L, target_flow)
+        P = whitening(loss_of.A_np) if o.precondition else None
+        trained = loss_of if P is None else loss_of.transformed(P)  # the loss of the NN's output
         beta = self.mu + self.sigma * self._rng.standard_normal((o.samples, 6))
         v, activations = self.net.forward(beta)
-        losses = loss_of.losses(v, o.horizon)
-        self.net.backward(activations, loss_of.gradient(v, o.horizon) / o.samples)
+        losses = trained.losses(v, o.horizon)
+        self.net.backward(activations, trained.gradient(v, o.horizon) / o.samples)
         self.net.adam_step()
         order = np.argsort(losses, kind="stable")
         elite = beta[order[: o.top_k]]
         self.mu = elite.mean(0)
         self.sigma = np.maximum(elite.std(0), o.sigma_min)
         if o.apply == "best":
-            return v[order[0]], float(losses[order[0]])
-        v = loss_of.line_minimum(self.net.forward(self.mu[None])[0][0], o.horizon)
+            if P is None:
+                return v[order[0]], float(losses[order[0]])
+            v = P @ v[order[0]]
+            v = v / max(1.0, float(np.max(np.abs(v))))
+            return v, float(loss_of.losses(v[None], o.horizon)[0])
+        direction = self.net.forward(self.mu[None])[0][0]
+        v = loss_of.line_minimum(direction if P is None else P @ direction, o.horizon)
         return v, float(loss_of.losses(v[None], o.horizon)[0])

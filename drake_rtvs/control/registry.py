@@ -18,7 +18,8 @@ MULTIVIEW_DEPTH_MEMORY = 0.05
 #: per addition (``rtvs-no-coarse``: mean velocity, no coarse phase; ``rtvs-best``: coarse phase,
 #: best sample; ``rtvs-orb``: the coarse phase on ORB instead of SIFT matches, a fifth of the
 #: detection time; ``rtvs-multiview`` / ``dfvs-multiview``: the flow depth accumulated over the
-#: recent steps instead of the last two images, which actuation noise corrupts), and the depth
+#: recent steps instead of the last two images, which actuation noise corrupts; ``rtvs-precond``:
+#: DCEM sampling and training in whitened velocity coordinates), and the depth
 #: ablations (raw flow depth without eq. 3.7, true depth, an
 #: oracle).
 VARIANTS = {name: {"controller": name} for name in CONTROLLER_NAMES}
@@ -30,6 +31,7 @@ VARIANTS.update({
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-multiview": {"controller": "rtvs", "depth_memory": MULTIVIEW_DEPTH_MEMORY},
     "dfvs-multiview": {"controller": "dfvs", "depth_memory": MULTIVIEW_DEPTH_MEMORY},
+    "rtvs-precond": {"controller": "rtvs", "dcem_precondition": True},
     "rtvs-raw": {"controller": "rtvs", "depth": "flow"},
     "rtvs-true": {"controller": "rtvs", "depth": "true"},
 })
