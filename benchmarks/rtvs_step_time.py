@@ -3,7 +3,8 @@
 
 The whole step is one call of the law on a camera image: for the dense-flow phase the flow to
 the goal, the two-view flow depth, the interaction matrix and the DCEM step (RTVS) or the
-Levenberg-Marquardt solve (DFVS); for the coarse phase SIFT detection, matching and the
+Levenberg-Marquardt solve (DFVS); the DCEM step alone also whitened (``rtvs-precond``); for the
+coarse phase SIFT detection, matching and the
 essential matrix instead of the flow to the goal."""
 
 import time
@@ -11,7 +12,7 @@ import time
 import numpy as np
 import torch
 
-from drake_rtvs.control.dcem import DcemController
+from drake_rtvs.control.dcem import DcemController, DcemOptions
 from drake_rtvs.control.laws import LawOptions
 from drake_rtvs.control.registry import make_law
 from drake_rtvs.perception.flow import make_flow
@@ -45,9 +46,12 @@ def main() -> None:
     rows, cols = pixel_grid(k)
     L = interaction_matrix(k, rows, cols, np.full(len(rows), 0.5)) * 0.05
     target = 10 * L @ np.array([0.1, -0.05, 0.2, 0.01, 0.02, -0.01])
-    controller = DcemController()
-    median, p90 = _median_ms(lambda: controller.step(L, target), 500, warmup=50)
-    print(f"RTVS DCEM step ({len(rows)} grid points): median {median:.3f} ms, p90 {p90:.3f} ms")
+    for precondition in (False, True):
+        controller = DcemController(DcemOptions(precondition=precondition))
+        median, p90 = _median_ms(lambda c=controller: c.step(L, target), 500, warmup=50)
+        label = "whitened (rtvs-precond)" if precondition else "the method's"
+        print(f"RTVS DCEM step, {label} ({len(rows)} grid points): median {median:.3f} ms, "
+              f"p90 {p90:.3f} ms")
     scale = np.full(6, 0.05)
     for name in ("rtvs", "dfvs"):
         for front_end in ("flow", "sift-coarse"):
