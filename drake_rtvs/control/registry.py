@@ -19,7 +19,9 @@ MULTIVIEW_DEPTH_MEMORY = 0.05
 #: best sample; ``rtvs-orb``: the coarse phase on ORB instead of SIFT matches, a fifth of the
 #: detection time; ``rtvs-multiview`` / ``dfvs-multiview``: the flow depth accumulated over the
 #: recent steps instead of the last two images, which actuation noise corrupts; ``rtvs-precond``:
-#: DCEM sampling and training in whitened velocity coordinates), and the depth
+#: DCEM sampling and training in whitened velocity coordinates; ``rtvs-50hz``: both, and a
+#: 0.02 s control period instead of 0.1 s, so a period of actuation noise moves the camera a
+#: fifth as far), and the depth
 #: ablations (raw flow depth without eq. 3.7, true depth, an
 #: oracle).
 VARIANTS = {name: {"controller": name} for name in CONTROLLER_NAMES}
@@ -32,6 +34,8 @@ VARIANTS.update({
     "rtvs-multiview": {"controller": "rtvs", "depth_memory": MULTIVIEW_DEPTH_MEMORY},
     "dfvs-multiview": {"controller": "dfvs", "depth_memory": MULTIVIEW_DEPTH_MEMORY},
     "rtvs-precond": {"controller": "rtvs", "dcem_precondition": True},
+    "rtvs-50hz": {"controller": "rtvs", "dcem_precondition": True,
+                  "depth_memory": MULTIVIEW_DEPTH_MEMORY, "dt": 0.02},
     "rtvs-raw": {"controller": "rtvs", "depth": "flow"},
     "rtvs-true": {"controller": "rtvs", "depth": "true"},
 })
