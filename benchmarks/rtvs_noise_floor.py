@@ -27,9 +27,11 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=40)
     parser.add_argument("--scenes", nargs="+", default=None)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--dt", type=float, default=ServoOptions().dt,
+                        help="control period (s): one period of noise moves the camera")
     parser.add_argument("--out-dir", default="out/rtvs_noise_floor")
     args = parser.parse_args()
-    dt = ServoOptions().dt
+    dt = args.dt
     rng = np.random.default_rng(args.seed)
     rows = []
     for name in args.scenes or shipped_scenes():

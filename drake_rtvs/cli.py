@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 
 from drake_base.atomic_io import check_writable
-from drake_base.cli_support import add_subcommand, nonnegative_float, positive_int, run_main
+from drake_base.cli_support import (
+    add_subcommand,
+    nonnegative_float,
+    positive_float,
+    positive_int,
+    run_main,
+)
 from drake_base.progress import progress_bar
 from drake_base.reproduce import add_reproduce_arguments, results_folder, run_stages
 
@@ -53,7 +59,7 @@ def _cmd_servo(args) -> int:
                            max_steps=args.max_steps, noise=args.noise, seed=args.seed,
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
-                           dcem_precondition=args.dcem_precondition)
+                           dcem_precondition=args.dcem_precondition, dt=args.dt)
     bar = progress_bar(total=args.max_steps, desc=f"{args.controller} on {scene.name}",
                        unit="step")
 
@@ -161,9 +167,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop below the photometric threshold once the error has not improved "
                         "by 10%% for this many steps; 0 stops at the first crossing, the "
                         "thesis (steps)")
-    p.add_argument("--dcem-precondition", action="store_true",
+    p.add_argument("--dcem-precondition", action=argparse.BooleanOptionalAction,
+                   default=defaults.dcem_precondition,
                    help="rtvs: sample and train DCEM in whitened velocity coordinates, so one "
-                        "Adam step gains on every mode of the flow loss alike")
+                        "Adam step gains on every mode of the flow loss alike (--no-...: plain "
+                        "DCEM, the thesis)")
+    p.add_argument("--dt", type=positive_float, default=defaults.dt,
+                   help="control period (s); the thesis's loop ran at about 0.1")
     p.add_argument("--depth-memory", type=nonnegative_float, default=defaults.depth_memory,
                    help="flow depth over the recent steps, forgotten as the camera moves this "
                         "fraction of the scene depth (e.g. 0.05); 0: the last two images alone, "

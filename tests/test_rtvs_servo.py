@@ -128,7 +128,7 @@ def test_controller_holds_its_twist_between_ticks():
 
     scene = load_scene("gallery_easy")
     goal, depth = render_at(scene, scene.X_WC_goal)
-    options = ServoOptions(controller="dfvs")
+    options = ServoOptions(controller="dfvs", dt=0.1)  # ticks at 0, 0.1, 0.2, ...
     diagram = build_servo_diagram(scene, options, goal, depth)
     simulator = Simulator(diagram)
     controller = diagram.GetSubsystemByName("controller")
