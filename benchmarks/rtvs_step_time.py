@@ -4,8 +4,7 @@
 The whole step is one call of the law on a camera image: for the dense-flow phase the flow to
 the goal, the two-view flow depth, the interaction matrix and the DCEM step (RTVS) or the
 Levenberg-Marquardt solve (DFVS); the DCEM step alone also whitened (``rtvs-precond``); for the
-coarse phase SIFT detection, matching and the
-essential matrix instead of the flow to the goal."""
+coarse phase SIFT detection, matching and the essential matrix instead of the flow to the goal."""
 
 import time
 

@@ -17,6 +17,7 @@ initialisation of :class:`DirectionNN` (the same weights for the same seed).
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +66,11 @@ class DcemOptions:
     precondition: bool = False
 
 
+def clamp_velocity(v: np.ndarray) -> np.ndarray:
+    """``v`` scaled down uniformly (direction kept) until it lies within [-1, 1]^6."""
+    return v / max(1.0, float(np.max(np.abs(v))))
+
+
 def whitening(A: np.ndarray, max_gain: float = 100.0) -> np.ndarray:
     """P = U diag(sqrt(l_max / max(l, l_max / max_gain^2))) U^T for A = U diag(l) U^T: the
     quadratic form u^T P A P u has every eigenvalue l_max (those below l_max / max_gain^2 lifted
@@ -88,9 +94,8 @@ class FlowQuadratic:
 
     def transformed(self, P: np.ndarray) -> FlowQuadratic:
         """The same loss as a function of u, v = P u."""
-        out = FlowQuadratic.__new__(FlowQuadratic)
-        out.A_np, out.b_np, out.c, out.m, out._torch = P.T @ self.A_np @ P, P.T @ self.b_np, \
-            self.c, self.m, None
+        out = copy.copy(self)
+        out.A_np, out.b_np, out._torch = P.T @ self.A_np @ P, P.T @ self.b_np, None
         return out
 
     def __call__(self, v: torch.Tensor, horizon: float) -> torch.Tensor:
@@ -116,8 +121,7 @@ class FlowQuadratic:
         v = np.asarray(v, float)
         curvature = horizon * float(v @ self.A_np @ v)
         alpha = max(0.0, float(v @ self.b_np)) / curvature if curvature > 0 else 0.0
-        step = alpha * v
-        return step / max(1.0, float(np.max(np.abs(step))))
+        return clamp_velocity(alpha * v)
 
 
 class MlpAdam:
@@ -220,8 +224,7 @@ class DcemController:
         if o.apply == "best":
             if P is None:
                 return v[order[0]], float(losses[order[0]])
-            v = P @ v[order[0]]
-            v = v / max(1.0, float(np.max(np.abs(v))))
+            v = clamp_velocity(P @ v[order[0]])
             return v, float(loss_of.losses(v[None], o.horizon)[0])
         direction = self.net.forward(self.mu[None])[0][0]
         v = loss_of.line_minimum(direction if P is None else P @ direction, o.horizon)

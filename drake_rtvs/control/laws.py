@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_rtvs.control.dcem import DcemController, DcemOptions
+from drake_rtvs.control.dcem import DcemController, DcemOptions, clamp_velocity
 from drake_rtvs.perception import coarse
 from drake_rtvs.perception.flow import make_flow
 from drake_rtvs.perception.flow_depth import (
@@ -61,11 +61,6 @@ def levenberg_marquardt_matrix(L: np.ndarray, mu: float) -> np.ndarray:
     H = L.T @ L
     damped = H + mu * np.diag(np.diag(H)) + 1e-9 * np.trace(H) * np.eye(L.shape[1])
     return np.linalg.solve(damped, L.T)
-
-
-def clamp_velocity(v: np.ndarray) -> np.ndarray:
-    """``v`` scaled down uniformly (direction kept) until it lies within [-1, 1]^6."""
-    return v / max(1.0, float(np.max(np.abs(v))))
 
 
 class FlowLaw:

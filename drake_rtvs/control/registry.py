@@ -21,8 +21,7 @@ MULTIVIEW_DEPTH_MEMORY = 0.05
 #: recent steps instead of the last two images, which actuation noise corrupts; ``rtvs-precond``:
 #: DCEM sampling and training in whitened velocity coordinates; ``rtvs-50hz``: both, and a
 #: 0.02 s control period instead of 0.1 s, so a period of actuation noise moves the camera a
-#: fifth as far), and the depth
-#: ablations (raw flow depth without eq. 3.7, true depth, an
+#: fifth as far), and the depth ablations (raw flow depth without eq. 3.7, true depth, an
 #: oracle).
 VARIANTS = {name: {"controller": name} for name in CONTROLLER_NAMES}
 VARIANTS.update({

@@ -84,12 +84,13 @@ class AccumulatedInverseDepth:
     def update(self, flow_prev: np.ndarray, L_unit: np.ndarray, step: np.ndarray) -> np.ndarray:
         """The inverse depth (P,) after the step ``step`` (6,: metres, radians) whose flow is
         ``flow_prev`` (2P,)."""
-        if self.memory == 0 or self._num is None:
+        if self.memory == 0 or self._num is None:  # two views (the first step: seeds the sums)
             self.rho = two_view_inverse_depth(flow_prev, L_unit, step, self.rho,
                                               self.min_parallax_px, self.max_inverse_depth)
-            a = (L_unit[:, :3] @ step[:3]).reshape(-1, 2)
-            self._den = np.sum(a * a, axis=1)
-            self._num = self.rho * self._den
+            if self.memory > 0:
+                a = (L_unit[:, :3] @ step[:3]).reshape(-1, 2)
+                self._den = np.sum(a * a, axis=1)
+                self._num = self.rho * self._den
             return self.rho
         a = (L_unit[:, :3] @ step[:3]).reshape(-1, 2)
         b = (flow_prev - L_unit[:, 3:] @ step[3:]).reshape(-1, 2)

@@ -200,9 +200,8 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path,
                     "Eye-in-hand runs: steps at a joint limit, near a singular configuration, "
                     "with the twist scaled down and refused by differential IK")
     rows_34 = []
-    noisy = [c for c in noise_controllers if c in controllers]
-    keys = {(r["controller"], r["noise"]) for r in runs if r["controller"] in noisy}
-    for c, sigma in sorted(keys, key=lambda key: (noisy.index(key[0]), key[1])):
+    for c, sigma in [(c, sigma) for c in noise_controllers if c in controllers
+                     for sigma in sorted({r["noise"] for r in runs if r["controller"] == c})]:
         sel = [r for r in runs if r["controller"] == c and r["noise"] == sigma]
         converged = [r for r in sel if r["status"] == "converged"]
         rows_34.append([c, sigma, _mean([r["steps"] for r in converged]),
