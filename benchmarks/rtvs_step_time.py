@@ -3,8 +3,9 @@
 
 The whole step is one call of the law on a camera image: for the dense-flow phase the flow to
 the goal, the two-view flow depth, the interaction matrix and the DCEM step (RTVS) or the
-Levenberg-Marquardt solve (DFVS); the DCEM step alone also whitened (``rtvs-precond``); for the
-coarse phase SIFT detection, matching and the essential matrix instead of the flow to the goal."""
+Levenberg-Marquardt solve (DFVS); the DCEM step alone plain (the thesis) and whitened (the
+default); for the coarse phase SIFT detection, matching and the essential matrix instead of the
+flow to the goal."""
 
 import time
 
@@ -48,7 +49,7 @@ def main() -> None:
     for precondition in (False, True):
         controller = DcemController(DcemOptions(precondition=precondition))
         median, p90 = _median_ms(lambda c=controller: c.step(L, target), 500, warmup=50)
-        label = "whitened (rtvs-precond)" if precondition else "the method's"
+        label = "whitened (the default)" if precondition else "plain (the thesis)"
         print(f"RTVS DCEM step, {label} ({len(rows)} grid points): median {median:.3f} ms, "
               f"p90 {p90:.3f} ms")
     scale = np.full(6, 0.05)

@@ -3,8 +3,12 @@
 :class:`CameraOnArm` gives the camera's pose and 6-D Jacobian at a configuration and turns a
 camera twist into joint velocities with Drake's ``DoDifferentialInverseKinematics`` under the arm's
 position, velocity and acceleration limits: the joint velocity whose camera velocity has the
-twist's direction and comes as close to its size as the limits allow. Each step also reports what
-shaped it (a joint at its limit, a near-singular Jacobian, a scaled-down or refused twist).
+twist's direction and comes as close to its size as the limits allow. Where no joint velocity within
+the limits keeps the twist's direction (the twist turned faster than the joints can accelerate),
+the solver refuses it and the arm takes the joint velocity within the limits whose camera velocity
+is nearest the twist (:func:`nearest_feasible_velocity`) instead of stopping dead, which no arm
+can do in one step either. Each step also reports what shaped it (a joint at its limit, a
+near-singular Jacobian, a scaled-down or refused twist).
 """
 
 from __future__ import annotations
@@ -34,12 +38,46 @@ class ArmStep:
     delivered: float  # |J v| / |V|: the fraction of the twist the arm delivers (1 when V = 0)
     sigma_min: float  # the smallest singular value of the camera Jacobian at q
     at_limit: bool  # some joint of q_next within LIMIT_MARGIN of its position limit
-    refused: bool  # the solver found no solution (the arm holds still)
+    refused: bool  # no velocity within the limits keeps the twist's direction (v is the nearest)
 
     @property
     def events(self) -> np.ndarray:
         return np.array([self.at_limit, self.sigma_min < SINGULAR_TOLERANCE,
                          self.delivered < 0.99, self.refused], float)
+
+
+def velocity_bounds(q, v_previous, dt: float, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """The box of joint velocities the limits allow for one step of ``dt`` from ``q`` at
+    ``v_previous``: velocity limits, acceleration limits and staying inside the position limits
+    (the constraints of ``DoDifferentialInverseKinematics``). A joint moving too fast to stop
+    inside its position limit gets the hardest braking its acceleration limit allows."""
+    q, v_previous = np.asarray(q, float), np.asarray(v_previous, float)
+    accel_lo = v_previous - robot.acceleration_limit * dt
+    accel_hi = v_previous + robot.acceleration_limit * dt
+    other_lo = np.maximum(-robot.velocity_limit, (robot.position_lower - q) / dt)
+    other_hi = np.minimum(robot.velocity_limit, (robot.position_upper - q) / dt)
+    lo, hi = np.maximum(accel_lo, other_lo), np.minimum(accel_hi, other_hi)
+    empty = lo > hi
+    brake = np.where(accel_lo > other_hi, accel_lo, accel_hi)  # the accel bound nearest the rest
+    return np.where(empty, brake, lo), np.where(empty, brake, hi)
+
+
+def nearest_feasible_velocity(J: np.ndarray, V: np.ndarray, lower: np.ndarray,
+                              upper: np.ndarray, v_previous: np.ndarray) -> np.ndarray:
+    """argmin |J v - V|^2 (+ 1e-6 |v - v_previous|^2, which picks the smoothest of equally near
+    ones) over lower <= v <= upper: a box-constrained least-squares program."""
+    from pydrake.solvers import MathematicalProgram, Solve
+
+    n = J.shape[1]
+    prog = MathematicalProgram()
+    v = prog.NewContinuousVariables(n, "v")
+    prog.AddQuadraticCost(2 * (J.T @ J + 1e-6 * np.eye(n)),
+                          -2 * (J.T @ V + 1e-6 * v_previous), v, is_convex=True)
+    prog.AddBoundingBoxConstraint(lower, upper, v)
+    result = Solve(prog)
+    if not result.is_success():
+        raise RuntimeError(f"the nearest-velocity program failed: {result.get_solution_result()}")
+    return np.clip(result.GetSolution(v), lower, upper)
 
 
 class CameraOnArm:
@@ -96,8 +134,12 @@ class CameraOnArm:
         result = DoDifferentialInverseKinematics(q, np.asarray(v_previous, float), V, J,
                                                  self._parameters(dt))
         refused = result.joint_velocities is None
-        v = np.zeros_like(q) if refused else np.asarray(result.joint_velocities, float).ravel()
         r = self.robot
+        if refused:
+            v = nearest_feasible_velocity(J, V, *velocity_bounds(q, v_previous, dt, r),
+                                          np.asarray(v_previous, float))
+        else:
+            v = np.asarray(result.joint_velocities, float).ravel()
         q_next = np.clip(q + v * dt, r.position_lower, r.position_upper)
         size = float(np.linalg.norm(V))
         delivered = 1.0 if size < 1e-12 else float(np.linalg.norm(J @ v) / size)

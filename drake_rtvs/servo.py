@@ -38,9 +38,9 @@ class ServoOptions:
     depth: str = "flow-normalised"
     #: Flow depth over the recent steps, forgotten as the camera moves this fraction of the
     #: scene depth; 0: from the last two images alone (the thesis).
-    depth_memory: float = 0.0
+    depth_memory: float = 0.05
     flow: str = "dis"
-    dt: float = 0.1  # control period (s)
+    dt: float = 0.02  # control period (s); the thesis's loop ran at about 10 Hz (0.1 s)
     max_speed: float = 0.5  # m/s at |v| = 1
     max_rate: float = 0.5  # rad/s at |v| = 1
     max_steps: int = 3000
@@ -52,7 +52,7 @@ class ServoOptions:
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
-    dcem_precondition: bool = False
+    dcem_precondition: bool = True
     #: Converged once below the threshold and no 10% gain over this many steps (0: at the first
     #: crossing, the thesis).
     settle_steps: int = 30

@@ -99,6 +99,32 @@ def test_differential_ik_delivers_the_twist(robot):
     assert np.all(np.abs(step.v) <= arm.velocity_limit + 1e-9)
 
 
+@pytest.mark.parametrize("robot", ["panda", "ur5e"])
+def test_a_twist_too_sharp_to_follow_gets_the_nearest_velocity_not_a_dead_stop(robot):
+    """The twist reverses while the arm moves fast: no joint velocity within the acceleration
+    limits keeps its direction, so the solver refuses it; the arm then brakes within its limits
+    and comes nearer the twist than braking alone, instead of jumping to rest."""
+    from drake_base.robots import get_robot
+    from drake_rtvs.eye_in_hand import velocity_bounds
+
+    arm = get_robot(robot)
+    camera = camera_kinematics(robot, X_FC)
+    q = arm.nominal_q + 0.1
+    twist = np.array([0.05, -0.02, 0.03, 0.1, 0.0, -0.05])
+    dt = 0.02
+    v_fast = camera.step(q, np.zeros_like(q), 10 * twist, 1.0).v  # moving along the twist
+    step = camera.step(q, v_fast, -twist, dt)
+    assert step.refused
+    lower, upper = velocity_bounds(q, v_fast, dt, arm)
+    assert np.all(step.v >= lower - 1e-9) and np.all(step.v <= upper + 1e-9)
+    assert np.all(np.abs(step.v - v_fast) <= arm.acceleration_limit * dt + 1e-9)
+    _, J = camera.pose_and_jacobian(q)
+    R = camera.pose(q)[:3, :3]
+    V = -np.r_[R @ twist[3:], R @ twist[:3]]
+    brake = v_fast - np.clip(v_fast, -arm.acceleration_limit * dt, arm.acceleration_limit * dt)
+    assert np.linalg.norm(J @ step.v - V) < np.linalg.norm(J @ brake - V)
+
+
 def test_differential_ik_stops_at_the_joint_limit(panda):
     """A twist that drives joint 7 past its limit: the arm stops at it, reports it, and
     delivers less than asked; q never leaves the limits."""
@@ -180,9 +206,11 @@ def test_servo_cli_eye_in_hand(tmp_path):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_rtvs_converges_eye_in_hand(seed):
     """The default loop with the camera on the Panda, starting 0.05 rad from joint 7's limit,
-    three seeds, a budget over twice the slowest run measured (293, 301 and 222 steps for seeds
+    three seeds, a budget over twice the slowest run measured (MEASURED steps for seeds
     0, 1, 2 in results/rtvs_eye_in_hand): within 1 cm and 0.5 degree by forward kinematics of
-    the final q, the joint limits never exceeded."""
+    the final q, the joint limits never exceeded, the acceleration limits kept at every step
+    (a refused twist, turning faster than the joints can follow, gets the nearest feasible
+    velocity: at most 2% of the steps)."""
     scene = load_scene("desk_panda_limit")
     run = run_servo(scene, ServoOptions(controller="rtvs", seed=seed, max_steps=700))
     assert run.status == "converged"
@@ -191,5 +219,9 @@ def test_rtvs_converges_eye_in_hand(seed):
     assert t <= 0.01 and r <= 0.5
     from drake_base.robots import get_robot
 
-    assert get_robot("panda").within_limits(run.q)
-    assert run.meta["arm_events"]["refused_steps"] == 0
+    panda = get_robot("panda")
+    assert panda.within_limits(run.q)
+    dt = ServoOptions().dt
+    v = np.vstack([np.zeros(7), np.diff(run.q, axis=0) / dt])
+    assert np.all(np.abs(np.diff(v, axis=0)) <= panda.acceleration_limit * dt * (1 + 1e-6) + 1e-9)
+    assert run.meta["arm_events"]["refused_steps"] <= 0.02 * run.steps

@@ -26,17 +26,17 @@ def test_noisy_rows_of_table_3_4_per_controller(tmp_path):
 
     from drake_rtvs.reports.benchmark import run_benchmark
 
-    with pytest.raises(ValueError, match="dfvs-multiview.*not among the controllers"):
+    with pytest.raises(ValueError, match="dfvs-two-view.*not among the controllers"):
         run_benchmark(["gallery_easy"], ["dfvs"], tmp_path / "bad", noise=[0.05],
-                      noise_controllers=["dfvs-multiview"], max_steps=3, workers=1)
+                      noise_controllers=["dfvs-two-view"], max_steps=3, workers=1)
     assert not (tmp_path / "bad").exists()
-    result = run_benchmark(["gallery_easy"], ["dfvs-multiview"], tmp_path, noise=[0.05],
-                           noise_controllers=["dfvs-multiview"], max_steps=3, workers=1)
+    result = run_benchmark(["gallery_easy"], ["dfvs-two-view"], tmp_path, noise=[0.05],
+                           noise_controllers=["dfvs-two-view"], max_steps=3, workers=1)
     assert sorted(r["noise"] for r in result["runs"]) == [0.0, 0.05]
     with open(tmp_path / "table_3_4.csv") as f:
         rows = list(csv.DictReader(f))
     assert [(r["controller"], float(r["noise_sigma"])) for r in rows] == [
-        ("dfvs-multiview", 0.0), ("dfvs-multiview", 0.05)]
+        ("dfvs-two-view", 0.0), ("dfvs-two-view", 0.05)]
 
 
 def test_benchmark_resumes_from_finished_runs(tmp_path):

@@ -5,24 +5,21 @@ from __future__ import annotations
 #: The controllers; ``rtvs`` is the method, the others the thesis's baselines (Table 3.2).
 CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
 
-#: The thesis's configuration of the loop: dense flow alone, the best DCEM sample applied, and
-#: stopping at the first photometric error below the threshold.
-THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0}
+#: The thesis's configuration of the loop: dense flow alone, plain DCEM with its best sample
+#: applied, the depth from the last two images, a 0.1 s period, and stopping at the first
+#: photometric error below the threshold.
+THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt": 0.1,
+          "dcem_precondition": False, "depth_memory": 0.0}
 
-#: The multi-view flow depth of the ``*-multiview`` rows: forgotten as the camera moves 5% of the
-#: scene depth (``ServoOptions.depth_memory``).
-MULTIVIEW_DEPTH_MEMORY = 0.05
-
-#: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (coarse
-#: phase on SIFT matches, DCEM's mean velocity, settling), the thesis's RTVS and DFVS, one row
-#: per addition (``rtvs-no-coarse``: mean velocity, no coarse phase; ``rtvs-best``: coarse phase,
-#: best sample; ``rtvs-orb``: the coarse phase on ORB instead of SIFT matches, a fifth of the
-#: detection time; ``rtvs-multiview`` / ``dfvs-multiview``: the flow depth accumulated over the
-#: recent steps instead of the last two images, which actuation noise corrupts; ``rtvs-precond``:
-#: DCEM sampling and training in whitened velocity coordinates; ``rtvs-50hz``: both, and a
-#: 0.02 s control period instead of 0.1 s, so a period of actuation noise moves the camera a
-#: fifth as far), and the depth ablations (raw flow depth without eq. 3.7, true depth, an
-#: oracle).
+#: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (a 0.02 s
+#: control period, coarse phase on SIFT matches, DCEM whitened and its mean velocity applied,
+#: the multi-view flow depth, settling), the thesis's RTVS and DFVS (0.1 s, dense flow alone,
+#: plain DCEM's best sample, two-view depth, the first crossing), one row per addition, each
+#: the default without it (``rtvs-10hz``: a 0.1 s period; ``rtvs-no-precond``: plain DCEM;
+#: ``rtvs-two-view`` / ``dfvs-two-view``: the depth from the last two images; ``rtvs-no-coarse``:
+#: no coarse phase; ``rtvs-best``: the best sample applied; ``rtvs-orb``: the coarse phase on ORB
+#: instead of SIFT matches, a fifth of the detection time), and the depth ablations (raw flow
+#: depth without eq. 3.7, true depth, an oracle).
 VARIANTS = {name: {"controller": name} for name in CONTROLLER_NAMES}
 VARIANTS.update({
     "rtvs-thesis": {"controller": "rtvs", **THESIS},
@@ -30,11 +27,16 @@ VARIANTS.update({
     "rtvs-best": {"controller": "rtvs", "dcem_velocity": "best"},
     "rtvs-orb": {"controller": "rtvs", "front_end": "orb-coarse"},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
-    "rtvs-multiview": {"controller": "rtvs", "depth_memory": MULTIVIEW_DEPTH_MEMORY},
-    "dfvs-multiview": {"controller": "dfvs", "depth_memory": MULTIVIEW_DEPTH_MEMORY},
-    "rtvs-precond": {"controller": "rtvs", "dcem_precondition": True},
-    "rtvs-50hz": {"controller": "rtvs", "dcem_precondition": True,
-                  "depth_memory": MULTIVIEW_DEPTH_MEMORY, "dt": 0.02},
+    "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
+    "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},
+    "rtvs-two-view": {"controller": "rtvs", "depth_memory": 0.0},
+    "dfvs-two-view": {"controller": "dfvs", "depth_memory": 0.0},
+    # The rows of results/rtvs/{multiview,precond,rate50}, measured before these became the
+    # default, kept under their names so those commands still reproduce them.
+    "rtvs-multiview": {"controller": "rtvs", "dt": 0.1, "dcem_precondition": False},
+    "dfvs-multiview": {"controller": "dfvs", "dt": 0.1},
+    "rtvs-precond": {"controller": "rtvs", "dt": 0.1, "depth_memory": 0.0},
+    "rtvs-50hz": {"controller": "rtvs"},
     "rtvs-raw": {"controller": "rtvs", "depth": "flow"},
     "rtvs-true": {"controller": "rtvs", "depth": "true"},
 })
