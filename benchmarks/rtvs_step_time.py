@@ -2,10 +2,10 @@
 ``python benchmarks/rtvs_step_time.py``.
 
 The whole step is one call of the law on a camera image: for the dense-flow phase the flow to
-the goal, the two-view flow depth, the interaction matrix and the DCEM step (RTVS) or the
+the goal, the flow depth, the interaction matrix and the DCEM step (RTVS) or the
 Levenberg-Marquardt solve (DFVS); the DCEM step alone plain (the thesis) and whitened (the
 default); for the coarse phase SIFT detection, matching and the essential matrix instead of the
-flow to the goal."""
+flow to the goal; the law with the default options (``ServoOptions``)."""
 
 import time
 
@@ -19,7 +19,7 @@ from drake_rtvs.perception.flow import make_flow
 from drake_rtvs.perception.interaction import interaction_matrix, pixel_grid
 from drake_rtvs.scenes.scene import load_scene
 from drake_rtvs.scenes.scene_builder import intrinsics
-from drake_rtvs.servo import render_at
+from drake_rtvs.servo import ServoOptions, render_at
 
 
 def _median_ms(fn, repeats: int, warmup: int = 5) -> tuple[float, float]:
@@ -52,12 +52,16 @@ def main() -> None:
         label = "whitened (the default)" if precondition else "plain (the thesis)"
         print(f"RTVS DCEM step, {label} ({len(rows)} grid points): median {median:.3f} ms, "
               f"p90 {p90:.3f} ms")
-    scale = np.full(6, 0.05)
+    defaults = ServoOptions()
+    scale = np.r_[np.full(3, defaults.max_speed), np.full(3, defaults.max_rate)] * defaults.dt
     for name in ("rtvs", "dfvs"):
         for front_end in ("flow", "sift-coarse"):
-            law = make_law(name, k, goal, scale, LawOptions(front_end=front_end))
-            law(first)  # the first call has no previous image (no two-view depth)
-            law.last_step = scale * 0.2  # a move, so each timed call runs the two-view depth
+            dcem = DcemOptions(apply=defaults.dcem_velocity,
+                               precondition=defaults.dcem_precondition)
+            law = make_law(name, k, goal, scale, LawOptions(
+                front_end=front_end, depth_memory=defaults.depth_memory, dcem=dcem))
+            law(first)  # the first call has no previous image (no flow depth)
+            law.last_step = scale * 0.2  # a move, so each timed call updates the flow depth
 
             def call(law=law, front_end=front_end):
                 law.phase = "fine" if front_end == "flow" else "coarse"

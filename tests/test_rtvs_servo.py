@@ -105,14 +105,12 @@ def test_rtvs_converges_on_easy_scene(seed):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_rtvs_50hz_converges_under_actuation_noise(seed):
-    """The ``rtvs-50hz`` row (whitened DCEM, multi-view depth, a 0.02 s period) with sigma = 0.05
+def test_rtvs_converges_under_actuation_noise(seed):
+    """The default loop (whitened DCEM, multi-view depth, a 0.02 s period) with sigma = 0.05
     m/s and rad/s of actuation noise per axis, three seeds, a budget over twice the slowest
     measured (121, 198 and 108 steps for seeds 0, 1, 2), within 2 cm / 1 degree."""
-    from drake_rtvs.control.registry import VARIANTS
-
-    run = run_servo(load_scene("gallery_easy"), ServoOptions(
-        **VARIANTS["rtvs-50hz"], noise=0.05, seed=seed, max_steps=400))
+    run = run_servo(load_scene("gallery_easy"), ServoOptions(noise=0.05, seed=seed,
+                                                             max_steps=400))
     assert run.status == "converged"
     assert run.final_translation_error < 0.02 and run.final_rotation_error_deg < 1.0
     assert np.all(np.abs(run.velocity[:, :3]) <= 0.5 + 1e-9)

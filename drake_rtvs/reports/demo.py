@@ -38,7 +38,7 @@ def run_demo(out_dir, scene: str = "gallery_easy", max_steps: int = 800) -> dict
               "control+flow_ms", "compute_s", "path_m"]
     write_table(out / "comparison", header, rows, f"RTVS against DFVS on {scene}")
     print(to_markdown(header, rows))
-    write_run_html(sc, runs["rtvs"].X_WC, out / "replay_rtvs.html", 0.1)
+    write_run_html(sc, runs["rtvs"].X_WC, out / "replay_rtvs.html", ServoOptions().dt)
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, run in runs.items():
         ax.plot(run.photometric_error, label=f"{name} ({run.status})")
