@@ -5,8 +5,8 @@ A perfect controller would put the camera back on the goal after every step, and
 the next control period (sigma per axis, m/s and rad/s; ``--dt``, by default the loop's) would
 move it off again: its error after each step is one period of noise from the goal. This renders
 the goal image moved by ``--samples`` such draws per scene and sigma and reports the
-photometric error's median and the share of draws below the convergence threshold. Where that share is small, no
-controller converges by the threshold at that noise, whatever its gain."""
+photometric error's median and the share of draws below the convergence threshold. Where that
+share is small, no controller converges by the threshold at that noise, whatever its gain."""
 
 from __future__ import annotations
 
