@@ -126,7 +126,12 @@ def _cmd_reproduce(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from drake_rtvs.control.dcem import APPLY_MODES
     from drake_rtvs.control.laws import FRONT_ENDS
-    from drake_rtvs.control.registry import CONTROLLER_NAMES, VARIANTS
+    from drake_rtvs.control.registry import (
+        BENCHMARK_ROWS,
+        CONTROLLER_NAMES,
+        EARLIER_ROWS,
+        VARIANTS,
+    )
     from drake_rtvs.perception.flow_depth import DEPTH_MODES
     from drake_rtvs.servo import ServoOptions
 
@@ -189,8 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "or with --eye-in-hand every shipped eye-in-hand scene)")
     p.add_argument("--eye-in-hand", action="store_true",
                    help="without --scenes: the shipped eye-in-hand scenes (camera on an arm)")
-    p.add_argument("--controllers", nargs="+", default=list(VARIANTS), choices=list(VARIANTS),
-                   help="benchmark rows (rtvs-raw / rtvs-true: depth ablations)")
+    p.add_argument("--controllers", nargs="+", default=list(BENCHMARK_ROWS),
+                   choices=list(VARIANTS),
+                   help="benchmark rows (rtvs-raw / rtvs-true: depth ablations; "
+                        f"{', '.join(EARLIER_ROWS)}: rows of earlier results, not run by "
+                        "default)")
     p.add_argument("--out-dir", default="out/rtvs_benchmark",
                    help="folder for the tables and figures")
     p.add_argument("--noise", type=nonnegative_float, nargs="+", default=[0.05, 0.1],

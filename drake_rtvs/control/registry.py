@@ -31,15 +31,22 @@ VARIANTS.update({
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},
     "rtvs-two-view": {"controller": "rtvs", "depth_memory": 0.0},
     "dfvs-two-view": {"controller": "dfvs", "depth_memory": 0.0},
-    # The rows of results/rtvs/{multiview,precond,rate50}, measured before these became the
-    # default, kept under their names so those commands still reproduce them.
+    "rtvs-raw": {"controller": "rtvs", "depth": "flow"},
+    "rtvs-true": {"controller": "rtvs", "depth": "true"},
+})
+
+#: The rows of results/rtvs/{multiview,precond,rate50}, measured before their additions became
+#: the default, kept under their names so those commands still reproduce them; not among
+#: :data:`BENCHMARK_ROWS` (``rtvs-50hz`` is now ``rtvs`` itself).
+EARLIER_ROWS = {
     "rtvs-multiview": {"controller": "rtvs", "dt": 0.1, "dcem_precondition": False},
     "dfvs-multiview": {"controller": "dfvs", "dt": 0.1},
     "rtvs-precond": {"controller": "rtvs", "dt": 0.1, "depth_memory": 0.0},
     "rtvs-50hz": {"controller": "rtvs"},
-    "rtvs-raw": {"controller": "rtvs", "depth": "flow"},
-    "rtvs-true": {"controller": "rtvs", "depth": "true"},
-})
+}
+#: The benchmark's rows by default.
+BENCHMARK_ROWS = tuple(VARIANTS)
+VARIANTS.update(EARLIER_ROWS)
 
 
 def law_class(name: str) -> type:
