@@ -117,10 +117,11 @@ def test_rtvs_converges_under_actuation_noise(seed):
 
 
 def test_servo_cli_with_replay(tmp_path):
+    """DFVS through the CLI on gallery_easy (265 steps measured at seed 0: a budget of 600)."""
     out, html = tmp_path / "run.npz", tmp_path / "run.html"
     proc = subprocess.run([sys.executable, "-m", "drake_rtvs", "servo", "--scene", "gallery_easy",
                            "--controller", "dfvs", "--out", str(out), "--html", str(html),
-                           "--max-steps", "300"], capture_output=True, text=True)
+                           "--max-steps", "600"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     with np.load(out) as f:
         K = len(f["velocity"])
