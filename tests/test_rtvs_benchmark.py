@@ -11,7 +11,8 @@ def test_benchmark_writes_every_table(tmp_path):
     result = run_benchmark(["gallery_easy", "desk_ur5e_close"], ["dfvs"], tmp_path, noise=0.0,
                            max_steps=3, workers=1)
     assert [r["steps"] for r in result["runs"]] == [3, 3]
-    for name in ("table_3_1", "table_3_2", "table_3_3", "table_3_4", "runs", "arm_events"):
+    for name in ("table_3_1", "table_3_2", "table_3_3", "table_3_4", "runs", "rows",
+                 "arm_events"):
         assert (tmp_path / f"{name}.csv").exists() and (tmp_path / f"{name}.md").exists()
     for name in ("fig_3_3_error_vs_time", "fig_3_5_error_images", "fig_3_6_trajectories"):
         assert (tmp_path / f"{name}.png").exists()
@@ -37,6 +38,12 @@ def test_noisy_rows_of_table_3_4_per_controller(tmp_path):
         rows = list(csv.DictReader(f))
     assert [(r["controller"], float(r["noise_sigma"])) for r in rows] == [
         ("dfvs-two-view", 0.0), ("dfvs-two-view", 0.05)]
+    with open(tmp_path / "rows.csv") as f:
+        rows = list(csv.DictReader(f))
+    # Three steps from 0.4 m away: neither run converged nor ended within 2 cm.
+    assert [(r["controller"], float(r["noise"]), r["converged"], r["within_2cm_1deg"])
+            for r in rows] == [("dfvs-two-view", 0.0, "0/1", "0/1"),
+                               ("dfvs-two-view", 0.05, "0/1", "0/1")]
 
 
 def test_benchmark_resumes_from_finished_runs(tmp_path):

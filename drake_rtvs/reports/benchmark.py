@@ -212,6 +212,7 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path,
     write_table(out / "table_3_4", ["controller", "noise_sigma", "iterations", "iterations_to_500",
                                     "total_time_s", "final_t_m", "final_r_deg", "converged"],
                 rows_34, f"Table 3.4: without and with actuation noise (sigma = {noise})")
+    _write_rows(runs, controllers, out)
     rows_31 = [[d["scene"], d["raw"], d["normalised"]] for d in depth]
     write_table(out / "table_3_1", ["scene", "mse_flow_depth", "mse_normalised"], rows_31,
                 "Table 3.1: scale-aligned MSE of the inverse-depth proxy (1/m^2)")
@@ -220,6 +221,32 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path,
                                              "total_s", "t_m", "r_deg", "converged"], rows_34),
                               ("Table 3.1", ["scene", "raw", "normalised"], rows_31)):
         print(f"\n{title}\n" + to_markdown(head, rows))
+
+
+#: The final pose error each run is held to (m, deg): the thesis's mean, 2 cm / 0.59 deg,
+#: rounded up.
+WITHIN = (0.02, 1.0)
+
+
+def _write_rows(runs, controllers, out: Path) -> None:
+    """``rows``: each row and sigma at a glance: runs converged, runs ending within
+    :data:`WITHIN` of the goal (converged or not), mean steps to settle and to the first
+    pe < 500 and the worst final error over the converged runs."""
+    rows = []
+    for c in controllers:
+        for sigma in sorted({r["noise"] for r in runs if r["controller"] == c}):
+            sel = [r for r in runs if r["controller"] == c and r["noise"] == sigma]
+            converged = [r for r in sel if r["status"] == "converged"]
+            within = [r for r in sel if r["final_t"] <= WITHIN[0] and r["final_r"] <= WITHIN[1]]
+            rows.append([c, sigma, f"{len(converged)}/{len(sel)}", f"{len(within)}/{len(sel)}",
+                         _mean([r["steps"] for r in converged]),
+                         _mean([r["steps_to_threshold"] for r in converged]),
+                         max((r["final_t"] for r in converged), default=float("nan")),
+                         max((r["final_r"] for r in converged), default=float("nan"))])
+    write_table(out / "rows", ["controller", "noise", "converged", "within_2cm_1deg",
+                               "steps", "steps_to_500", "worst_final_t_m", "worst_final_r_deg"],
+                rows, "Every row: runs converged, runs within 2 cm and 1 deg of the goal, mean "
+                      "steps (converged), worst final error (converged)")
 
 
 def _figures(runs, controllers, scenes, out: Path) -> None:
