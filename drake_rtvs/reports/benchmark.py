@@ -161,7 +161,10 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path,
     rows_32, rows_33 = [], []
     for c in controllers:
         sel = [r for r in clean if r["controller"] == c]
-        t_ctl = np.concatenate([r["t_control"] for r in sel]) if sel else np.zeros(0)
+        # The controller's time over the steps it ran (a coarse-phase step has none: its
+        # pose estimate from the matches is the front end's, in t_flow).
+        t_ctl = (np.concatenate([r["t_control"][r["t_control"] > 0] for r in sel]) if sel
+                 else np.zeros(0))
         t_all = np.concatenate([r["t_control"] + r["t_flow"] for r in sel]) if sel else t_ctl
         converged = [r for r in sel if r["status"] == "converged"]
         rows_32.append([c, float(np.median(t_ctl)) if len(t_ctl) else float("nan"),
@@ -176,8 +179,9 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path,
                         _mean([r["final_r"] for r in converged]),
                         _mean([r["length"] for r in converged]), f"{len(converged)}/{len(sel)}"])
     write_table(out / "table_3_2", header, rows_32,
-                "Table 3.2: per-step time (median, s), iterations and total time (mean over "
-                "converged scenes), converged scenes")
+                "Table 3.2: per-step time (median, s; without flow: over the steps the "
+                "controller ran), iterations and total time (mean over converged scenes), "
+                "converged scenes")
     header_33 = ["controller", "initial_t_m", "initial_r_deg", "final_t_m", "final_r_deg",
                  "trajectory_m", "converged"]
     write_table(out / "table_3_3", header_33, rows_33,
