@@ -273,6 +273,8 @@ def _figures(runs, controllers, scenes, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     clean = [r for r in runs if r["noise"] == 0.0]
+    palette = plt.get_cmap("tab10" if len(controllers) <= 10 else "tab20")
+    color = {c: palette(i % palette.N) for i, c in enumerate(controllers)}  # one per row
     shown = scenes[:2]
     fig, axes = plt.subplots(1, len(shown), figsize=(6 * len(shown), 4), squeeze=False)
     for ax, scene in zip(axes[0], shown):
@@ -281,7 +283,8 @@ def _figures(runs, controllers, scenes, out: Path) -> None:
                 continue
             t = np.concatenate([[0.0], np.cumsum(r["t_control"] + r["t_flow"])])
             e = r["photometric_error"][: len(t)]
-            ax.plot(t[: len(e)], e, label=f"{r['controller']} ({r['status']})")
+            ax.plot(t[: len(e)], e, label=f"{r['controller']} ({r['status']})",
+                    color=color.get(r["controller"]))
         ax.axhline(CONVERGED, color="k", ls="--", lw=0.8)
         ax.set_xlabel("controller + flow time (s)")
         ax.set_ylabel("photometric error")
@@ -299,7 +302,8 @@ def _figures(runs, controllers, scenes, out: Path) -> None:
         for r in clean:
             if r["scene"] == scene:
                 p = r["X_WC"][:, :3, 3]
-                ax.plot(p[:, 0], p[:, 1], p[:, 2], label=r["controller"], lw=1)
+                ax.plot(p[:, 0], p[:, 1], p[:, 2], label=r["controller"], lw=1,
+                        color=color.get(r["controller"]))
         ax.set_title(scene, fontsize=9)
         if i == 0:
             ax.legend(fontsize=6)
