@@ -89,8 +89,8 @@ def _servo_gallery(seed: int):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_rtvs_converges_on_easy_scene(seed):
-    """The default loop on three seeds, with a budget over twice the slowest measured (229, 182
-    and 218 steps for seeds 0, 1, 2 in results/rtvs), within 2 cm / 1 degree; the same run
+    """The default loop on three seeds, with a budget over twice the slowest measured (329, 392
+    and 339 steps for seeds 0, 1, 2 in results/rtvs), within 2 cm / 1 degree; the same run
     twice is the same, bit for bit."""
     run = _servo_gallery(seed)
     assert run.status == "converged"
