@@ -206,11 +206,11 @@ def test_servo_cli_eye_in_hand(tmp_path):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_rtvs_converges_eye_in_hand(seed):
     """The default loop with the camera on the Panda, starting 0.05 rad from joint 7's limit,
-    three seeds, a budget over twice the slowest run measured (MEASURED steps for seeds
+    three seeds, a budget over twice the slowest run measured (306, 314 and 270 steps for seeds
     0, 1, 2 in results/rtvs_eye_in_hand): within 1 cm and 0.5 degree by forward kinematics of
     the final q, the joint limits never exceeded, the acceleration limits kept at every step
     (a refused twist, turning faster than the joints can follow, gets the nearest feasible
-    velocity: at most 2% of the steps)."""
+    velocity: at most 3% of the steps, twice the 1.3% measured)."""
     scene = load_scene("desk_panda_limit")
     run = run_servo(scene, ServoOptions(controller="rtvs", seed=seed, max_steps=700))
     assert run.status == "converged"
@@ -224,4 +224,4 @@ def test_rtvs_converges_eye_in_hand(seed):
     dt = ServoOptions().dt
     v = np.vstack([np.zeros(7), np.diff(run.q, axis=0) / dt])
     assert np.all(np.abs(np.diff(v, axis=0)) <= panda.acceleration_limit * dt * (1 + 1e-6) + 1e-9)
-    assert run.meta["arm_events"]["refused_steps"] <= 0.02 * run.steps
+    assert run.meta["arm_events"]["refused_steps"] <= 0.03 * run.steps
