@@ -12,7 +12,7 @@ def test_benchmark_writes_every_table(tmp_path):
                            max_steps=3, workers=1)
     assert [r["steps"] for r in result["runs"]] == [3, 3]
     for name in ("table_3_1", "table_3_2", "table_3_3", "table_3_4", "runs", "rows",
-                 "arm_events"):
+                 "time_breakdown", "arm_events"):
         assert (tmp_path / f"{name}.csv").exists() and (tmp_path / f"{name}.md").exists()
     for name in ("fig_3_3_error_vs_time", "fig_3_5_error_images", "fig_3_6_trajectories"):
         assert (tmp_path / f"{name}.png").exists()

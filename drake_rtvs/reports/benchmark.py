@@ -217,6 +217,7 @@ def _tables(runs, depth, controllers, scenes, noise, out: Path,
                                     "total_time_s", "final_t_m", "final_r_deg", "converged"],
                 rows_34, f"Table 3.4: without and with actuation noise (sigma = {noise})")
     _write_rows(runs, controllers, out)
+    _write_time_breakdown(clean, controllers, out)
     rows_31 = [[d["scene"], d["raw"], d["normalised"]] for d in depth]
     write_table(out / "table_3_1", ["scene", "mse_flow_depth", "mse_normalised"], rows_31,
                 "Table 3.1: scale-aligned MSE of the inverse-depth proxy (1/m^2)")
@@ -251,6 +252,28 @@ def _write_rows(runs, controllers, out: Path) -> None:
                                "steps", "steps_to_500", "worst_final_t_m", "worst_final_r_deg"],
                 rows, "Every row: runs converged, runs within 2 cm and 1 deg of the goal, mean "
                       "steps (converged), worst final error (converged)")
+
+
+def _write_time_breakdown(clean, controllers, out: Path) -> None:
+    """``time_breakdown``: where each row's compute time went, summed over its noise-free runs
+    on the scenes every row converged on: the coarse phase's steps (feature matches and the
+    pose estimate, no controller time) and the dense-flow steps (flow and controller)."""
+    both = set.intersection(*({r["scene"] for r in clean if r["controller"] == c
+                               and r["status"] == "converged"} for c in controllers))
+    rows = []
+    for c in controllers:
+        sel = [r for r in clean if r["controller"] == c and r["scene"] in both]
+        t_ctl = np.concatenate([r["t_control"] for r in sel]) if sel else np.zeros(0)
+        t_flow = np.concatenate([r["t_flow"] for r in sel]) if sel else np.zeros(0)
+        coarse = (t_ctl == 0) & (t_flow > 0)
+        dense = t_ctl > 0
+        rows.append([c, len(sel), int(coarse.sum()), float(t_flow[coarse].sum()),
+                     int(dense.sum()), float(t_flow[dense].sum()), float(t_ctl[dense].sum()),
+                     float(t_ctl.sum() + t_flow.sum())])
+    write_table(out / "time_breakdown", ["controller", "scenes", "coarse_steps", "coarse_s",
+                                         "dense_steps", "dense_flow_s", "dense_control_s",
+                                         "total_s"], rows,
+                f"Compute time over the {len(both)} scenes every row converged on (noise-free)")
 
 
 def _figures(runs, controllers, scenes, out: Path) -> None:
