@@ -125,6 +125,25 @@ def test_a_twist_too_sharp_to_follow_gets_the_nearest_velocity_not_a_dead_stop(r
     assert np.linalg.norm(J @ step.v - V) < np.linalg.norm(J @ brake - V)
 
 
+def test_velocity_bounds_brake_hardest_where_a_joint_cannot_stop_in_time(panda):
+    """The box of one step's joint velocities: the velocity, acceleration and position limits
+    intersected; a joint too fast to stay inside its position limit gets the hardest braking its
+    acceleration limit allows, both bounds equal."""
+    from drake_rtvs.eye_in_hand import velocity_bounds
+
+    dt = 0.02
+    q = panda.nominal_q.copy()
+    v = np.zeros(7)
+    q[6] = panda.position_upper[6] - 0.001  # 1 mm of travel left
+    v[6] = 2.0  # rad/s toward it: stopping takes 2 / 20 = 0.1 s, far more than 1 mm allows
+    lower, upper = velocity_bounds(q, v, dt, panda)
+    brake = v[6] - panda.acceleration_limit[6] * dt
+    assert lower[6] == upper[6] == pytest.approx(brake)
+    free = np.arange(6)  # the joints at rest: +-a dt around 0, inside the other limits
+    np.testing.assert_allclose(upper[free], panda.acceleration_limit[free] * dt)
+    np.testing.assert_allclose(lower[free], -panda.acceleration_limit[free] * dt)
+
+
 def test_differential_ik_stops_at_the_joint_limit(panda):
     """A twist that drives joint 7 past its limit: the arm stops at it, reports it, and
     delivers less than asked; q never leaves the limits."""
