@@ -13,7 +13,6 @@ import numpy as np
 import torch
 
 from drake_rtvs.control.dcem import DcemController, DcemOptions
-from drake_rtvs.control.laws import LawOptions
 from drake_rtvs.control.registry import make_law
 from drake_rtvs.perception.flow import make_flow
 from drake_rtvs.perception.interaction import interaction_matrix, pixel_grid
@@ -52,14 +51,10 @@ def main() -> None:
         label = "whitened (the default)" if precondition else "plain (the thesis)"
         print(f"RTVS DCEM step, {label} ({len(rows)} grid points): median {median:.3f} ms, "
               f"p90 {p90:.3f} ms")
-    defaults = ServoOptions()
-    scale = np.r_[np.full(3, defaults.max_speed), np.full(3, defaults.max_rate)] * defaults.dt
+    scale = ServoOptions().step_scale
     for name in ("rtvs", "dfvs"):
         for front_end in ("flow", "sift-coarse"):
-            dcem = DcemOptions(apply=defaults.dcem_velocity,
-                               precondition=defaults.dcem_precondition)
-            law = make_law(name, k, goal, scale, LawOptions(
-                front_end=front_end, depth_memory=defaults.depth_memory, dcem=dcem))
+            law = make_law(name, k, goal, scale, ServoOptions(front_end=front_end).law_options())
             law(first)  # the first call has no previous image (no flow depth)
             law.last_step = scale * 0.2  # a move, so each timed call updates the flow depth
 

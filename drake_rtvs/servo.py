@@ -57,6 +57,18 @@ class ServoOptions:
     #: crossing, the thesis).
     settle_steps: int = 30
 
+    @property
+    def step_scale(self) -> np.ndarray:
+        """The camera motion (m, m, m, rad, rad, rad) of one period at |v| = 1."""
+        return np.r_[np.full(3, self.max_speed), np.full(3, self.max_rate)] * self.dt
+
+    def law_options(self) -> LawOptions:
+        """The control law's options for these loop options."""
+        return LawOptions(depth=self.depth, depth_memory=self.depth_memory, flow=self.flow,
+                          seed=self.seed, front_end=self.front_end,
+                          dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
+                                           precondition=self.dcem_precondition))
+
 
 @dataclass(kw_only=True)
 class ServoRun:
@@ -156,17 +168,12 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
     builder.Connect(to_pose.get_output_port(),
                     scene_graph.get_source_pose_port(plant.get_source_id()))
     c = scene.config.camera
-    step_scale = np.r_[np.full(3, options.max_speed), np.full(3, options.max_rate)] * options.dt
+    step_scale = options.step_scale
     kwargs = dict(options.law_kwargs)
     if options.controller == "photovs" and goal_depth is not None:
         kwargs.setdefault("goal_depth", float(np.median(goal_depth[np.isfinite(goal_depth)])))
-    law_options = LawOptions(depth=options.depth, depth_memory=options.depth_memory,
-                             flow=options.flow, seed=options.seed,
-                             front_end=options.front_end,
-                             dcem=DcemOptions(seed=options.seed, apply=options.dcem_velocity,
-                                             precondition=options.dcem_precondition))
-    law = make_law(options.controller, intrinsics(scene), goal_image, step_scale, law_options,
-                   **kwargs)
+    law = make_law(options.controller, intrinsics(scene), goal_image, step_scale,
+                   options.law_options(), **kwargs)
     controller = builder.AddNamedSystem("controller", VisualServoController(
         law=law, goal_image=goal_image, dt=options.dt, velocity_scale=step_scale / options.dt,
         max_steps=options.max_steps, width=c.width, height=c.height,

@@ -37,6 +37,30 @@ def normalise(inverse_depth: np.ndarray, nu: float = NU) -> np.ndarray:
     return median * sigmoid_squash(rho / median, nu) / sigmoid_squash(1.0, nu)
 
 
+def parallax_sums(flow_prev: np.ndarray, L_unit: np.ndarray,
+                  step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per point a . b and |a|^2 (P,) for one step: a the predicted translational flow at unit
+    inverse depth, b the measured flow ``flow_prev`` (2P,) minus the rotational flow of ``step``
+    (6,: metres and radians); the least-squares inverse depth is a . b / |a|^2."""
+    a = (L_unit[:, :3] @ step[:3]).reshape(-1, 2)  # translational flow at rho = 1
+    b = (flow_prev - L_unit[:, 3:] @ step[3:]).reshape(-1, 2)  # measured minus rotational
+    return np.sum(a * b, axis=1), np.sum(a * a, axis=1)
+
+
+def inverse_depth_from_sums(ab: np.ndarray, aa: np.ndarray, previous: np.ndarray | None = None,
+                            min_parallax_px: float = 0.5,
+                            max_inverse_depth: float = 20.0) -> np.ndarray:
+    """ab / aa, clipped to [0, ``max_inverse_depth``]; a point with aa below
+    ``min_parallax_px``^2 carries no depth information and keeps its ``previous`` estimate, or
+    the median of the informative points."""
+    rho = np.clip(ab / np.maximum(aa, 1e-12), 0.0, max_inverse_depth)
+    informative = aa >= min_parallax_px**2
+    if previous is not None:
+        return np.where(informative, rho, previous)
+    fill = float(np.median(rho[informative])) if np.any(informative) else 0.5
+    return np.where(informative, rho, fill)
+
+
 def two_view_inverse_depth(flow_prev: np.ndarray, L_unit: np.ndarray, step: np.ndarray,
                            previous: np.ndarray | None = None, min_parallax_px: float = 0.5,
                            max_inverse_depth: float = 20.0) -> np.ndarray:
@@ -47,15 +71,8 @@ def two_view_inverse_depth(flow_prev: np.ndarray, L_unit: np.ndarray, step: np.n
     A point whose predicted translational flow at 1 m is below ``min_parallax_px`` carries no
     depth information (small steps near the goal, points near the focus of expansion): it keeps
     its ``previous`` estimate, or the median of the informative points."""
-    a = (L_unit[:, :3] @ step[:3]).reshape(-1, 2)  # translational flow at rho = 1
-    b = (flow_prev - L_unit[:, 3:] @ step[3:]).reshape(-1, 2)  # measured minus rotational
-    norm2 = np.sum(a * a, axis=1)
-    rho = np.clip(np.sum(a * b, axis=1) / np.maximum(norm2, 1e-12), 0.0, max_inverse_depth)
-    informative = norm2 >= min_parallax_px**2
-    if previous is not None:
-        return np.where(informative, rho, previous)
-    fill = float(np.median(rho[informative])) if np.any(informative) else 0.5
-    return np.where(informative, rho, fill)
+    return inverse_depth_from_sums(*parallax_sums(flow_prev, L_unit, step), previous,
+                                   min_parallax_px, max_inverse_depth)
 
 
 class AccumulatedInverseDepth:
@@ -84,23 +101,17 @@ class AccumulatedInverseDepth:
     def update(self, flow_prev: np.ndarray, L_unit: np.ndarray, step: np.ndarray) -> np.ndarray:
         """The inverse depth (P,) after the step ``step`` (6,: metres, radians) whose flow is
         ``flow_prev`` (2P,)."""
+        ab, aa = parallax_sums(flow_prev, L_unit, step)
+        limits = (self.min_parallax_px, self.max_inverse_depth)
         if self.memory == 0 or self._num is None:  # two views (the first step: seeds the sums)
-            self.rho = two_view_inverse_depth(flow_prev, L_unit, step, self.rho,
-                                              self.min_parallax_px, self.max_inverse_depth)
+            self.rho = inverse_depth_from_sums(ab, aa, self.rho, *limits)
             if self.memory > 0:
-                a = (L_unit[:, :3] @ step[:3]).reshape(-1, 2)
-                self._den = np.sum(a * a, axis=1)
-                self._num = self.rho * self._den
+                self._num, self._den = self.rho * aa, aa
             return self.rho
-        a = (L_unit[:, :3] @ step[:3]).reshape(-1, 2)
-        b = (flow_prev - L_unit[:, 3:] @ step[3:]).reshape(-1, 2)
-        moved = float(np.linalg.norm(step[:3])) * float(np.median(self.rho))
-        keep = np.exp(-moved / self.memory)
-        self._num = keep * self._num + np.sum(a * b, axis=1)
-        self._den = keep * self._den + np.sum(a * a, axis=1)
-        informative = self._den >= self.min_parallax_px**2
-        rho = np.clip(self._num / np.maximum(self._den, 1e-12), 0.0, self.max_inverse_depth)
-        self.rho = np.where(informative, rho, self.rho)
+        keep = np.exp(-float(np.linalg.norm(step[:3])) * float(np.median(self.rho)) / self.memory)
+        self._num = keep * self._num + ab
+        self._den = keep * self._den + aa
+        self.rho = inverse_depth_from_sums(self._num, self._den, self.rho, *limits)
         return self.rho
 
 
