@@ -15,9 +15,11 @@ from drake_base.robots import Robot
 from drake_pickplace.execution import ik_based, reactive
 from drake_pickplace.execution.legs import ExecutorSettings
 
-#: Every executor, in the order of the method's tables; ``metric-ik`` is the method, ``value-ik``
-#: rides the configuration-aware cost-to-go (beyond the thesis).
-EXECUTORS = ("metric-ik", "value-ik", "jac-ik", "pybullet-ik", "multi-ik", "robotsp", "oracle")
+#: Every executor, in the order of the method's tables; ``metric-ik`` is the method;
+#: ``metric-ik-sweep`` (the method's metric at a few gains, the shortest leg kept) and
+#: ``value-ik`` (the configuration-aware cost-to-go) go beyond the thesis.
+EXECUTORS = ("metric-ik", "metric-ik-sweep", "value-ik", "jac-ik", "pybullet-ik", "multi-ik",
+             "robotsp", "oracle")
 
 Executor = Callable[[np.ndarray, np.ndarray], list[np.ndarray]]
 
@@ -30,14 +32,14 @@ def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = N
     settings = settings or ExecutorSettings()
     if name not in EXECUTORS:
         raise ValueError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")
-    if name == "metric-ik":
+    if name in ("metric-ik", "metric-ik-sweep"):
         if metric_cost is None:
             from drake_pickplace.learning.value_functions import get_cost
 
             metric_cost = get_cost(robot.name, "delan")
-        return lambda q0, targets: reactive.metric_ik(robot, q0, targets, settings,
-                                                      metric_cost.metric,
-                                                      getattr(metric_cost, "error", None))
+        function = reactive.metric_ik if name == "metric-ik" else reactive.metric_ik_sweep
+        return lambda q0, targets: function(robot, q0, targets, settings, metric_cost.metric,
+                                            getattr(metric_cost, "error", None))
     if name == "value-ik":
         from drake_pickplace.execution.value_ik import value_ik
 

@@ -1,6 +1,8 @@
 """Reactive executors: one velocity step at a time toward each target.
 
 * ``metric-ik``: the method's DeLaN metric IK (:mod:`drake_pickplace.execution.metric_ik`);
+* ``metric-ik-sweep``: the same rolled out at a few gains w_rel a leg, the shortest leg kept
+  (beyond the thesis);
 * ``jac-ik``: Drake's ``DoDifferentialInverseKinematics`` toward the target (ROS-KDL analogue);
 * ``pybullet-ik``: PyBullet's ``calculateInverseKinematics`` along a straight Cartesian line.
 """
@@ -14,6 +16,7 @@ from pydrake.multibody.inverse_kinematics import (
     DoDifferentialInverseKinematics,
 )
 
+from drake_base.paths import path_length
 from drake_base.robots import Robot
 from drake_pickplace.execution.ik_based import ik_solutions_for
 from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, Legs
@@ -29,27 +32,53 @@ def metric_ik(robot: Robot, q0, targets, settings: ExecutorSettings, metric,
     ``error(x, x_goal)``: the xyz error it weighs (default x - x_goal). A stalled leg
     recovers on the joint line to the target's nearest IK solution (memoised, as the IK-based
     executors use them); ``stats`` counts the legs and steps that did."""
-    step = MetricIkStep(robot, MetricIkOptions(dt=settings.dt, w_rel=settings.w_rel,
-                                               tolerance=settings.tolerance,
-                                               max_steps=settings.max_steps,
-                                               keep_pointing_down=settings.keep_pointing_down))
-    legs = Legs(stats={"steps": 0, "recovery_legs": 0, "recovery_steps": 0})
+    return metric_ik_sweep(robot, q0, targets, settings, metric, error, (settings.w_rel,))
+
+
+def metric_ik_sweep(robot: Robot, q0, targets, settings: ExecutorSettings, metric,
+                    error=None, gains=None) -> Legs:
+    """Metric IK rolled out at every gain w_rel of ``gains`` (``settings.w_rel_sweep`` by
+    default) from each leg's start, keeping the leg of least joint arc length that arrives
+    (beyond the thesis; one gain is the method, :func:`metric_ik`). Every candidate follows the
+    same learned metric; the gain only sets how far each step leans from the Gauss-Newton
+    flange line towards the metric's joint-space gradient, which no single value suits on every
+    leg. Legs are planned before they are executed, so the rollouts cost planning time only.
+    ``stats`` adds how many kept legs came from each gain."""
+    gains = tuple(settings.w_rel_sweep if gains is None else gains)
+    if not gains or min(gains) <= 0:
+        raise ValueError(f"gains: need at least one positive w_rel, got {gains}")
+    steps = [MetricIkStep(robot, MetricIkOptions(dt=settings.dt, w_rel=w,
+                                                 tolerance=settings.tolerance,
+                                                 max_steps=settings.max_steps,
+                                                 keep_pointing_down=settings.keep_pointing_down))
+             for w in gains]
+    stats = {"steps": 0, "recovery_legs": 0, "recovery_steps": 0}
+    if len(gains) > 1:
+        stats["legs_per_w_rel"] = {f"{w:g}": 0 for w in gains}
+    legs = Legs(stats=stats)
     q = np.asarray(q0, float)
 
     def solutions(goal: np.ndarray) -> np.ndarray:
         return ik_solutions_for(robot, goal, settings)
 
     for k, x in enumerate(targets):
-        leg = run_leg(step, metric, q, x, ik_solutions=solutions, error=error)
-        if not leg.reached:
+        kept, kept_length, kept_gain = None, np.inf, None
+        for w, step in zip(gains, steps):
+            leg = run_leg(step, metric, q, x, ik_solutions=solutions, error=error)
+            length = path_length(leg.q)
+            if leg.reached and length < kept_length:
+                kept, kept_length, kept_gain = leg, length, w
+        if kept is None:
             raise ExecutionError(k, f"metric IK did not reach {np.round(x, 4).tolist()} within "
                                     f"{settings.max_steps} steps ({leg.recovery_steps} of them "
                                     "recovering from a stall)")
-        legs.append(leg.q)
-        legs.stats["steps"] += leg.steps
-        legs.stats["recovery_legs"] += int(leg.recovery_steps > 0)
-        legs.stats["recovery_steps"] += leg.recovery_steps
-        q = leg.q[-1]
+        legs.append(kept.q)
+        legs.stats["steps"] += kept.steps
+        legs.stats["recovery_legs"] += int(kept.recovery_steps > 0)
+        legs.stats["recovery_steps"] += kept.recovery_steps
+        if len(gains) > 1:
+            legs.stats["legs_per_w_rel"][f"{kept_gain:g}"] += 1
+        q = kept.q[-1]
     return legs
 
 

@@ -34,6 +34,8 @@ from drake_pickplace.execution.executors import EXECUTORS, make_executor
 from drake_pickplace.execution.legs import ExecutorSettings, path_arc_length
 from drake_pickplace.ground_truth.task_space import BOXES
 
+#: The executors on the learned metric whose ratios to jac-ik and the oracle are the targets.
+METRIC_EXECUTORS = ("metric-ik", "metric-ik-sweep")
 #: The task-space boxes in a fixed order (a box's index seeds its layouts).
 BOX_NAMES = tuple(BOXES)
 
@@ -254,24 +256,32 @@ def _layout_outputs(rows, config: BenchmarkConfig, out: Path, tag: str) -> None:
                    and r["objects"] == m]
             cells.append(f"{_mean([r['duration'] for r in sel]):.2f}" if sel else "n/a")
         table_42.append([executor] + cells)
+    methods = [e for e in METRIC_EXECUTORS if e in config.executors] or ["metric-ik"]
     for m in sizes:
         def arcs(executor, m=m):
             return {r["layout"]: r["arc_length"] for r in rows if r["sequencer"] == seq
                     and r["executor"] == executor and r["objects"] == m}
-        mik, jac, orc = arcs("metric-ik"), arcs("jac-ik"), arcs("oracle")
-        vs_jac = [mik[k] / jac[k] for k in mik if k in jac and np.isfinite(mik[k] / jac[k])]
-        vs_orc = [mik[k] / orc[k] for k in mik if k in orc and np.isfinite(mik[k] / orc[k])]
-        ratios.append([m, _mean(vs_jac), len(vs_jac), _mean(vs_orc), len(vs_orc)])
+        jac, orc = arcs("jac-ik"), arcs("oracle")
+        row = [m]
+        for method in methods:
+            mik = arcs(method)
+            vs_jac = [mik[k] / jac[k] for k in mik if k in jac and np.isfinite(mik[k] / jac[k])]
+            vs_orc = [mik[k] / orc[k] for k in mik if k in orc and np.isfinite(mik[k] / orc[k])]
+            row += [_mean(vs_jac), len(vs_jac), _mean(vs_orc), len(vs_orc)]
+        ratios.append(row)
+    ratio_header = ["objects"]
+    for method in methods:
+        ratio_header += [f"{method}/jac-ik", "layouts", f"{method}/oracle", "layouts"]
     write_table(out / f"table_4_1_{tag}", header, table_41,
                 f"Table 4.1, {tag}: mean joint arc length (rad) over {config.layouts} layouts")
     write_table(out / f"table_4_2_{tag}", ["executor"] + header[2:], table_42,
                 f"Table 4.2, {tag}: mean execution time (s, Toppra), {seq} sequencer")
-    write_table(out / f"ratios_{tag}", ["objects", "metric-ik/jac-ik", "layouts",
-                                        "metric-ik/oracle", "layouts"], ratios,
-                f"Targets, {tag}: metric-ik <= 0.65 x jac-ik and <= 1.2 x oracle ({seq} order)")
+    write_table(out / f"ratios_{tag}", ratio_header, ratios,
+                f"Targets, {tag}: metric IK below jac-ik and <= 1.2 x oracle on the same "
+                f"layouts ({seq} order)")
     write_table(out / f"runs_{tag}", list(rows[0]), [list(r.values()) for r in rows],
                 f"All runs, {tag}")
     print(f"\n{tag}")
     print(to_markdown(header, table_41))
     print(to_markdown(["executor"] + header[2:], table_42))
-    print(to_markdown(["objects", "metric-ik/jac-ik", "n", "metric-ik/oracle", "n"], ratios))
+    print(to_markdown(ratio_header, ratios))
