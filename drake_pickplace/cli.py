@@ -233,7 +233,8 @@ def _executor_settings(args):
     from drake_pickplace.execution.legs import ExecutorSettings
 
     return ExecutorSettings(tolerance=args.tolerance, max_steps=args.max_steps,
-                            keep_pointing_down=args.keep_pointing_down, seed=args.seed)
+                            keep_pointing_down=args.keep_pointing_down,
+                            w_rel_sweep=tuple(args.w_rel_sweep), seed=args.seed)
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -322,12 +323,18 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _add_executor_options(p) -> None:
+    from drake_pickplace.execution.legs import ExecutorSettings
+
     p.add_argument("--tolerance", type=positive_float, default=1e-3,
                    help="distance to each target that counts as reached (m)")
     p.add_argument("--max-steps", type=positive_int, default=3000,
                    help="step budget per leg of the reactive executors")
     p.add_argument("--keep-pointing-down", action="store_true",
                    help="metric-ik: keep the flange z axis pointing down (a soft cost)")
+    p.add_argument("--w-rel-sweep", type=positive_float, nargs="+",
+                   default=list(ExecutorSettings.w_rel_sweep), metavar="W_REL",
+                   help="metric-ik-sweep: the gains w_rel rolled out on every leg (the shortest "
+                        "leg is kept)")
     p.add_argument("--seed", type=int, default=0, help="seed of the IK starts")
 
 

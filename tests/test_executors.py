@@ -80,6 +80,38 @@ def test_metric_ik_controller_under_simulator(panda):
     assert np.all(q >= panda.position_lower) and np.all(q <= panda.position_upper)
 
 
+def test_metric_ik_sweep_keeps_the_shortest_arriving_leg(ur5e, small_layouts):
+    from drake_base.paths import path_length
+    from drake_pickplace.execution.planning import ordered_targets
+    from drake_pickplace.execution.reactive import metric_ik, metric_ik_sweep
+
+    delan = get_cost("ur5e", "delan")
+    layout = small_layouts["ur5e"]
+    targets = ordered_targets(layout, [0, 1])
+    settings = ExecutorSettings(w_rel_sweep=(1.0, 3.0, 30.0))
+    swept = metric_ik_sweep(ur5e, layout.start_q, targets, settings, delan.metric, delan.error)
+    assert sum(swept.stats["legs_per_w_rel"].values()) == len(targets) == len(swept)
+    # Every leg is no longer than the leg each gain alone would take from the same start.
+    q = layout.start_q
+    for leg, target in zip(swept, targets):
+        np.testing.assert_array_equal(leg[0], q)
+        assert np.linalg.norm(ur5e.fk(leg[-1]) - target) <= settings.tolerance
+        for w in settings.w_rel_sweep:
+            alone = metric_ik(ur5e, q, target[None], ExecutorSettings(w_rel=w), delan.metric,
+                              delan.error)
+            assert path_length(leg) <= path_length(alone[0]) + 1e-12
+        q = leg[-1]
+    # One gain is the method itself, leg for leg.
+    method = metric_ik(ur5e, layout.start_q, targets, settings, delan.metric, delan.error)
+    single = metric_ik_sweep(ur5e, layout.start_q, targets, settings, delan.metric, delan.error,
+                             gains=(settings.w_rel,))
+    for a, b in zip(method, single, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert single.stats == method.stats
+    with pytest.raises(ValueError, match="gains"):
+        metric_ik_sweep(ur5e, layout.start_q, targets, settings, delan.metric, gains=(1.0, -2.0))
+
+
 def test_plan_cli_and_replay(tmp_path, panda):
     layout = random_layout(panda, 2, TABLETOP_BOX, np.random.default_rng(1))
     objects = tmp_path / "objects.yaml"
@@ -109,6 +141,11 @@ def test_plan_cli_failures_write_nothing(tmp_path):
                              "--objects", str(objects), "--executor", "metric-ik",
                              "--max-steps", "2", "--out", str(out)], capture_output=True, text=True)
     assert budget.returncode == 1 and "target 0" in budget.stderr and not out.exists()
+    gains = subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
+                            "--objects", str(objects), "--executor", "metric-ik-sweep",
+                            "--w-rel-sweep", "3", "0", "--out", str(out)],
+                           capture_output=True, text=True)
+    assert gains.returncode == 2 and "--w-rel-sweep" in gains.stderr and not out.exists()
 
 
 def test_shortest_layered_path_matches_brute_force():
