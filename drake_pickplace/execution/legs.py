@@ -41,6 +41,8 @@ class ExecutorSettings:
     w_rel: float = 3.0
     #: metric-ik-sweep's gains w_rel, one rollout each per leg (the shortest leg is kept)
     w_rel_sweep: tuple[float, ...] = (1.0, 3.0, 10.0, 30.0)
+    #: metric-ik-sweep scores a leg with the method's next leg from its end
+    sweep_lookahead: bool = True
     keep_pointing_down: bool = False
     ik_starts: int = 24
     seed: int = 0

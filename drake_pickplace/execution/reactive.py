@@ -20,7 +20,7 @@ from drake_base.paths import path_length
 from drake_base.robots import Robot
 from drake_pickplace.execution.ik_based import ik_solutions_for
 from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, Legs
-from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep, run_leg
+from drake_pickplace.execution.metric_ik import LegResult, MetricIkOptions, MetricIkStep, run_leg
 
 #: Differential IK's commanded flange speed is capped here (m/s).
 MAX_FLANGE_SPEED = 1.0
@@ -32,46 +32,69 @@ def metric_ik(robot: Robot, q0, targets, settings: ExecutorSettings, metric,
     ``error(x, x_goal)``: the xyz error it weighs (default x - x_goal). A stalled leg
     recovers on the joint line to the target's nearest IK solution (memoised, as the IK-based
     executors use them); ``stats`` counts the legs and steps that did."""
-    return metric_ik_sweep(robot, q0, targets, settings, metric, error, (settings.w_rel,))
+    return metric_ik_sweep(robot, q0, targets, settings, metric, error, (settings.w_rel,),
+                           lookahead=False)
 
 
 def metric_ik_sweep(robot: Robot, q0, targets, settings: ExecutorSettings, metric,
-                    error=None, gains=None) -> Legs:
+                    error=None, gains=None, lookahead: bool | None = None) -> Legs:
     """Metric IK rolled out at every gain w_rel of ``gains`` (``settings.w_rel_sweep`` by
-    default) from each leg's start, keeping the leg of least joint arc length that arrives
-    (beyond the thesis; one gain is the method, :func:`metric_ik`). Every candidate follows the
-    same learned metric; the gain only sets how far each step leans from the Gauss-Newton
-    flange line towards the metric's joint-space gradient, which no single value suits on every
-    leg. Legs are planned before they are executed, so the rollouts cost planning time only.
+    default) from each leg's start, keeping the leg that arrives with the least joint arc
+    length (beyond the thesis; one gain without lookahead is the method, :func:`metric_ik`).
+    Every candidate follows the same learned metric; the gain only sets how far each step leans
+    from the Gauss-Newton flange line towards the metric's joint-space gradient, which no single
+    value suits on every leg. With ``lookahead`` (``settings.sweep_lookahead`` by default) a
+    candidate is scored by its length plus that of the method's next leg from where it ends (at
+    ``settings.w_rel``), so a leg that is short but ends in a poor configuration for the next
+    target loses; the rollouts are memoised, so this costs about one more rollout per gain and
+    leg. Legs are planned before they are executed: the rollouts cost planning time only.
     ``stats`` adds how many kept legs came from each gain."""
     gains = tuple(settings.w_rel_sweep if gains is None else gains)
+    lookahead = settings.sweep_lookahead if lookahead is None else lookahead
     if not gains or min(gains) <= 0:
         raise ValueError(f"gains: need at least one positive w_rel, got {gains}")
-    steps = [MetricIkStep(robot, MetricIkOptions(dt=settings.dt, w_rel=w,
-                                                 tolerance=settings.tolerance,
-                                                 max_steps=settings.max_steps,
-                                                 keep_pointing_down=settings.keep_pointing_down))
-             for w in gains]
+    if settings.w_rel <= 0:
+        raise ValueError(f"w_rel: must be positive, got {settings.w_rel}")
+
+    def options(w: float) -> MetricIkOptions:
+        return MetricIkOptions(dt=settings.dt, w_rel=w, tolerance=settings.tolerance,
+                               max_steps=settings.max_steps,
+                               keep_pointing_down=settings.keep_pointing_down)
+
+    steps = {w: MetricIkStep(robot, options(w)) for w in {*gains, settings.w_rel}}
+    rollouts: dict[tuple, tuple[float, LegResult]] = {}
+
+    def solutions(goal: np.ndarray) -> np.ndarray:
+        return ik_solutions_for(robot, goal, settings)
+
+    def rollout(q: np.ndarray, k: int, w: float) -> tuple[float, LegResult]:
+        """Leg ``k`` from ``q`` at gain ``w``: its length (inf where it does not arrive)."""
+        key = (q.tobytes(), k, w)
+        if key not in rollouts:
+            leg = run_leg(steps[w], metric, q, targets[k], ik_solutions=solutions, error=error)
+            rollouts[key] = (path_length(leg.q) if leg.reached else np.inf, leg)
+        return rollouts[key]
+
     stats = {"steps": 0, "recovery_legs": 0, "recovery_steps": 0}
     if len(gains) > 1:
         stats["legs_per_w_rel"] = {f"{w:g}": 0 for w in gains}
     legs = Legs(stats=stats)
     q = np.asarray(q0, float)
-
-    def solutions(goal: np.ndarray) -> np.ndarray:
-        return ik_solutions_for(robot, goal, settings)
-
-    for k, x in enumerate(targets):
-        kept, kept_length, kept_gain = None, np.inf, None
-        for w, step in zip(gains, steps):
-            leg = run_leg(step, metric, q, x, ik_solutions=solutions, error=error)
-            length = path_length(leg.q)
-            if leg.reached and length < kept_length:
-                kept, kept_length, kept_gain = leg, length, w
-        if kept is None:
-            raise ExecutionError(k, f"metric IK did not reach {np.round(x, 4).tolist()} within "
-                                    f"{settings.max_steps} steps ({leg.recovery_steps} of them "
-                                    "recovering from a stall)")
+    for k in range(len(targets)):
+        scored = []
+        for w in gains:
+            length, leg = rollout(q, k, w)
+            if np.isfinite(length):
+                ahead = (rollout(leg.q[-1], k + 1, settings.w_rel)[0]
+                         if lookahead and k + 1 < len(targets) else 0.0)
+                scored.append((length + ahead if np.isfinite(ahead) else np.inf, length, w, leg))
+        rollouts = {key: value for key, value in rollouts.items() if key[1] > k}
+        if not scored:
+            how = (f"({leg.recovery_steps} of them recovering from a stall)" if len(gains) == 1
+                   else f"at any gain w_rel of {gains}")
+            raise ExecutionError(k, f"metric IK did not reach {np.round(targets[k], 4).tolist()} "
+                                    f"within {settings.max_steps} steps {how}")
+        _, _, kept_gain, kept = min(scored, key=lambda c: (c[0], c[1]))
         legs.append(kept.q)
         legs.stats["steps"] += kept.steps
         legs.stats["recovery_legs"] += int(kept.recovery_steps > 0)

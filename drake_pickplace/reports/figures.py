@@ -14,8 +14,9 @@ from drake_base.paths import path_length
 from drake_base.robots import Robot
 
 #: One colour per executor, the same in every figure.
-COLORS = {"metric-ik": "tab:green", "metric-ik-sweep": "tab:olive", "jac-ik": "tab:red", "pybullet-ik": "tab:orange",
-          "multi-ik": "tab:blue", "robotsp": "tab:purple", "oracle": "k", "value-ik": "tab:cyan"}
+COLORS = {"metric-ik": "tab:green", "metric-ik-sweep": "tab:olive", "jac-ik": "tab:red",
+          "pybullet-ik": "tab:orange", "multi-ik": "tab:blue", "robotsp": "tab:purple",
+          "oracle": "k", "value-ik": "tab:cyan"}
 
 
 def _color(executor: str) -> str:
