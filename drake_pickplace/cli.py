@@ -234,7 +234,8 @@ def _executor_settings(args):
 
     return ExecutorSettings(tolerance=args.tolerance, max_steps=args.max_steps,
                             keep_pointing_down=args.keep_pointing_down,
-                            w_rel_sweep=tuple(args.w_rel_sweep), seed=args.seed)
+                            w_rel_sweep=tuple(args.w_rel_sweep),
+                            sweep_lookahead=args.sweep_lookahead, seed=args.seed)
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -335,6 +336,9 @@ def _add_executor_options(p) -> None:
                    default=list(ExecutorSettings.w_rel_sweep), metavar="W_REL",
                    help="metric-ik-sweep: the gains w_rel rolled out on every leg (the shortest "
                         "leg is kept)")
+    p.add_argument("--sweep-lookahead", action=argparse.BooleanOptionalAction,
+                   default=ExecutorSettings.sweep_lookahead,
+                   help="metric-ik-sweep: score each leg with the method's next leg from its end")
     p.add_argument("--seed", type=int, default=0, help="seed of the IK starts")
 
 

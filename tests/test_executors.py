@@ -80,7 +80,7 @@ def test_metric_ik_controller_under_simulator(panda):
     assert np.all(q >= panda.position_lower) and np.all(q <= panda.position_upper)
 
 
-def test_metric_ik_sweep_keeps_the_shortest_arriving_leg(ur5e, small_layouts):
+def test_metric_ik_sweep_keeps_the_best_arriving_leg(ur5e, small_layouts):
     from drake_base.paths import path_length
     from drake_pickplace.execution.planning import ordered_targets
     from drake_pickplace.execution.reactive import metric_ik, metric_ik_sweep
@@ -89,22 +89,37 @@ def test_metric_ik_sweep_keeps_the_shortest_arriving_leg(ur5e, small_layouts):
     layout = small_layouts["ur5e"]
     targets = ordered_targets(layout, [0, 1])
     settings = ExecutorSettings(w_rel_sweep=(1.0, 3.0, 30.0))
-    swept = metric_ik_sweep(ur5e, layout.start_q, targets, settings, delan.metric, delan.error)
-    assert sum(swept.stats["legs_per_w_rel"].values()) == len(targets) == len(swept)
-    # Every leg is no longer than the leg each gain alone would take from the same start.
+
+    def alone(q, target_list, w):
+        return metric_ik(ur5e, q, target_list, ExecutorSettings(w_rel=w), delan.metric,
+                         delan.error)
+
+    # Greedy: every leg is no longer than the leg each gain alone would take from its start.
+    greedy = metric_ik_sweep(ur5e, layout.start_q, targets, settings, delan.metric, delan.error,
+                             lookahead=False)
+    assert sum(greedy.stats["legs_per_w_rel"].values()) == len(targets) == len(greedy)
     q = layout.start_q
-    for leg, target in zip(swept, targets):
+    for leg, target in zip(greedy, targets):
         np.testing.assert_array_equal(leg[0], q)
         assert np.linalg.norm(ur5e.fk(leg[-1]) - target) <= settings.tolerance
         for w in settings.w_rel_sweep:
-            alone = metric_ik(ur5e, q, target[None], ExecutorSettings(w_rel=w), delan.metric,
-                              delan.error)
-            assert path_length(leg) <= path_length(alone[0]) + 1e-12
+            assert path_length(leg) <= path_length(alone(q, target[None], w)[0]) + 1e-12
         q = leg[-1]
-    # One gain is the method itself, leg for leg.
+    # Lookahead (the default): the first leg is the gain whose leg plus the method's next leg
+    # from its end is least.
+    ahead = metric_ik_sweep(ur5e, layout.start_q, targets, settings, delan.metric, delan.error)
+    scores = {}
+    for w in settings.w_rel_sweep:
+        first = alone(layout.start_q, targets[:1], w)[0]
+        scores[w] = path_length(first) + path_length(alone(first[-1], targets[1:2],
+                                                           settings.w_rel)[0])
+    best = min(scores, key=scores.get)
+    np.testing.assert_array_equal(ahead[0], alone(layout.start_q, targets[:1], best)[0])
+    assert ahead.stats["legs_per_w_rel"][f"{best:g}"] >= 1
+    # One gain without lookahead is the method itself, leg for leg.
     method = metric_ik(ur5e, layout.start_q, targets, settings, delan.metric, delan.error)
     single = metric_ik_sweep(ur5e, layout.start_q, targets, settings, delan.metric, delan.error,
-                             gains=(settings.w_rel,))
+                             gains=(settings.w_rel,), lookahead=False)
     for a, b in zip(method, single, strict=True):
         np.testing.assert_array_equal(a, b)
     assert single.stats == method.stats
