@@ -281,7 +281,8 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     config = BenchmarkConfig(robots=args.robots, pairs=args.pairs, layouts=args.layouts,
                              sizes=args.sizes, sequencers=args.sequencers,
                              executors=args.executors, boxes=args.boxes, seed=args.seed,
-                             exact_max_objects=args.exact_max_objects, workers=args.workers,
+                             exact_max_objects=args.exact_max_objects,
+                             sweep_lookahead=args.sweep_lookahead, workers=args.workers,
                              engine=args.engine, scheduler=args.scheduler)
     run_benchmark(config, args.out_dir)  # an engine that cannot run fails before any work
     return 0
@@ -603,6 +604,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="task-space boxes of the layouts")
     p.add_argument("--exact-max-objects", type=positive_int, default=10,
                    help="the exact sequencer only up to this many objects (it is slow)")
+    p.add_argument("--sweep-lookahead", action=argparse.BooleanOptionalAction, default=True,
+                   help="metric-ik-sweep: score each leg with the method's next leg from its end")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: all cores)")
     engine_options(p)

@@ -51,6 +51,7 @@ class BenchmarkConfig:
     boxes: list[str] = field(default_factory=lambda: list(BOX_NAMES))
     seed: int = 0
     exact_max_objects: int = 10
+    sweep_lookahead: bool = True  # metric-ik-sweep's one-leg lookahead (ExecutorSettings)
     workers: int | None = None
     engine: str = "local"
     scheduler: str | None = None
@@ -87,7 +88,7 @@ def benchmark_layout(robot, box: str, size: int, index: int, seed: int):
 
 
 def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequencers,
-               executors, exact_max_objects: int) -> list[dict]:
+               executors, exact_max_objects: int, sweep_lookahead: bool = True) -> list[dict]:
     """Every sequencer x executor on one layout: rows of arc length, duration, status."""
     from drake_base.robots import get_robot
     from drake_pickplace.execution.planning import layout_order, plan_layout
@@ -103,8 +104,9 @@ def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequ
             row = {"robot": robot_name, "box": box, "objects": size, "layout": index,
                    "sequencer": sequencer, "executor": executor}
             try:
-                plan = plan_layout(robot, layout, sequencer, executor, ExecutorSettings(seed=index),
-                                   order=order, metric_cost=_costs(robot_name)["delan"])
+                settings = ExecutorSettings(seed=index, sweep_lookahead=sweep_lookahead)
+                plan = plan_layout(robot, layout, sequencer, executor, settings, order=order,
+                                   metric_cost=_costs(robot_name)["delan"])
                 stats = plan.meta["executor_stats"]
                 row.update(arc_length=plan.arc_length, duration=plan.duration, status="ok",
                            recovery_legs=stats.get("recovery_legs", 0),
@@ -180,7 +182,8 @@ def run_benchmark(config: BenchmarkConfig, out_dir) -> dict:
             groups.append(_Group(tag, {
                 folder / f"layout_{size}_{k:04d}.json": (
                     layout_job, (robot, box, size, k, config.seed, config.sequencers,
-                                 config.executors, config.exact_max_objects))
+                                 config.executors, config.exact_max_objects,
+                                 config.sweep_lookahead))
                 for size in config.sizes for k in range(config.layouts)},
                 lambda rows, tag=tag: _layout_outputs(rows, config, out, tag)))
     group_of = {path: group for group in groups for path in group.jobs}
