@@ -48,7 +48,8 @@ PICK_AND_PLACE = [
                       "and retimed with Toppra."),
     new_code_cell(
         "executors = ['metric-ik', 'multi-ik', 'oracle'] if QUICK else \\\n"
-        "    ['metric-ik', 'jac-ik', 'pybullet-ik', 'multi-ik', 'robotsp', 'oracle']\n"
+        "    ['metric-ik', 'metric-ik-sweep', 'jac-ik', 'pybullet-ik', 'multi-ik', 'robotsp',\n"
+        "     'oracle']\n"
         "plans, rows = {}, []\n"
         "for executor in executors:\n"
         "    try:\n"
