@@ -335,8 +335,8 @@ def _add_executor_options(p) -> None:
                    help="metric-ik: keep the flange z axis pointing down (a soft cost)")
     p.add_argument("--w-rel-sweep", type=positive_float, nargs="+",
                    default=list(ExecutorSettings.w_rel_sweep), metavar="W_REL",
-                   help="metric-ik-sweep: the gains w_rel rolled out on every leg (the shortest "
-                        "leg is kept)")
+                   help="metric-ik-sweep: the gains w_rel rolled out on every leg (the best leg "
+                        "is kept, see --sweep-lookahead)")
     p.add_argument("--sweep-lookahead", action=argparse.BooleanOptionalAction,
                    default=ExecutorSettings.sweep_lookahead,
                    help="metric-ik-sweep: score each leg with the method's next leg from its end")

@@ -16,7 +16,7 @@ from drake_pickplace.execution import ik_based, reactive
 from drake_pickplace.execution.legs import ExecutorSettings
 
 #: Every executor, in the order of the method's tables; ``metric-ik`` is the method;
-#: ``metric-ik-sweep`` (the method's metric at a few gains, the shortest leg kept) and
+#: ``metric-ik-sweep`` (the method's metric at a few gains, the best leg kept) and
 #: ``value-ik`` (the configuration-aware cost-to-go) go beyond the thesis.
 EXECUTORS = ("metric-ik", "metric-ik-sweep", "value-ik", "jac-ik", "pybullet-ik", "multi-ik",
              "robotsp", "oracle")

@@ -39,7 +39,7 @@ class ExecutorSettings:
     max_steps: int = 3000
     dt: float = 0.02
     w_rel: float = 3.0
-    #: metric-ik-sweep's gains w_rel, one rollout each per leg (the shortest leg is kept)
+    #: metric-ik-sweep's gains w_rel, one rollout each per leg (the best leg is kept)
     w_rel_sweep: tuple[float, ...] = (1.0, 3.0, 10.0, 30.0)
     #: metric-ik-sweep scores a leg with the method's next leg from its end
     sweep_lookahead: bool = True

@@ -1,8 +1,8 @@
 """Reactive executors: one velocity step at a time toward each target.
 
 * ``metric-ik``: the method's DeLaN metric IK (:mod:`drake_pickplace.execution.metric_ik`);
-* ``metric-ik-sweep``: the same rolled out at a few gains w_rel a leg, the shortest leg kept
-  (beyond the thesis);
+* ``metric-ik-sweep``: the same rolled out at a few gains w_rel a leg, the best leg kept with
+  one leg of lookahead (beyond the thesis);
 * ``jac-ik``: Drake's ``DoDifferentialInverseKinematics`` toward the target (ROS-KDL analogue);
 * ``pybullet-ik``: PyBullet's ``calculateInverseKinematics`` along a straight Cartesian line.
 """
