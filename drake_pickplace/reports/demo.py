@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -29,20 +30,30 @@ def run_demo(out_dir, objects: int = 10, seed: int = 0, robot_name: str = "panda
     layout = random_layout(robot, objects, SEED_BOX, np.random.default_rng(seed))
     layout.save(out / "layout.yaml")
     delan = get_cost(robot_name, "delan")
-    rows, plans = [], {}
+    header = ["sequencer", "executor", "joint_arc_rad", "execution_s", "recovery_legs", "status"]
+    print(" | ".join(header), flush=True)
+    rows, plans, planned = [], {}, {}
     for sequencer in ("euclidean", "delan"):
-        seq = sequence_layout(layout, get_cost(robot_name, sequencer))
+        order = sequence_layout(layout, get_cost(robot_name, sequencer))["order"]
         for executor in EXECUTORS:
-            try:
-                plan = plan_layout(robot, layout, sequencer, executor, ExecutorSettings(),
-                                   order=seq["order"], metric_cost=delan)
+            key = (tuple(order), executor)  # both sequencers may find the same order
+            if key not in planned:
+                try:
+                    planned[key] = plan_layout(robot, layout, sequencer, executor,
+                                               ExecutorSettings(), order=order, metric_cost=delan)
+                except RuntimeError as e:
+                    planned[key] = e
+            plan = planned[key]
+            if isinstance(plan, RuntimeError):
+                rows.append([sequencer, executor, float("nan"), float("nan"), "",
+                             f"failed: {plan}"])
+            else:
+                plan = replace(plan, meta={**plan.meta, "sequencer": sequencer})
                 plans[(sequencer, executor)] = plan
                 recovery = plan.meta["executor_stats"].get("recovery_legs", "")
                 rows.append([sequencer, executor, plan.arc_length, plan.duration, recovery, "ok"])
-            except RuntimeError as e:
-                rows.append([sequencer, executor, float("nan"), float("nan"), "",
-                             f"failed: {e}"])
-    header = ["sequencer", "executor", "joint_arc_rad", "execution_s", "recovery_legs", "status"]
+            print(" | ".join(f"{c:.2f}" if isinstance(c, float) else str(c) for c in rows[-1]),
+                  flush=True)
     write_table(out / "demo_table", header, rows,
                 f"{objects}-object {robot_name} task (seed {seed}), shipped models")
     print(to_markdown(header, rows))
