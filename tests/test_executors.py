@@ -127,6 +127,35 @@ def test_metric_ik_sweep_keeps_the_best_arriving_leg(ur5e, small_layouts):
         metric_ik_sweep(ur5e, layout.start_q, targets, settings, delan.metric, gains=(1.0, -2.0))
 
 
+def test_a_leg_is_abandoned_only_when_certainly_longer(panda, small_layouts):
+    from drake_base.paths import path_length
+    from drake_pickplace.execution.planning import ordered_targets
+    from drake_pickplace.execution.reactive import ik_solutions_for
+
+    delan = get_cost("panda", "delan")
+    layout = small_layouts["panda"]
+    target = ordered_targets(layout, [0, 1])[0]
+    step = MetricIkStep(panda, MetricIkOptions())
+
+    def solutions(x):
+        return ik_solutions_for(panda, x, ExecutorSettings())
+
+    def leg(bound):
+        return run_leg(step, delan.metric, layout.start_q, target, ik_solutions=solutions,
+                       error=delan.error, give_up_above=bound)
+
+    full = leg(np.inf)
+    length = path_length(full.q)
+    assert full.reached and not full.abandoned
+    for bound in (length, 1.5 * length):  # not certainly longer: the same leg, bit for bit
+        same = leg(bound)
+        assert same.reached and not same.abandoned
+        np.testing.assert_array_equal(same.q, full.q)
+    short = leg(0.5 * length)
+    assert short.abandoned and not short.reached
+    assert path_length(short.q) > 0.5 * length and len(short.q) < len(full.q)
+
+
 def test_plan_cli_and_replay(tmp_path, panda):
     layout = random_layout(panda, 2, TABLETOP_BOX, np.random.default_rng(1))
     objects = tmp_path / "objects.yaml"

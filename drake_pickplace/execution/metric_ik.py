@@ -69,6 +69,8 @@ class LegResult:
     steps: int
     step_times: list[float] = field(default_factory=list)
     recovery_steps: int = 0  # steps on the joint-space line after a stall (0: the method alone)
+    #: stopped early: certain to be longer than ``run_leg``'s ``give_up_above`` (not reached)
+    abandoned: bool = False
 
 
 class MetricIkStep:
@@ -99,14 +101,17 @@ class MetricIkStep:
         return lower, np.maximum(upper, lower)
 
     def solve(self, q: np.ndarray, qd_prev: np.ndarray, x_goal: np.ndarray, H: np.ndarray,
-              w_rel: float | None = None, error: np.ndarray | None = None) -> np.ndarray:
+              w_rel: float | None = None, error: np.ndarray | None = None,
+              kinematics: tuple | None = None) -> np.ndarray:
         """The joint velocity for this period (the program's qdot). ``error``: the xyz error H
         weighs, x - x_goal by default (the method); a metric on another displacement passes
-        its xyz equivalent (e.g. the cylindrical DeLaN's, ``NetworkCost.error``)."""
+        its xyz equivalent (e.g. the cylindrical DeLaN's, ``NetworkCost.error``).
+        ``kinematics``: ``robot.kinematics.pose_and_jacobians(q)`` where the caller has it."""
         o = self.options
         w_rel = o.w_rel if w_rel is None else w_rel
         dt = o.dt
-        R, x, Jv, Jw = self.robot.kinematics.pose_and_jacobians(q)
+        R, x, Jv, Jw = (self.robot.kinematics.pose_and_jacobians(q) if kinematics is None
+                        else kinematics)
         A = dt * Jv
         e = x - x_goal if error is None else np.asarray(error, float)
         Q = A.T @ H @ A
@@ -163,12 +168,16 @@ def line_velocity(direction: np.ndarray, speed: float, lower: np.ndarray,
 def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
             qd_start: np.ndarray | None = None,
             ik_solutions: Callable[[np.ndarray], np.ndarray] | None = None,
-            error: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> LegResult:
+            error: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+            give_up_above: float = np.inf) -> LegResult:
     """Steps from ``q_start`` until FK is within tolerance of ``x_goal`` or the budget ends.
 
     ``metric(x, x_goal) -> H`` (3x3) is evaluated at the current position every step, and
     ``error(x, x_goal)`` (optional; x - x_goal without it) the error it weighs;
-    ``ik_solutions(x_goal) -> (K, n)`` (optional) enables the recovery from a stall."""
+    ``ik_solutions(x_goal) -> (K, n)`` (optional) enables the recovery from a stall.
+    ``give_up_above``: the leg stops, unreached and ``abandoned``, as soon as its joint arc
+    length is certain to exceed this (a bound for a caller that only wants a shorter leg; a leg
+    that is not abandoned is the same as without it)."""
     o = step.options
     robot = step.robot
     q = np.array(q_start, float)
@@ -177,8 +186,11 @@ def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
     times = []
     w_rel, best, since_best, last_stall, distances = o.w_rel, np.inf, 0, 0, []
     q_target, recovery = None, 0  # the IK solution a stalled leg heads for
+    travelled, from_start_distance = 0.0, None  # for give_up_above
+    limit = give_up_above * (1 + 1e-9) + 1e-9  # a margin over the running sum's rounding
     for k in range(o.max_steps):
-        x = robot.fk(q)
+        kinematics = robot.kinematics.pose_and_jacobians(q) if q_target is None else None
+        x = robot.fk(q) if kinematics is None else kinematics[1]
         distance = float(np.linalg.norm(x - x_goal))
         distances.append(distance)
         if distance <= o.tolerance:
@@ -201,18 +213,32 @@ def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
                         < travelled + np.linalg.norm(q_target - q)):
                     # the line from the leg's start is shorter: the stalled part is dropped
                     q_target, q, path = from_start, path[0].copy(), path[:1]
+                    travelled = 0.0
                     qd = np.zeros_like(q) if qd_start is None else np.array(qd_start, float)
             else:  # no recovery available: lean towards the Gauss-Newton step
                 w_rel = max(w_rel * 0.3, 1e-3)
         start = time.perf_counter()
         if q_target is None:
             qd = step.solve(q, qd, x_goal, metric(x, x_goal), w_rel,
-                            None if error is None else error(x, x_goal))
+                            None if error is None else error(x, x_goal), kinematics)
         else:
             qd = step.joint_step(q, qd, q_target)
             recovery += 1
         times.append(time.perf_counter() - start)
-        q = np.clip(q + qd * o.dt, robot.position_lower, robot.position_upper)
+        q_next = np.clip(q + qd * o.dt, robot.position_lower, robot.position_upper)
+        travelled += float(np.linalg.norm(q_next - q))
+        q = q_next
         path.append(q.copy())
+        if travelled > limit:
+            # Longer for certain unless a stall can still drop the path for the line from the
+            # start to its nearest IK solution (only before the recovery has begun).
+            if q_target is None and from_start_distance is None:
+                solutions = (np.empty((0, len(q))) if ik_solutions is None
+                             else ik_solutions(x_goal))
+                from_start_distance = np.inf if not len(solutions) else float(np.linalg.norm(
+                    nearest_solution(solutions, path[0], robot.position_lower,
+                                     robot.position_upper) - path[0]))
+            if q_target is not None or from_start_distance > limit:
+                return LegResult(np.array(path), False, k + 1, times, recovery, abandoned=True)
     reached = np.linalg.norm(robot.fk(q) - x_goal) <= o.tolerance
     return LegResult(np.array(path), bool(reached), o.max_steps, times, recovery)

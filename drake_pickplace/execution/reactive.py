@@ -62,18 +62,22 @@ def metric_ik_sweep(robot: Robot, q0, targets, settings: ExecutorSettings, metri
                                keep_pointing_down=settings.keep_pointing_down)
 
     steps = {w: MetricIkStep(robot, options(w)) for w in {*gains, settings.w_rel}}
-    rollouts: dict[tuple, tuple[float, LegResult]] = {}
+    rollouts: dict[tuple, tuple[float, LegResult, float]] = {}
 
     def solutions(goal: np.ndarray) -> np.ndarray:
         return ik_solutions_for(robot, goal, settings)
 
-    def rollout(q: np.ndarray, k: int, w: float) -> tuple[float, LegResult]:
-        """Leg ``k`` from ``q`` at gain ``w``: its length (inf where it does not arrive)."""
+    def rollout(q: np.ndarray, k: int, w: float, bound: float = np.inf
+                ) -> tuple[float, LegResult]:
+        """Leg ``k`` from ``q`` at gain ``w``: its length (inf where it does not arrive, or is
+        abandoned as longer than ``bound``)."""
         key = (q.tobytes(), k, w)
-        if key not in rollouts:
-            leg = run_leg(steps[w], metric, q, targets[k], ik_solutions=solutions, error=error)
-            rollouts[key] = (path_length(leg.q) if leg.reached else np.inf, leg)
-        return rollouts[key]
+        known = rollouts.get(key)
+        if known is None or (known[1].abandoned and known[2] < bound):
+            leg = run_leg(steps[w], metric, q, targets[k], ik_solutions=solutions, error=error,
+                          give_up_above=bound)
+            rollouts[key] = (path_length(leg.q) if leg.reached else np.inf, leg, bound)
+        return rollouts[key][:2]
 
     stats = {"steps": 0, "recovery_legs": 0, "recovery_steps": 0}
     if len(gains) > 1:
@@ -81,20 +85,28 @@ def metric_ik_sweep(robot: Robot, q0, targets, settings: ExecutorSettings, metri
     legs = Legs(stats=stats)
     q = np.asarray(q0, float)
     for k in range(len(targets)):
-        scored = []
-        for w in gains:
-            length, leg = rollout(q, k, w)
+        # Branch and bound: a rollout is abandoned once it is certain to score worse than the
+        # best candidate so far, so it cannot be kept; the gain already rolled out (the last
+        # leg's lookahead) goes first. The kept leg is the same as without the bound.
+        order = sorted(range(len(gains)), key=lambda i: (q.tobytes(), k, gains[i])
+                       not in rollouts)
+        scored, best = [], np.inf
+        for i in order:
+            length, leg = rollout(q, k, gains[i], best)
             if np.isfinite(length):
-                ahead = (rollout(leg.q[-1], k + 1, settings.w_rel)[0]
+                ahead = (rollout(leg.q[-1], k + 1, settings.w_rel, best - length)[0]
                          if lookahead and k + 1 < len(targets) else 0.0)
-                scored.append((length + ahead if np.isfinite(ahead) else np.inf, length, w, leg))
+                score = length + ahead if np.isfinite(ahead) else np.inf
+                scored.append((score, length, i, leg))
+                best = min(best, score)
         rollouts = {key: value for key, value in rollouts.items() if key[1] > k}
         if not scored:
             how = (f"({leg.recovery_steps} of them recovering from a stall)" if len(gains) == 1
                    else f"at any gain w_rel of {gains}")
             raise ExecutionError(k, f"metric IK did not reach {np.round(targets[k], 4).tolist()} "
                                     f"within {settings.max_steps} steps {how}")
-        _, _, kept_gain, kept = min(scored, key=lambda c: (c[0], c[1]))
+        _, _, kept_index, kept = min(scored, key=lambda c: c[:3])
+        kept_gain = gains[kept_index]
         legs.append(kept.q)
         legs.stats["steps"] += kept.steps
         legs.stats["recovery_legs"] += int(kept.recovery_steps > 0)

@@ -157,7 +157,10 @@ class DelanValue(_PairNetwork):
         return d, self.off_head(h)
 
     def _factors(self, x_i: torch.Tensor, x_j: torch.Tensor):
-        return self.factors(self._hidden(self.layer1(self._pair_input(x_i, x_j))))
+        return self._factors_of(self._pair_input(x_i, x_j))
+
+    def _factors_of(self, pair_input: torch.Tensor):
+        return self.factors(self._hidden(self.layer1(pair_input)))
 
     @staticmethod
     def _quadratic(d, o, dx, eps):
@@ -175,8 +178,9 @@ class DelanValue(_PairNetwork):
             v = 0.5 * (v + self._quadratic(*self._factors(x_j, x_i), dx, self.eps))
         return v
 
-    def _metric(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
-        d, o = self._factors(x_i, x_j)
+    def _metric(self, pair_input: torch.Tensor) -> torch.Tensor:
+        """L L^T + eps I of one ordered pair's network input."""
+        d, o = self._factors_of(pair_input)
         L = torch.diag_embed(d)
         L[..., 1, 0] = o[..., 0]
         L[..., 2, 0] = o[..., 1]
@@ -186,8 +190,10 @@ class DelanValue(_PairNetwork):
     def metric(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
         """H (.., 3, 3) of xyz displacements at x_i, symmetric positive definite (positive
         semi-definite on the base axis for the cylindrical displacement)."""
-        H = self._metric(x_i, x_j)
-        H = 0.5 * (H + self._metric(x_j, x_i)) if self.symmetric else H
+        z_i, z_j = self.inputs(x_i), self.inputs(x_j)  # each point's features once
+        H = self._metric(torch.cat([z_i, z_j], dim=-1))
+        if self.symmetric:
+            H = 0.5 * (H + self._metric(torch.cat([z_j, z_i], dim=-1)))
         if self.displacement == "xyz":
             return H
         J = displacement_jacobian(x_i, self.displacement)
