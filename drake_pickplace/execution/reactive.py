@@ -47,8 +47,10 @@ def metric_ik_sweep(robot: Robot, q0, targets, settings: ExecutorSettings, metri
     candidate is scored by its length plus that of the method's next leg from where it ends (at
     ``settings.w_rel``), so a leg that is short but ends in a poor configuration for the next
     target loses; the rollouts are memoised, so this costs about one more rollout per gain and
-    leg. Legs are planned before they are executed: the rollouts cost planning time only.
-    ``stats`` adds how many kept legs came from each gain."""
+    leg, and a rollout stops as soon as it is certain to score worse than the best candidate so
+    far (branch and bound: the kept legs are the same as without it). Legs are planned before
+    they are executed: the rollouts cost planning time only. ``stats`` adds how many kept legs
+    came from each gain."""
     gains = tuple(settings.w_rel_sweep if gains is None else gains)
     lookahead = settings.sweep_lookahead if lookahead is None else lookahead
     if not gains or min(gains) <= 0:
