@@ -292,9 +292,10 @@ def _cmd_arrival_benchmark(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.arrival_benchmark import ArrivalConfig, run_arrival_benchmark
 
     config = ArrivalConfig(robots=args.robots, layouts=args.layouts, objects=args.objects,
-                           box=args.box, seed=args.seed, workers=args.workers)
+                           box=args.box, seed=args.seed, workers=args.workers,
+                           executor=args.executor)
     summary = run_arrival_benchmark(config, args.out_dir)
-    return 1 if any(row[4] for row in summary) else 0  # column 4: failed metric-IK plans
+    return 1 if any(row[4] for row in summary) else 0  # column 4: the executor's failed plans
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
@@ -353,6 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_pickplace.learning.networks import DISPLACEMENTS, FEATURES
     from drake_pickplace.learning.training import LOSSES, LR_SCHEDULES
     from drake_pickplace.learning.value_functions import COSTS, NETWORKS
+    from drake_pickplace.reports.arrival_benchmark import MEASURED_EXECUTORS
 
     robots, boxes = known_robots(), list(BOXES)
     parser = argparse.ArgumentParser(prog="drake-pickplace", description=__doc__)
@@ -627,6 +629,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes (default: all cores)")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the layouts, as in `benchmark`")
+    p.add_argument("--executor", choices=MEASURED_EXECUTORS, default="metric-ik",
+                   help="the executor measured (the method, or metric-ik-sweep)")
     out_dir_option(p, "out/arrival_benchmark")
     p.set_defaults(func=_cmd_arrival_benchmark)
     return parser

@@ -2,8 +2,9 @@
 
 Layout ``k`` is the benchmark's (:func:`~drake_pickplace.reports.benchmark.benchmark_layout`), so
 the same seed gives the same layouts as ``drake-pickplace benchmark``. Per layout: whether metric
-IK reached every target, how many of its legs and steps used the stall recovery, and its joint arc
-length against the whole-sequence oracle's and Jacobian IK's on the same order.
+IK (``executor``: the method, or ``metric-ik-sweep``) reached every target, how many of its legs
+and steps used the stall recovery, and its joint arc length against the whole-sequence oracle's
+and Jacobian IK's on the same order.
 """
 
 from __future__ import annotations
@@ -16,8 +17,10 @@ import numpy as np
 from drake_base.parallel import run_parallel
 from drake_base.tables import finite_mean, to_markdown, write_table
 
-#: Executors run on every layout; ``metric-ik`` is the one measured.
-ARRIVAL_EXECUTORS = ("metric-ik", "oracle", "jac-ik")
+#: The executors whose arrival can be measured (the method by default).
+MEASURED_EXECUTORS = ("metric-ik", "metric-ik-sweep")
+#: The references run on every layout beside the measured executor.
+REFERENCE_EXECUTORS = ("oracle", "jac-ik")
 
 
 @dataclass
@@ -28,10 +31,13 @@ class ArrivalConfig:
     box: str = "seed"
     seed: int = 0
     workers: int | None = None
+    executor: str = "metric-ik"
 
 
-def arrival_job(robot_name: str, box: str, objects: int, index: int, seed: int) -> dict:
-    """One layout: metric IK's arrival, recovery counts and arc length, and the references'."""
+def arrival_job(robot_name: str, box: str, objects: int, index: int, seed: int,
+                executor: str = "metric-ik") -> dict:
+    """One layout: ``executor``'s arrival, recovery counts and arc length, and the
+    references'."""
     from drake_base.robots import get_robot
     from drake_pickplace.execution.legs import ExecutorSettings
     from drake_pickplace.execution.planning import plan_layout
@@ -44,22 +50,22 @@ def arrival_job(robot_name: str, box: str, objects: int, index: int, seed: int) 
     layout = benchmark_layout(robot, box, objects, index, seed)
     order = sequence_layout(layout, delan)["order"]
     row = {"robot": robot_name, "box": box, "objects": objects, "layout": index}
-    for executor in ARRIVAL_EXECUTORS:
+    for name in (executor, *REFERENCE_EXECUTORS):
         try:
-            plan = plan_layout(robot, layout, "delan", executor, ExecutorSettings(seed=index),
+            plan = plan_layout(robot, layout, "delan", name, ExecutorSettings(seed=index),
                                order=order, metric_cost=delan)
             arc, status, stats = plan.arc_length, "ok", plan.meta["executor_stats"]
         except Exception as e:  # noqa: BLE001 - a failure is the result, recorded
             arc, status, stats = np.nan, f"failed: {e}", {}
-        row[f"{executor}_arc_rad"] = arc
-        row[f"{executor}_status"] = status
-        if executor == "metric-ik":
+        row[f"{name}_arc_rad"] = arc
+        row[f"{name}_status"] = status
+        if name == executor:
             row["legs"] = 2 * objects + 1
             row["recovery_legs"] = stats.get("recovery_legs", np.nan)
             row["recovery_steps"] = stats.get("recovery_steps", np.nan)
             row["steps"] = stats.get("steps", np.nan)
-    row["vs_oracle"] = row["metric-ik_arc_rad"] / row["oracle_arc_rad"]
-    row["vs_jac_ik"] = row["metric-ik_arc_rad"] / row["jac-ik_arc_rad"]
+    row["vs_oracle"] = row[f"{executor}_arc_rad"] / row["oracle_arc_rad"]
+    row["vs_jac_ik"] = row[f"{executor}_arc_rad"] / row["jac-ik_arc_rad"]
     return row
 
 
@@ -70,20 +76,25 @@ def _max(values) -> float:
 
 def run_arrival_benchmark(config: ArrivalConfig, out_dir) -> list[list]:
     """Writes ``arrival_<robot>_<box>`` (every layout) and ``arrival_summary`` (per robot) as
-    CSV + Markdown; returns the summary rows (their ``failed`` column is metric IK's)."""
+    CSV + Markdown; returns the summary rows (their ``failed`` column is the measured
+    executor's)."""
     if config.layouts < 1 or config.objects < 1:
         raise ValueError("layouts and objects must be at least 1")
+    if config.executor not in MEASURED_EXECUTORS:
+        raise ValueError(f"executor: must be one of {MEASURED_EXECUTORS}, got "
+                         f"{config.executor!r}")
+    measured = config.executor
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = []
     for robot in config.robots:
-        jobs = [(arrival_job, (robot, config.box, config.objects, k, config.seed))
+        jobs = [(arrival_job, (robot, config.box, config.objects, k, config.seed, measured))
                 for k in range(config.layouts)]
         rows = run_parallel(jobs, config.workers, f"{robot} arrival")
         tag = f"{robot}_{config.box}"
         write_table(out / f"arrival_{tag}", list(rows[0]), [list(r.values()) for r in rows],
-                    f"Metric-IK arrival, {tag}, {config.objects} objects, DeLaN order")
-        ok = [r for r in rows if r["metric-ik_status"] == "ok"]
+                    f"{measured} arrival, {tag}, {config.objects} objects, DeLaN order")
+        ok = [r for r in rows if r[f"{measured}_status"] == "ok"]
         ratios = [r["vs_oracle"] for r in rows]
         summary.append([robot, config.box, config.objects, len(rows), len(rows) - len(ok),
                         sum(r["legs"] for r in rows), sum(r["recovery_legs"] for r in ok),
@@ -97,7 +108,7 @@ def run_arrival_benchmark(config: ArrivalConfig, out_dir) -> list[list]:
               "recovery_steps", "steps", "mean_vs_oracle", "max_vs_oracle", "mean_vs_jac_ik",
               "max_vs_jac_ik", "oracle_failed", "jac_ik_failed"]
     write_table(out / "arrival_summary", header, summary,
-                f"Metric-IK arrival over {config.layouts} random {config.objects}-object "
+                f"{measured} arrival over {config.layouts} random {config.objects}-object "
                 f"layouts per robot (seed {config.seed}); arc-length ratios on the same order")
     print(to_markdown(header, summary))
     return summary
