@@ -287,3 +287,21 @@ def test_ik_solutions_near_the_base_axis(panda):
     assert panda.within_limits(solutions)
     with pytest.raises(ValueError, match="max_start_factor"):
         IkSolutions(panda, max_start_factor=0)
+
+
+def test_arrival_benchmark_measures_the_chosen_executor(tmp_path):
+    import csv
+
+    from drake_pickplace.reports.arrival_benchmark import ArrivalConfig, run_arrival_benchmark
+
+    config = ArrivalConfig(robots=["panda"], layouts=1, objects=1, executor="metric-ik-sweep",
+                           workers=1)
+    (summary,) = run_arrival_benchmark(config, tmp_path)
+    assert summary[4] == 0 and summary[5] == 3  # no failed plan; 3 legs
+    with open(tmp_path / "arrival_panda_seed.csv") as f:
+        (row,) = csv.DictReader(f)
+    assert row["metric-ik-sweep_status"] == "ok" and "metric-ik_status" not in row
+    assert float(row["vs_oracle"]) == pytest.approx(
+        float(row["metric-ik-sweep_arc_rad"]) / float(row["oracle_arc_rad"]))
+    with pytest.raises(ValueError, match="executor"):
+        run_arrival_benchmark(ArrivalConfig(robots=["panda"], executor="jac-ik"), tmp_path)
