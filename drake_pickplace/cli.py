@@ -338,23 +338,28 @@ def _add_executor_options(p) -> None:
                    default=list(ExecutorSettings.w_rel_sweep), metavar="W_REL",
                    help="metric-ik-sweep: the gains w_rel rolled out on every leg (the best leg "
                         "is kept, see --sweep-lookahead)")
+    _add_sweep_lookahead_option(p)
+    p.add_argument("--seed", type=int, default=0, help="seed of the IK starts")
+
+
+def _add_sweep_lookahead_option(p) -> None:
+    from drake_pickplace.execution.legs import ExecutorSettings
+
     p.add_argument("--sweep-lookahead", action=argparse.BooleanOptionalAction,
                    default=ExecutorSettings.sweep_lookahead,
                    help="metric-ik-sweep: score each leg with the method's next leg from its end")
-    p.add_argument("--seed", type=int, default=0, help="seed of the IK starts")
 
 
 def build_parser() -> argparse.ArgumentParser:
     from drake_base.parallel import ENGINES
     from drake_base.robots import known_robots
-    from drake_pickplace.execution.executors import EXECUTORS
+    from drake_pickplace.execution.executors import EXECUTORS, METRIC_EXECUTORS
     from drake_pickplace.execution.planning import SEQUENCERS
     from drake_pickplace.ground_truth.arc_length import SOLVERS
     from drake_pickplace.ground_truth.task_space import BOXES
     from drake_pickplace.learning.networks import DISPLACEMENTS, FEATURES
     from drake_pickplace.learning.training import LOSSES, LR_SCHEDULES
     from drake_pickplace.learning.value_functions import COSTS, NETWORKS
-    from drake_pickplace.reports.arrival_benchmark import MEASURED_EXECUTORS
 
     robots, boxes = known_robots(), list(BOXES)
     parser = argparse.ArgumentParser(prog="drake-pickplace", description=__doc__)
@@ -606,8 +611,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="task-space boxes of the layouts")
     p.add_argument("--exact-max-objects", type=positive_int, default=10,
                    help="the exact sequencer only up to this many objects (it is slow)")
-    p.add_argument("--sweep-lookahead", action=argparse.BooleanOptionalAction, default=True,
-                   help="metric-ik-sweep: score each leg with the method's next leg from its end")
+    _add_sweep_lookahead_option(p)
     p.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: all cores)")
     engine_options(p)
@@ -629,7 +633,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes (default: all cores)")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the layouts, as in `benchmark`")
-    p.add_argument("--executor", choices=MEASURED_EXECUTORS, default="metric-ik",
+    p.add_argument("--executor", choices=METRIC_EXECUTORS, default="metric-ik",
                    help="the executor measured (the method, or metric-ik-sweep)")
     out_dir_option(p, "out/arrival_benchmark")
     p.set_defaults(func=_cmd_arrival_benchmark)

@@ -20,6 +20,8 @@ from drake_pickplace.execution.legs import ExecutorSettings
 #: ``value-ik`` (the configuration-aware cost-to-go) go beyond the thesis.
 EXECUTORS = ("metric-ik", "metric-ik-sweep", "value-ik", "jac-ik", "pybullet-ik", "multi-ik",
              "robotsp", "oracle")
+#: The executors that follow the learned metric (the method and its sweep).
+METRIC_EXECUTORS = ("metric-ik", "metric-ik-sweep")
 
 Executor = Callable[[np.ndarray, np.ndarray], list[np.ndarray]]
 

@@ -208,6 +208,7 @@ def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
                 lower, upper = robot.position_lower, robot.position_upper
                 q_target = nearest_solution(solutions, q, lower, upper)
                 from_start = nearest_solution(solutions, path[0], lower, upper)
+                # the exact sum (the running one may differ in the last bits), as before
                 travelled = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
                 if (np.linalg.norm(from_start - path[0])
                         < travelled + np.linalg.norm(q_target - q)):

@@ -16,9 +16,8 @@ import numpy as np
 
 from drake_base.parallel import run_parallel
 from drake_base.tables import finite_mean, to_markdown, write_table
+from drake_pickplace.execution.executors import METRIC_EXECUTORS
 
-#: The executors whose arrival can be measured (the method by default).
-MEASURED_EXECUTORS = ("metric-ik", "metric-ik-sweep")
 #: The references run on every layout beside the measured executor.
 REFERENCE_EXECUTORS = ("oracle", "jac-ik")
 
@@ -80,8 +79,8 @@ def run_arrival_benchmark(config: ArrivalConfig, out_dir) -> list[list]:
     executor's)."""
     if config.layouts < 1 or config.objects < 1:
         raise ValueError("layouts and objects must be at least 1")
-    if config.executor not in MEASURED_EXECUTORS:
-        raise ValueError(f"executor: must be one of {MEASURED_EXECUTORS}, got "
+    if config.executor not in METRIC_EXECUTORS:
+        raise ValueError(f"executor: must be one of {METRIC_EXECUTORS}, got "
                          f"{config.executor!r}")
     measured = config.executor
     out = Path(out_dir)

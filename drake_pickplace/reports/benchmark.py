@@ -30,12 +30,11 @@ from drake_base.parallel import check_engine, run_resumable
 from drake_base.robots import known_robots
 from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
-from drake_pickplace.execution.executors import EXECUTORS, make_executor
+from drake_pickplace.execution.executors import EXECUTORS, METRIC_EXECUTORS, make_executor
 from drake_pickplace.execution.legs import ExecutorSettings, path_arc_length
 from drake_pickplace.ground_truth.task_space import BOXES
 
 #: The executors on the learned metric whose ratios to jac-ik and the oracle are the targets.
-METRIC_EXECUTORS = ("metric-ik", "metric-ik-sweep")
 #: The task-space boxes in a fixed order (a box's index seeds its layouts).
 BOX_NAMES = tuple(BOXES)
 
@@ -51,7 +50,7 @@ class BenchmarkConfig:
     boxes: list[str] = field(default_factory=lambda: list(BOX_NAMES))
     seed: int = 0
     exact_max_objects: int = 10
-    sweep_lookahead: bool = True  # metric-ik-sweep's one-leg lookahead (ExecutorSettings)
+    sweep_lookahead: bool = ExecutorSettings.sweep_lookahead  # metric-ik-sweep's lookahead
     workers: int | None = None
     engine: str = "local"
     scheduler: str | None = None
@@ -88,7 +87,8 @@ def benchmark_layout(robot, box: str, size: int, index: int, seed: int):
 
 
 def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequencers,
-               executors, exact_max_objects: int, sweep_lookahead: bool = True) -> list[dict]:
+               executors, exact_max_objects: int,
+               sweep_lookahead: bool = ExecutorSettings.sweep_lookahead) -> list[dict]:
     """Every sequencer x executor on one layout: rows of arc length, duration, status."""
     from drake_base.robots import get_robot
     from drake_pickplace.execution.planning import layout_order, plan_layout
