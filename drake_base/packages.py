@@ -56,22 +56,26 @@ def drake_models_dir() -> Path | None:
     return path
 
 
-def configure_package_map(package_map: PackageMap) -> PackageMap:
-    """Adds this project's packages, and the local ``drake_models`` when one is configured."""
+def configure_package_map(package_map: PackageMap,
+                          overrides: dict[str, str] | None = None) -> PackageMap:
+    """Adds this project's packages, the local ``drake_models`` when one is configured, and
+    ``overrides`` (package name -> folder; e.g. a viewer's mirror, see ``viewer_assets``)."""
     if not package_map.Contains(MODELS_PACKAGE):
         package_map.Add(MODELS_PACKAGE, str(MODELS_DIR))
     local = drake_models_dir()
-    if local is not None:
-        if package_map.Contains("drake_models"):
-            package_map.Remove("drake_models")
-        package_map.Add("drake_models", str(local))
+    paths = ({"drake_models": str(local)} if local is not None else {}) | dict(overrides or {})
+    for name, folder in paths.items():
+        if package_map.Contains(name):
+            package_map.Remove(name)
+        package_map.Add(name, str(folder))
     return package_map
 
 
-def make_parser(plant, scene_graph=None) -> Parser:
-    """A Parser for ``plant`` whose package map knows this project's packages."""
+def make_parser(plant, scene_graph=None, overrides: dict[str, str] | None = None) -> Parser:
+    """A Parser for ``plant`` whose package map knows this project's packages (and
+    ``overrides``, package name -> folder)."""
     parser = Parser(plant, scene_graph) if scene_graph is not None else Parser(plant)
-    configure_package_map(parser.package_map())
+    configure_package_map(parser.package_map(), overrides)
     return parser
 
 

@@ -57,9 +57,11 @@ class Robot:
         self.kinematics = SerialChainKinematics(plant, self.end_effector_frame(plant))
 
     # --- building -----------------------------------------------------------------------------
-    def add_to_plant(self, plant: MultibodyPlant, scene_graph=None):
-        """Adds the arm to ``plant`` (welded to the world) and returns its model instance."""
-        parser = make_parser(plant, scene_graph)
+    def add_to_plant(self, plant: MultibodyPlant, scene_graph=None,
+                     packages: dict[str, str] | None = None):
+        """Adds the arm to ``plant`` (welded to the world) and returns its model instance;
+        ``packages`` (name -> folder) overrides where packages are read from."""
+        parser = make_parser(plant, scene_graph, packages)
         parser.SetAutoRenaming(True)
         url = self.config.model_url
         if url.startswith("package://"):
@@ -70,12 +72,20 @@ class Robot:
         plant.WeldFrames(plant.world_frame(), base)
         return instance
 
-    def add_to_builder(self, builder: DiagramBuilder, time_step: float = 0.0):
+    @property
+    def model_package(self) -> str | None:
+        """The package the model file is read from (``package://NAME/...``), or None."""
+        url = self.config.model_url
+        return url[len("package://"):].partition("/")[0] if url.startswith("package://") \
+            else None
+
+    def add_to_builder(self, builder: DiagramBuilder, time_step: float = 0.0,
+                       packages: dict[str, str] | None = None):
         """Adds plant + scene graph with this arm to ``builder``: (plant, scene_graph, instance).
 
         The plant is left un-finalized so callers can add more (targets, a camera)."""
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=time_step)
-        instance = self.add_to_plant(plant, scene_graph)
+        instance = self.add_to_plant(plant, scene_graph, packages)
         return plant, scene_graph, instance
 
     def end_effector_frame(self, plant: MultibodyPlant | None = None):

@@ -55,6 +55,10 @@ def _cmd_servo(args) -> int:
     check_writable(args.out)
     if args.html:
         check_writable(args.html, "--html")
+    if args.video:
+        from drake_rtvs.reports.video import check_video_path
+
+        check_writable(check_video_path(args.video, "--video"), "--video")
     options = ServoOptions(controller=args.controller, depth=args.depth, flow=args.flow,
                            max_steps=args.max_steps, noise=args.noise, seed=args.seed,
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
@@ -74,6 +78,11 @@ def _cmd_servo(args) -> int:
         from drake_rtvs.reports.replay import write_run_html
 
         write_run_html(scene, run.X_WC, args.html, options.dt, q=run.q)
+    if args.video:
+        from drake_rtvs.reports.video import write_run_video
+
+        written = write_run_video(scene, args.video, run.X_WC, run.photometric_error, q=run.q)
+        print(f"wrote {written}")
     control_ms = 1e3 * float(_median(run.t_control))
     flow_ms = 1e3 * float(_median(run.t_flow))
     print(f"{run.status} after {run.steps} steps: final error "
@@ -104,7 +113,7 @@ def _cmd_benchmark(args) -> int:
     run_benchmark(args.scenes, args.controllers, args.out_dir, noise=args.noise,
                   max_steps=args.max_steps, workers=args.workers, seed=args.seed,
                   kind="eye-in-hand" if args.eye_in_hand else "free",
-                  noise_controllers=args.noise_controllers)
+                  noise_controllers=args.noise_controllers, videos=args.videos)
     return 0
 
 
@@ -156,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                  "farneback, or module:function")
     p.add_argument("--out", required=True, help="RUN.npz to write")
     p.add_argument("--html", default=None, help="also write a Meshcat replay")
+    p.add_argument("--video", default=None,
+                   help="also write a video of the camera's view (goal | current | difference "
+                        "per step): .mp4, .avi, or an animated .gif / .png")
     p.add_argument("--max-steps", type=positive_int, default=defaults.max_steps,
                    help="control-step budget")
     p.add_argument("--noise", type=nonnegative_float, default=0.0,
@@ -211,6 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=positive_int, default=None,
                    help="parallel processes (default: all cores)")
     p.add_argument("--seed", type=int, default=0, help="seed of the controllers and the noise")
+    p.add_argument("--videos", action=argparse.BooleanOptionalAction, default=True,
+                   help="a video of the camera's view of the first row's run on each scene "
+                        "(OUT_DIR/videos/SCENE_ROW.mp4)")
     p.set_defaults(func=_cmd_benchmark)
 
     p = add_subcommand(sub, "reproduce", "every RTVS table and figure, stage by stage (resumes)")

@@ -7,8 +7,6 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from pydrake.geometry import FramePoseVector
-from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import VectorLogSink
@@ -22,7 +20,12 @@ from drake_rtvs.control.registry import make_law
 from drake_rtvs.eye_in_hand import ARM_EVENTS, camera_kinematics
 from drake_rtvs.perception.photometric import ServoStatus
 from drake_rtvs.scenes.scene import Scene
-from drake_rtvs.scenes.scene_builder import add_scene, free_body_positions, intrinsics
+from drake_rtvs.scenes.scene_builder import (
+    SceneRenderer,
+    add_scene,
+    free_body_positions,
+    intrinsics,
+)
 from drake_rtvs.se3 import pose_error
 from drake_rtvs.systems import (
     RECORD_FIELDS,
@@ -113,29 +116,9 @@ def render_goal(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
 def render_at(scene: Scene, X_WC: np.ndarray | None = None, *,
               q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The RGB image and depth (m) the camera sees from pose ``X_WC`` (a free-camera scene) or
-    with the arm at joint angles ``q`` (an eye-in-hand scene: the arm is in the picture)."""
-    if (scene.arm is None) != (q is None) or (q is None) == (X_WC is None):
-        raise ValueError(f"scene {scene.name!r} ({scene.kind}): render_at takes "
-                         + ("the camera pose X_WC" if scene.arm is None else "the joint angles q"))
-    builder = DiagramBuilder()
-    plant, scene_graph, _, sensor = add_scene(builder, scene)
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    sg_context = scene_graph.GetMyMutableContextFromRoot(context)
-
-    if q is None:
-        poses = FramePoseVector()
-        poses.set_value(plant.GetBodyFrameIdOrThrow(plant.GetBodyByName("camera").index()),
-                        RigidTransform(X_WC))
-    else:
-        plant_context = plant.CreateDefaultContext()  # (the plant is not in the diagram)
-        plant.SetPositions(plant_context, np.asarray(q, float))
-        poses = plant.get_geometry_pose_output_port().Eval(plant_context)
-    scene_graph.get_source_pose_port(plant.get_source_id()).FixValue(sg_context, poses)
-    s_context = sensor.GetMyContextFromRoot(context)
-    color = np.array(sensor.color_image_output_port().Eval(s_context).data)[..., :3]
-    depth = np.array(sensor.depth_image_32F_output_port().Eval(s_context).data)[..., 0]
-    return color, depth
+    with the arm at joint angles ``q`` (an eye-in-hand scene: the arm is in the picture). To
+    render many views of one scene, keep a :class:`SceneRenderer`."""
+    return SceneRenderer(scene).render(X_WC, q=q)
 
 
 def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndarray,

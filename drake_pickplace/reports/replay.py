@@ -15,21 +15,26 @@ from drake_base.meshcat_replay import (
     write_static_html,
 )
 from drake_base.robots import Robot
+from drake_base.viewer_assets import viewer_models
 
 
 def write_plan_html(robot: Robot, plan, path, frame_rate: float = 30.0) -> None:
-    """A self-contained HTML replay of ``plan``: the arm (visual and collision shapes), the
-    targets (picks yellow, places green, depot red) and the flange path, framed in view."""
+    """A self-contained HTML replay of ``plan``: the arm as its own meshes (offline; its
+    collision shapes a hidden layer, ``collision`` in the viewer's controls), the targets
+    (picks yellow, places green, depot red) and the flange path, framed in view."""
+    with viewer_models([robot.model_package] if robot.model_package else []) as (_, packages):
+        _write_plan_html(robot, plan, path, frame_rate, packages)
+
+
+def _write_plan_html(robot: Robot, plan, path, frame_rate: float, packages) -> None:
     meshcat = make_meshcat()
     builder = DiagramBuilder()
-    plant, scene_graph, _ = robot.add_to_builder(builder)
+    plant, scene_graph, _ = robot.add_to_builder(builder, packages=packages)
     plant.Finalize()
     MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
                                    MeshcatVisualizerParams(delete_on_initialization_event=False))
-    # The collision shapes too, shown: primitives render offline, where a glTF mesh whose
-    # textures need a transcoder from the network (the Panda's) may not.
     MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
-        role=Role.kProximity, prefix="collision", visible_by_default=True,
+        role=Role.kProximity, prefix="collision", visible_by_default=False,
         default_color=Rgba(0.85, 0.55, 0.2, 0.5), delete_on_initialization_event=False))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()

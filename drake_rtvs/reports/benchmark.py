@@ -95,13 +95,22 @@ def depth_mse_job(scene_name: str) -> dict:
             "normalised": scale_aligned_mse(normalise(rho), truth)}
 
 
+def video_job(scene_name: str, path: str, X_WC, photometric_error, q) -> str:
+    """The video of one finished run (:func:`drake_rtvs.reports.video.write_run_video`)."""
+    from drake_rtvs.reports.video import write_run_video
+    from drake_rtvs.scenes.scene import load_scene
+
+    return str(write_run_video(load_scene(scene_name), path, X_WC, photometric_error, q=q))
+
+
 def run_benchmark(scenes, controllers, out_dir, noise: float | list[float] = 0.1,
                   max_steps: int = 3000, workers: int | None = None, seed: int = 0,
-                  kind: str = "free", noise_controllers=("rtvs",)) -> dict:
+                  kind: str = "free", noise_controllers=("rtvs",), videos: bool = True) -> dict:
     """Runs every controller on every scene (and those of ``noise_controllers`` among them with
     each actuation ``noise`` sigma > 0, Table 3.4), writes the tables and figures into
-    ``out_dir``. Without ``scenes``, the shipped scenes of ``kind`` ("free" or
-    "eye-in-hand")."""
+    ``out_dir``, and with ``videos`` the first row's run on each scene as a video of the
+    camera's view (``videos/SCENE_ROW.mp4``). Without ``scenes``, the shipped scenes of
+    ``kind`` ("free" or "eye-in-hand")."""
     from drake_rtvs.scenes.scene import load_scene, shipped_scenes
 
     scenes = list(scenes or shipped_scenes(kind))
@@ -124,6 +133,12 @@ def run_benchmark(scenes, controllers, out_dir, noise: float | list[float] = 0.1
     depth = run_parallel([(depth_mse_job, (s,)) for s in scenes], workers, "flow depth")
     _tables(runs, depth, controllers, scenes, noise, out, noise_controllers)
     _figures(runs, controllers, scenes, out)
+    if videos:
+        first = [next(r for r in runs if r["scene"] == s and r["noise"] == 0.0) for s in scenes]
+        run_parallel([(video_job, (r["scene"], str(out / "videos" / f"{Path(r['scene']).stem}_"
+                                                    f"{r['controller']}.mp4"),
+                                   r["X_WC"], r["photometric_error"], r.get("q")))
+                      for r in first], workers, "videos")
     shutil.rmtree(out / PARTS, ignore_errors=True)
     return {"runs": runs, "depth": depth}
 

@@ -1,4 +1,5 @@
-"""``drake-rtvs demo``: RTVS and DFVS on one shipped scene; table, replay and error plot."""
+"""``drake-rtvs demo``: RTVS and DFVS on one shipped scene; table, replay, video of the camera's
+view and error plot."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 from drake_base.tables import to_markdown, write_table
 from drake_rtvs.perception.photometric import CONVERGED
 from drake_rtvs.reports.replay import write_run_html
+from drake_rtvs.reports.video import write_run_video
 from drake_rtvs.scenes.scene import load_scene
 from drake_rtvs.servo import ServoOptions, run_servo
 
@@ -38,7 +40,10 @@ def run_demo(out_dir, scene: str = "gallery_easy", max_steps: int = 800) -> dict
               "control+flow_ms", "compute_s", "path_m"]
     write_table(out / "comparison", header, rows, f"RTVS against DFVS on {scene}")
     print(to_markdown(header, rows))
-    write_run_html(sc, runs["rtvs"].X_WC, out / "replay_rtvs.html", ServoOptions().dt)
+    method = runs["rtvs"]
+    write_run_html(sc, method.X_WC, out / "replay_rtvs.html", ServoOptions().dt, q=method.q)
+    video = write_run_video(sc, out / "video_rtvs.mp4", method.X_WC, method.photometric_error,
+                            q=method.q)
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, run in runs.items():
         ax.plot(run.photometric_error, label=f"{name} ({run.status})")
@@ -50,6 +55,6 @@ def run_demo(out_dir, scene: str = "gallery_easy", max_steps: int = 800) -> dict
     fig.tight_layout()
     fig.savefig(out / "photometric_error.png", dpi=110)
     plt.close(fig)
-    print(f"wrote {out / 'replay_rtvs.html'} and {out / 'photometric_error.png'} "
+    print(f"wrote {out / 'replay_rtvs.html'}, {video} and {out / 'photometric_error.png'} "
           f"in {time.perf_counter() - start:.0f} s")
     return runs

@@ -1,15 +1,16 @@
-"""Self-contained Meshcat replays of a servo run: the scene, the camera's path and frustum,
-and the goal pose; in an eye-in-hand scene the arm moves along the run's joint path too."""
+"""Self-contained Meshcat replays of a servo run: the scene with the textures the camera sees,
+the camera's path and frustum, and the goal pose; in an eye-in-hand scene the arm, as its own
+meshes, moves along the run's joint path too."""
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.geometry import MeshcatAnimation, MeshcatVisualizer, Rgba
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_base.meshcat_replay import frame_points, make_meshcat, write_static_html
+from drake_base.viewer_assets import viewer_models
 from drake_rtvs.scenes.scene import Scene
 from drake_rtvs.scenes.scene_builder import add_scene
 
@@ -26,18 +27,6 @@ def frustum_segments(scene: Scene, depth: float = 0.35) -> tuple[np.ndarray, np.
     return start.T, end.T
 
 
-def _show_collision_shapes(plant, scene_graph) -> None:
-    """Gives the arm's collision shapes the illustration role too: primitives render offline,
-    where a glTF mesh whose textures need a transcoder from the network (the Panda's) may not."""
-    from pydrake.geometry import IllustrationProperties
-
-    for index in range(plant.num_bodies()):
-        for geometry in plant.GetCollisionGeometriesForBody(plant.get_body(BodyIndex(index))):
-            props = IllustrationProperties()
-            props.AddProperty("phong", "diffuse", Rgba(0.85, 0.55, 0.2, 0.5))
-            scene_graph.AssignRole(plant.get_source_id(), geometry, props)
-
-
 def write_run_html(scene: Scene, X_WC: np.ndarray, path, dt: float, frame_rate: float = 20.0,
                    q: np.ndarray | None = None):
     """Writes the replay of camera poses ``X_WC`` (K+1, 4, 4), one every ``dt`` s; an
@@ -45,9 +34,19 @@ def write_run_html(scene: Scene, X_WC: np.ndarray, path, dt: float, frame_rate: 
     if (scene.arm is None) != (q is None):
         raise ValueError(f"scene {scene.name!r} ({scene.kind}): the replay "
                          + ("takes no q" if scene.arm is None else "needs the run's q"))
+    packages = []
+    if scene.arm is not None:
+        from drake_base.robots import get_robot
+
+        packages = [p for p in [get_robot(scene.arm.robot).model_package] if p]
+    with viewer_models(packages) as viewer:
+        _write_run_html(scene, X_WC, path, dt, frame_rate, q, viewer)
+
+
+def _write_run_html(scene, X_WC, path, dt, frame_rate, q, viewer) -> None:
     meshcat = make_meshcat()
     builder = DiagramBuilder()
-    plant, scene_graph, _, _ = add_scene(builder, scene)
+    plant, scene_graph, _, _ = add_scene(builder, scene, viewer)
     if q is not None:
         from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
@@ -55,7 +54,6 @@ def write_run_html(scene: Scene, X_WC: np.ndarray, path, dt: float, frame_rate: 
         builder.Connect(to_pose.get_output_port(),
                         scene_graph.get_source_pose_port(plant.get_source_id()))
         builder.ExportInput(to_pose.get_input_port(), "q")
-        _show_collision_shapes(plant, scene_graph)
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
