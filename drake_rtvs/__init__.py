@@ -4,11 +4,12 @@ Public API (stable; each name loads its module on first use)::
 
     from drake_rtvs import (
         load_scene, shipped_scenes, Scene,
-        ServoOptions, ServoRun, run_servo, render_at, build_servo_diagram,
+        ServoOptions, ServoRun, run_servo, render_at, SceneRenderer, build_servo_diagram,
         CameraKinematics, VisualServoController,     # Drake systems
         ArmKinematics, CameraOnArm, camera_kinematics,  # eye-in-hand: the camera on an arm
         CONTROLLER_NAMES, CONVERGED, ServoStatus,
         write_run_html,                              # Meshcat replay of a run
+        write_run_video, compose_frame,              # video of the camera's view
     )
 """
 
@@ -32,6 +33,9 @@ _API = {
     "CONVERGED": "drake_rtvs.perception.photometric",
     "ServoStatus": "drake_rtvs.perception.photometric",
     "write_run_html": "drake_rtvs.reports.replay",
+    "write_run_video": "drake_rtvs.reports.video",
+    "compose_frame": "drake_rtvs.reports.video",
+    "SceneRenderer": "drake_rtvs.scenes.scene_builder",
 }
 __all__ = sorted(_API)
 __getattr__, __dir__ = lazy_api(__name__, _API)

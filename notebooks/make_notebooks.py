@@ -1,8 +1,14 @@
-"""Writes the walkthrough notebooks from the cells below (run: python notebooks/make_notebooks.py).
+"""Writes the walkthrough notebooks from the cells below and executes them, so they open with
+their tables and figures (run: ``python notebooks/make_notebooks.py``; ``--no-execute`` writes
+the cells alone, ``--quick`` executes the short loops).
 
-Each notebook reads ``DRAKE_PLANNING_QUICK=1`` to shorten its loops; the tests run them so.
+Each notebook reads ``DRAKE_PLANNING_QUICK=1`` to shorten its loops; the tests run them so, and
+check that the committed notebooks hold these cells with the outputs of one in-order run.
 """
 
+import argparse
+import os
+import tempfile
 from pathlib import Path
 
 import nbformat
@@ -59,6 +65,23 @@ PICK_AND_PLACE = [
         "    except RuntimeError as e:\n"
         "        rows.append([executor, float('nan'), float('nan'), str(e)])\n"
         "print(to_markdown(['executor', 'joint arc (rad)', 'execution (s)', 'status'], rows))"),
+    new_markdown_cell("## The plans side by side\nJoint arc length (the learned value's "
+                      "quantity) and the flange's path of each plan that arrived."),
+    new_code_cell(
+        "import matplotlib.pyplot as plt\n"
+        "fig = plt.figure(figsize=(11, 4))\n"
+        "ax = fig.add_subplot(1, 2, 1)\n"
+        "names = list(plans)\n"
+        "ax.barh(names, [plans[n].arc_length for n in names], color='tab:blue')\n"
+        "ax.invert_yaxis(); ax.set_xlabel('joint arc length (rad)')\n"
+        "ax3 = fig.add_subplot(1, 2, 2, projection='3d')\n"
+        "for n in names:\n"
+        "    p = robot.fk(plans[n].q)\n"
+        "    ax3.plot(p[:, 0], p[:, 1], p[:, 2], lw=1, label=n)\n"
+        "targets = np.asarray(plans[names[0]].targets)\n"
+        "ax3.scatter(targets[:, 0], targets[:, 1], targets[:, 2], c='k', s=12)\n"
+        "ax3.set_title('flange paths'); ax3.legend(fontsize=7)\n"
+        "fig.tight_layout()"),
     new_markdown_cell("## Replay\nA self-contained HTML file: open it in a browser."),
     new_code_cell(
         "os.makedirs('out', exist_ok=True)\n"
@@ -95,13 +118,13 @@ VISUAL_SERVOING = [
     new_code_cell(
         "import os\n"
         "import numpy as np\n"
-        "import matplotlib\n"
-        "matplotlib.use('Agg')\n"
         "import matplotlib.pyplot as plt\n"
+        "%config InlineBackend.figure_formats = ['jpeg']  # photographs: small notebook files\n"
         "import torch\n"
         "torch.set_num_threads(1)\n"
-        "from drake_rtvs import (CONVERGED, ServoOptions, build_servo_diagram, load_scene,\n"
-        "                        render_at, run_servo, shipped_scenes, write_run_html)\n"
+        "from drake_rtvs import (CONVERGED, SceneRenderer, ServoOptions, build_servo_diagram,\n"
+        "                        compose_frame, load_scene, render_at, run_servo,\n"
+        "                        shipped_scenes, write_run_html, write_run_video)\n"
         "QUICK = os.environ.get('DRAKE_PLANNING_QUICK') == '1'\n"
         "print(shipped_scenes())\n"
         "scene = load_scene('gallery_easy')"),
@@ -124,6 +147,19 @@ VISUAL_SERVOING = [
         "rtvs.final_translation_error, 2), 'cm', round(rtvs.final_rotation_error_deg, 2), 'deg')\n"
         "print('median controller time', 1e3 * np.median(rtvs.t_control), 'ms; flow', "
         "1e3 * np.median(rtvs.t_flow), 'ms')"),
+    new_markdown_cell("## What the camera saw\nGoal | current | difference at a few steps of the "
+                      "run (the frames of `drake-rtvs servo --video`); the whole run as a video "
+                      "file."),
+    new_code_cell(
+        "renderer = SceneRenderer(scene)\n"
+        "fig, axes = plt.subplots(3, 1, figsize=(10, 9))\n"
+        "for ax, k in zip(axes, [0, rtvs.steps // 8, rtvs.steps]):\n"
+        "    frame = compose_frame(goal, renderer.image(rtvs.X_WC[k]),\n"
+        "                          f'step {k}: photometric error {rtvs.photometric_error[k]:,.0f}')\n"
+        "    ax.imshow(frame); ax.axis('off')\n"
+        "fig.tight_layout()\n"
+        "print('wrote', write_run_video(scene, 'out/rtvs_view.mp4', rtvs.X_WC,\n"
+        "                               rtvs.photometric_error, max_frames=120))"),
     new_markdown_cell("## Baseline comparison\nDFVS, the single-step flow-based IBVS, on the "
                       "same scene, camera, flow and stopping rule (the benchmark, `drake-rtvs "
                       "benchmark`, adds DeepMPCVS, MPC+NN and photometric servoing)."),
@@ -162,7 +198,6 @@ VISUAL_SERVOING = [
         "`DoDifferentialInverseKinematics` under the arm's position, velocity and acceleration "
         "limits (the `camera_kinematics` subsystem is then an `ArmKinematics`)."),
     new_code_cell(
-        "from IPython.display import IFrame\n"
         "from drake_rtvs import shipped_scenes\n"
         "print(shipped_scenes('eye-in-hand'))\n"
         "desk = load_scene('desk_panda_close')\n"
@@ -182,14 +217,41 @@ VISUAL_SERVOING = [
         "print('events (limit, singular, scaled, refused, min singular value)',\n"
         "      arm_diagram.GetOutputPort('arm_events').Eval(arm_context))\n"
         "write_run_html(desk, X_path, 'out/eye_in_hand_replay.html', 0.1, q=q_path)\n"
-        "IFrame('out/eye_in_hand_replay.html', width=800, height=500)"),
+        "print('wrote out/eye_in_hand_replay.html')\n"
+        "now, _ = render_at(desk, q=q_path[-1])\n"
+        "plt.figure(figsize=(12, 4)); plt.axis('off')\n"
+        "plt.imshow(compose_frame(desk_goal, now, 'eye-in-hand: goal | now | difference'))"),
 ]
 
 
-def write(name: str, cells) -> Path:
-    nb = new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3",
-                                                            "display_name": "Python 3",
-                                                            "language": "python"}})
+def notebook(cells):
+    return new_notebook(cells=cells, metadata={"kernelspec": {"name": "python3",
+                                                              "display_name": "Python 3",
+                                                              "language": "python"}})
+
+
+def execute(nb, quick: bool = False, timeout: int = 1800):
+    """Runs ``nb`` in place in a scratch folder (its outputs are not kept) and returns it."""
+    from nbclient import NotebookClient
+
+    previous = os.environ.get("DRAKE_PLANNING_QUICK")
+    os.environ["DRAKE_PLANNING_QUICK"] = "1" if quick else "0"
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            NotebookClient(nb, timeout=timeout, kernel_name="python3", record_timing=False,
+                           resources={"metadata": {"path": folder}}).execute()
+    finally:
+        if previous is None:
+            os.environ.pop("DRAKE_PLANNING_QUICK")
+        else:
+            os.environ["DRAKE_PLANNING_QUICK"] = previous
+    return nb
+
+
+def write(name: str, cells, run: bool = True, quick: bool = False) -> Path:
+    nb = notebook(cells)
+    if run:
+        execute(nb, quick)
     path = HERE / name
     nbformat.write(nb, path)
     return path
@@ -198,6 +260,17 @@ def write(name: str, cells) -> Path:
 NOTEBOOKS = {"pick_and_place.ipynb": PICK_AND_PLACE,
              "visual_servoing.ipynb": VISUAL_SERVOING}
 
+
 if __name__ == "__main__":
-    for name, cells in NOTEBOOKS.items():
-        print(f"wrote {write(name, cells)}")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--no-execute", dest="execute", action="store_false",
+                        help="write the cells without outputs")
+    parser.add_argument("--quick", action="store_true", help="execute the short loops")
+    parser.add_argument("names", nargs="*", metavar="NAME",
+                        help=f"notebooks to write: {', '.join(NOTEBOOKS)} (default: all)")
+    args = parser.parse_args()
+    unknown = [n for n in args.names if n not in NOTEBOOKS]
+    if unknown:
+        parser.error(f"unknown notebooks {unknown}; choose from {', '.join(NOTEBOOKS)}")
+    for name in args.names or NOTEBOOKS:
+        print(f"wrote {write(name, NOTEBOOKS[name], args.execute, args.quick)}", flush=True)

@@ -36,6 +36,15 @@ def content_fraction(image: np.ndarray) -> float:
     return float(np.mean(deviation > 30))
 
 
+def saturated_fraction(image: np.ndarray) -> float:
+    """Share of clearly coloured pixels (HSV saturation above 90 of 255, value above 50): the
+    scenes' photographs score about 10%, plain white boxes and the grey viewer under 1%."""
+    import cv2
+
+    hsv = cv2.cvtColor(image[20:], cv2.COLOR_BGR2HSV)
+    return float(np.mean((hsv[..., 1] > 90) & (hsv[..., 2] > 50)))
+
+
 def test_pick_and_place_replay_shows_the_arm(tmp_path, panda):
     from drake_pickplace import get_box, plan_layout, random_layout, write_plan_html
 
@@ -59,6 +68,7 @@ def test_servo_replay_shows_the_scene(tmp_path):
     write_run_html(scene, np.array(X), html, 0.1)
     image = screenshot(html, tmp_path / "run.png", tmp_path)
     assert content_fraction(image) > 0.03
+    assert saturated_fraction(image) > 0.03  # the walls' photographs, not plain white boxes
 
 
 def test_eye_in_hand_replay_shows_the_arm(tmp_path):
@@ -73,5 +83,6 @@ def test_eye_in_hand_replay_shows_the_arm(tmp_path):
     write_run_html(scene, X, html, 0.1, q=q)
     image = screenshot(html, tmp_path / "arm.png", tmp_path)
     assert content_fraction(image) > 0.03
+    assert saturated_fraction(image) > 0.03
     with pytest.raises(ValueError, match="needs the run's q"):
         write_run_html(scene, X, html, 0.1)

@@ -43,6 +43,41 @@ def write_run_html(scene: Scene, X_WC: np.ndarray, path, dt: float, frame_rate: 
         _write_run_html(scene, X_WC, path, dt, frame_rate, q, viewer)
 
 
+def scene_bounds(scene: Scene) -> tuple[np.ndarray, np.ndarray] | None:
+    """The axis-aligned box (lower, upper corners) holding the scene's boxes, or None."""
+    from drake_rtvs.se3 import pose_from_xyz_rpy
+
+    corners = []
+    for obj in scene.config.objects:
+        if obj.box is not None:
+            X = pose_from_xyz_rpy(obj.xyz, obj.rpy_deg)
+            signs = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1)
+            corners.append((X[:3, :3] @ (signs * np.asarray(obj.box)[:, None])).T + X[:3, 3])
+    if not corners:
+        return None
+    points = np.vstack(corners)
+    return points.min(axis=0), points.max(axis=0)
+
+
+def over_the_shoulder(X_WC: np.ndarray, X_WC_goal: np.ndarray, bounds=None, back: float = 1.2,
+                      up: float = 0.5, ahead: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """A viewer pose (eye, target) behind and above the start camera of the path ``X_WC``
+    (K+1, 4, 4), looking past the path and the goal pose along the cameras' mean view
+    direction, so the replay opens on the scene as the camera sees it. When the path lies
+    inside ``bounds`` (a room: :func:`scene_bounds`), the eye stays inside it too."""
+    positions = np.vstack([X_WC[:, :3, 3], X_WC_goal[:3, 3]])
+    view = X_WC[0, :3, 2] + X_WC_goal[:3, 2]
+    view = view / max(np.linalg.norm(view), 1e-9)
+    centre = positions.mean(axis=0)
+    start = X_WC[0, :3, 3]
+    reach = float(np.max(np.linalg.norm(positions - centre, axis=1)))
+    eye = start - (back + reach) * view + np.array([0.0, 0.0, up])
+    if bounds is not None and np.all((positions > bounds[0]) & (positions < bounds[1])):
+        margin = 0.1
+        eye = np.clip(eye, bounds[0] + margin, bounds[1] - margin)
+    return eye, centre + ahead * view
+
+
 def _write_run_html(scene, X_WC, path, dt, frame_rate, q, viewer) -> None:
     meshcat = make_meshcat()
     builder = DiagramBuilder()
@@ -65,9 +100,9 @@ def _write_run_html(scene, X_WC, path, dt, frame_rate, q, viewer) -> None:
     meshcat.SetTransform("goal", RigidTransform(scene.X_WC_goal))
     meshcat.SetLineSegments("camera/frustum", start, end, 3.0, Rgba(0.9, 0.2, 0.1, 1))
     meshcat.SetLine("path", X_WC[:, :3, 3].T.copy(), 2.0, Rgba(0.9, 0.5, 0.1, 1))
-    if q is None:
-        frame_points(meshcat, np.vstack([X_WC[:, :3, 3], scene.X_WC_goal[:3, 3]]), margin=2.0,
-                     min_radius=1.0)
+    if q is None:  # over the camera's shoulder: the path, both frusta and what they look at
+        eye, target = over_the_shoulder(X_WC, scene.X_WC_goal, scene_bounds(scene))
+        meshcat.SetCameraPose(eye, target)
     else:  # the arm's base and the camera's path, seen from behind the arm (the desk in front)
         frame_points(meshcat, np.vstack([X_WC[:, :3, 3], np.zeros((1, 3))]), margin=2.2,
                      min_radius=0.4, direction=(-0.8, -1.0, 0.9))
