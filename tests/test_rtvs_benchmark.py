@@ -18,6 +18,11 @@ def test_benchmark_writes_every_table(tmp_path):
         assert (tmp_path / f"{name}.png").exists()
     assert "desk_ur5e_close" in (tmp_path / "arm_events.md").read_text()
     assert not (tmp_path / PARTS).exists()
+    import cv2  # the first row's run on each scene, as a video (4 poses, 4 frames)
+
+    for scene in ("gallery_easy", "desk_ur5e_close"):
+        capture = cv2.VideoCapture(str(tmp_path / "videos" / f"{scene}_dfvs.mp4"))
+        assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 4
 
 
 def test_noisy_rows_of_table_3_4_per_controller(tmp_path):

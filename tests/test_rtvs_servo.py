@@ -116,13 +116,26 @@ def test_rtvs_converges_under_actuation_noise(seed):
     assert np.all(np.abs(run.velocity[:, :3]) <= 0.5 + 1e-9)
 
 
-def test_servo_cli_with_replay(tmp_path):
+def test_servo_cli_with_replay_and_video(tmp_path):
     """DFVS through the CLI on gallery_easy (265 steps measured at seed 0: a budget of 600)."""
-    out, html = tmp_path / "run.npz", tmp_path / "run.html"
+    import cv2
+
+    out, html, video = tmp_path / "run.npz", tmp_path / "run.html", tmp_path / "view.mp4"
     proc = subprocess.run([sys.executable, "-m", "drake_rtvs", "servo", "--scene", "gallery_easy",
                            "--controller", "dfvs", "--out", str(out), "--html", str(html),
-                           "--max-steps", "600"], capture_output=True, text=True)
+                           "--video", str(video), "--max-steps", "600"],
+                          capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+    with np.load(out) as f:
+        frames = min(len(f["velocity"]) + 1, 600)
+    capture = cv2.VideoCapture(str(video))
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == frames
+    assert int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)) == 3 * 512
+    for suffix in (".mov", ".txt"):  # refused before the run
+        bad = subprocess.run([sys.executable, "-m", "drake_rtvs", "servo", "--scene",
+                              "gallery_easy", "--out", str(out), "--video",
+                              str(tmp_path / f"v{suffix}")], capture_output=True, text=True)
+        assert bad.returncode == 2 and "--video" in bad.stderr and "suffix" in bad.stderr
     with np.load(out) as f:
         K = len(f["velocity"])
         assert f["X_WC"].shape == (K + 1, 4, 4) and f["photometric_error"].shape == (K + 1,)

@@ -15,10 +15,12 @@ def stages(quick: bool) -> list[Stage]:
     arm = (["--scenes", "desk_panda_limit", "desk_ur5e_close", "--controllers", "rtvs",
             "--max-steps", "400"] if quick else ["--controllers", "rtvs", "rtvs-thesis", "dfvs",
                                                  "photovs"])
-    return [Stage("rtvs", ("benchmark", "--out-dir", "{out}", *bench),
+    # (the benchmarks' videos are left out of the results folder: `drake-rtvs benchmark`
+    # writes them by default)
+    return [Stage("rtvs", ("benchmark", "--out-dir", "{out}", "--no-videos", *bench),
                   "Tables 3.1-3.4, Figs. 3.3-3.6"),
             Stage("rtvs_eye_in_hand", ("benchmark", "--eye-in-hand", "--noise", "0",
-                                       "--out-dir", "{out}", *arm),
+                                       "--out-dir", "{out}", "--no-videos", *arm),
                   "the same tables with the camera on the arm"),
             Stage("rtvs_demo", ("demo", "--out-dir", "{out}"), "the RTVS demo")]
 
