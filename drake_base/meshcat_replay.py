@@ -35,10 +35,16 @@ def frame_points(meshcat: Meshcat, points, margin: float = 1.8, min_radius: floa
 
 def record_frames(meshcat: Meshcat, diagram, context, frames, set_frame):
     """Records a replay: for each (time, item) in ``frames`` calls ``set_frame(context, item)``
-    and publishes the diagram's visualizers at that time; then publishes the recording."""
+    and publishes the diagram's visualizers at that time; then publishes the recording. (The
+    first frame is published before the recording starts too: a mesh whose loading the viewer
+    defers, such as a glTF file, is shown only if its object exists outside the animation.)"""
     from pydrake.geometry import MeshcatVisualizer
 
     visualizers = [s for s in diagram.GetSystems() if isinstance(s, MeshcatVisualizer)]
+    frames = list(frames)
+    if frames:
+        set_frame(context, frames[0][1])
+        diagram.ForcedPublish(context)
     for v in visualizers:
         v.StartRecording(set_transforms_while_recording=False)
     for t, item in frames:

@@ -63,7 +63,8 @@ def _cmd_servo(args) -> int:
                            max_steps=args.max_steps, noise=args.noise, seed=args.seed,
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
-                           dcem_precondition=args.dcem_precondition, dt=args.dt)
+                           dcem_precondition=args.dcem_precondition, dt=args.dt,
+                           **perturbation_options(args))
     bar = progress_bar(total=args.max_steps, desc=f"{args.controller} on {scene.name}",
                        unit="step")
 
@@ -96,6 +97,34 @@ def _cmd_servo(args) -> int:
     return 0 if run.status == "converged" else 3
 
 
+def perturbation_options(args) -> dict:
+    """The ``ServoOptions`` fields of :func:`add_perturbation_arguments`' flags."""
+    return {"perturb": args.perturb, "perturb_seed": args.perturb_seed,
+            "focal_error": args.focal_error, "principal_error": args.principal_error}
+
+
+def add_perturbation_arguments(p) -> None:
+    """``--perturb``, ``--perturb-seed``, ``--focal-error``, ``--principal-error``."""
+    from drake_rtvs.perception.perturbations import ALL, PERTURBATIONS, parse_perturbations
+
+    def perturbations(text: str) -> tuple[str, ...]:
+        try:
+            return parse_perturbations(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+    p.add_argument("--perturb", type=perturbations, default=(), metavar="NAME[,NAME...]",
+                   help=f"perturb the current image (the goal stays clean): "
+                        f"{', '.join(PERTURBATIONS)}, or {ALL}")
+    p.add_argument("--perturb-seed", type=int, default=0,
+                   help="seed of the perturbations' draws (and of the calibration errors' "
+                        "directions)")
+    p.add_argument("--focal-error", type=float, default=0.0,
+                   help="the controller's focal length is off by this fraction (e.g. 0.1)")
+    p.add_argument("--principal-error", type=nonnegative_float, default=0.0,
+                   help="the controller's principal point is off by this many pixels")
+
+
 def _nonnegative_int(text: str) -> int:
     return 0 if text.strip() == "0" else positive_int(text)
 
@@ -113,7 +142,8 @@ def _cmd_benchmark(args) -> int:
     run_benchmark(args.scenes, args.controllers, args.out_dir, noise=args.noise,
                   max_steps=args.max_steps, workers=args.workers, seed=args.seed,
                   kind="eye-in-hand" if args.eye_in_hand else "free",
-                  noise_controllers=args.noise_controllers, videos=args.videos)
+                  noise_controllers=args.noise_controllers, videos=args.videos,
+                  perturbation=perturbation_options(args))
     return 0
 
 
@@ -195,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="flow depth over the recent steps, forgotten as the camera moves this "
                         "fraction of the scene depth (e.g. 0.05); 0: the last two images alone, "
                         "the thesis")
+    add_perturbation_arguments(p)
     p.set_defaults(func=_cmd_servo)
 
     p = add_subcommand(sub, "benchmark", "Tables 3.1-3.4 and Figs. 3.3-3.6. Resumes: each "
@@ -226,6 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--videos", action=argparse.BooleanOptionalAction, default=True,
                    help="a video of the camera's view of the first row's run on each scene "
                         "(OUT_DIR/videos/SCENE_ROW.mp4)")
+    add_perturbation_arguments(p)
     p.set_defaults(func=_cmd_benchmark)
 
     p = add_subcommand(sub, "reproduce", "every RTVS table and figure, stage by stage (resumes)")

@@ -59,6 +59,23 @@ class ServoOptions:
     #: Converged once below the threshold and no 10% gain over this many steps (0: at the first
     #: crossing, the thesis).
     settle_steps: int = 30
+    #: Converged, too, once the law's median image motion to the goal is below this (px) and
+    #: settled: the stopping rule where the photometric error cannot fall (0: photometric
+    #: only, the thesis).
+    flow_converged_px: float = 0.5
+    #: Image perturbations of the current image (``perception.perturbations``; the goal image
+    #: stays clean), drawn from ``perturb_seed``.
+    perturb: tuple[str, ...] = ()
+    perturb_seed: int = 0
+    #: Calibration errors the controller does not know: its focal length off by this fraction,
+    #: its principal point off by this many pixels (direction drawn from ``perturb_seed``).
+    focal_error: float = 0.0
+    principal_error: float = 0.0
+
+    def __post_init__(self):
+        from drake_rtvs.perception.perturbations import parse_perturbations
+
+        self.perturb = parse_perturbations(self.perturb)
 
     @property
     def step_scale(self) -> np.ndarray:
@@ -133,8 +150,13 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
     from pydrake.systems.primitives import RandomSource
     from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
+    from drake_rtvs.perception.perturbations import ImagePerturbation, miscalibrated, moved_lights
+    from drake_rtvs.scenes.scene_builder import WORLD_LIGHTS
+
     builder = DiagramBuilder()
-    plant, scene_graph, _, sensor = add_scene(builder, scene)
+    lights = moved_lights(WORLD_LIGHTS, options.perturb_seed) if "light" in options.perturb \
+        else None
+    plant, scene_graph, _, sensor = add_scene(builder, scene, lights=lights)
     if scene.arm is None:
         kinematics = builder.AddNamedSystem("camera_kinematics", CameraKinematics(
             X_WC0=scene.X_WC_initial, dt=options.dt, noise_sigma=options.noise))
@@ -155,12 +177,18 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
     kwargs = dict(options.law_kwargs)
     if options.controller == "photovs" and goal_depth is not None:
         kwargs.setdefault("goal_depth", float(np.median(goal_depth[np.isfinite(goal_depth)])))
-    law = make_law(options.controller, intrinsics(scene), goal_image, step_scale,
+    believed = miscalibrated(intrinsics(scene), options.focal_error, options.principal_error,
+                             options.perturb_seed)
+    law = make_law(options.controller, believed, goal_image, step_scale,
                    options.law_options(), **kwargs)
+    image_names = [n for n in options.perturb if n != "light"]
+    perturbation = ImagePerturbation(image_names, options.perturb_seed, c.width, c.height) \
+        if image_names else None
     controller = builder.AddNamedSystem("controller", VisualServoController(
         law=law, goal_image=goal_image, dt=options.dt, velocity_scale=step_scale / options.dt,
         max_steps=options.max_steps, width=c.width, height=c.height,
-        settle_steps=options.settle_steps))
+        settle_steps=options.settle_steps, perturbation=perturbation,
+        flow_converged_px=options.flow_converged_px))
     builder.Connect(sensor.color_image_output_port(), controller.GetInputPort("color_image"))
     builder.Connect(sensor.depth_image_32F_output_port(), controller.GetInputPort("depth_image"))
     builder.Connect(controller.GetOutputPort("twist"), kinematics.GetInputPort("twist"))

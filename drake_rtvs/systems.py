@@ -29,7 +29,7 @@ from drake_rtvs.se3 import apply_twist
 #: Entries of the controller's ``step_record`` output, in order.
 RECORD_FIELDS = ("step", "photometric_error", "initial_error", "t_control", "t_flow", "loss",
                  "status", "motion_px", "initial_motion_px", "lost_steps", "reference_error",
-                 "stall_steps")
+                 "stall_steps", "reference_motion_px", "motion_stall_steps")
 
 
 class CameraKinematics(LeafSystem):
@@ -156,21 +156,27 @@ class VisualServoController(LeafSystem):
 
     At each tick it computes the photometric error to the goal image and, while the run is
     ``RUNNING`` (not converged, diverged or out of budget; see :func:`run_status`, converged
-    waits ``settle_steps`` without improvement), the law's velocity in [-1, 1]^6,
+    waits ``settle_steps`` without improvement; with ``flow_converged_px`` > 0 the law's image
+    motion to the goal below it, settled the same way, converges too), the law's velocity in
+    [-1, 1]^6,
     scaled by ``velocity_scale`` to the twist (m/s, rad/s). ``step_record`` holds the latest
     step's figures (:data:`RECORD_FIELDS`), for a ``VectorLogSink``; ``status`` is the
     :class:`ServoStatus` as a number.
 
     ``law`` is a prototype: each context holds its own deep copy in abstract state, which the
     tick advances in place (the law's network and previous image are too large to copy twice a
-    step, as a functional update would).
+    step, as a functional update would). ``perturbation`` (an ``ImagePerturbation``, held the
+    same way) perturbs each camera image before the controller sees it: the photometric error
+    and the law both get the perturbed image.
     """
 
     def __init__(self, *, law, goal_image: np.ndarray, dt: float, velocity_scale: np.ndarray,
-                 max_steps: int, width: int, height: int, settle_steps: int = 0):
+                 max_steps: int, width: int, height: int, settle_steps: int = 0,
+                 perturbation=None, flow_converged_px: float = 0.0):
         super().__init__()
         self._goal = goal_image
         self._settle_steps = settle_steps
+        self._flow_converged_px = flow_converged_px
         self._scale = np.asarray(velocity_scale, float)
         self._max_steps = max_steps
         self._uses_depth = law.options.depth == "true"
@@ -181,6 +187,8 @@ class VisualServoController(LeafSystem):
         self._twist_index = self.DeclareDiscreteState(6)
         self._record_index = self.DeclareDiscreteState(len(RECORD_FIELDS))
         self._law_index = self.DeclareAbstractState(AbstractValue.Make(copy.deepcopy(law)))
+        self._perturbation_index = None if perturbation is None else self.DeclareAbstractState(
+            AbstractValue.Make(copy.deepcopy(perturbation)))
         self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._update)
         self.DeclareStateOutputPort("twist", self._twist_index)
         self.DeclareStateOutputPort("step_record", self._record_index)
@@ -206,18 +214,27 @@ class VisualServoController(LeafSystem):
             return
         old = dict(zip(RECORD_FIELDS, context.get_discrete_state(self._record_index).value()))
         image = np.array(self._color.Eval(context).data[..., :3])  # a copy: the cache is reused
+        if self._perturbation_index is not None:
+            image = context.get_abstract_state(self._perturbation_index).get_value()(image)
         error = photometric_error(image, self._goal)
         step = int(old["step"]) + 1
         first = step == 1
         initial = error if first else float(old["initial_error"])
         reference, stall = settle_update(error, np.nan if first else old["reference_error"],
                                          int(old["stall_steps"]))
+        motion_reference, motion_stall = settle_update(  # (no motion measured before step 1)
+            np.nan if first else old["motion_px"],
+            np.nan if first else old["reference_motion_px"],
+            int(old["motion_stall_steps"]), threshold=self._flow_converged_px)
         status = run_status(error, initial, step, self._max_steps, stall=stall,
                             settle_steps=self._settle_steps, lost_steps=int(old["lost_steps"]),
-                            motion=old["motion_px"], initial_motion=old["initial_motion_px"])
+                            motion=old["motion_px"], initial_motion=old["initial_motion_px"],
+                            flow_converged_px=self._flow_converged_px,
+                            motion_stall=motion_stall)
         values = dict(old, step=step, photometric_error=error, initial_error=initial,
                       t_control=0.0, t_flow=0.0, loss=np.nan, status=float(status),
-                      reference_error=reference, stall_steps=stall)
+                      reference_error=reference, stall_steps=stall,
+                      reference_motion_px=motion_reference, motion_stall_steps=motion_stall)
         if status != ServoStatus.RUNNING:
             twist.SetFromVector(np.zeros(6))
         else:

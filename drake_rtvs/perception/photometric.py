@@ -58,14 +58,21 @@ def settle_update(error: float, reference: float, stall: int, gain: float = SETT
 
 def run_status(error: float, initial_error: float, steps: int, max_steps: int, *,
                stall: int = 0, settle_steps: int = 0, lost_steps: int = 0,
-               motion: float = np.nan, initial_motion: float = np.nan) -> ServoStatus:
+               motion: float = np.nan, initial_motion: float = np.nan,
+               flow_converged_px: float = 0.0, motion_stall: int = 0) -> ServoStatus:
     """The status after ``steps`` control steps whose latest error is ``error``.
 
     Converged below :data:`CONVERGED` once the error has stopped improving (``stall`` >=
     ``settle_steps`` steps without a :data:`SETTLE_GAIN` gain; 0 stops at the first crossing,
-    as the thesis). Diverged as the photometric error doubles, or from the law's view of the
-    goal (``lost_steps`` without a measurement, or the image ``motion`` to the goal doubling)."""
+    as the thesis); or, with ``flow_converged_px`` > 0, once the law's image ``motion`` to the
+    goal is below it and has stopped improving the same way (``motion_stall``): what the
+    controller sees when the photometric error cannot fall (the light changed, a patch occludes
+    the view, sensor noise). Diverged as the photometric error doubles, or from the law's view
+    of the goal (``lost_steps`` without a measurement, or the image ``motion`` to the goal
+    doubling)."""
     if error < CONVERGED and stall >= settle_steps:
+        return ServoStatus.CONVERGED
+    if flow_converged_px > 0 and motion < flow_converged_px and motion_stall >= settle_steps:
         return ServoStatus.CONVERGED
     if steps > DIVERGE_AFTER and (error > DIVERGE_FACTOR * initial_error
                                   or lost_steps >= LOST_STEPS

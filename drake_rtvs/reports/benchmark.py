@@ -22,7 +22,8 @@ from drake_rtvs.control.registry import VARIANTS
 from drake_rtvs.perception.photometric import CONVERGED
 
 
-def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed: int) -> dict:
+def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed: int,
+              perturbation: dict | None = None) -> dict:
     import torch
 
     from drake_rtvs.scenes.scene import load_scene
@@ -33,7 +34,7 @@ def servo_job(scene_name: str, variant: str, noise: float, max_steps: int, seed:
         raise ValueError(f"unknown controller {variant!r}; choose from {', '.join(VARIANTS)}")
     scene = load_scene(scene_name)
     run = run_servo(scene, ServoOptions(**VARIANTS[variant], noise=noise, max_steps=max_steps,
-                                        seed=seed))
+                                        seed=seed, **(perturbation or {})))
     below = np.flatnonzero(run.photometric_error < CONVERGED)
     final = render_at(scene, run.X_WC[-1]) if run.q is None else render_at(scene, q=run.q[-1])
     arm = {} if run.q is None else {
@@ -105,12 +106,14 @@ def video_job(scene_name: str, path: str, X_WC, photometric_error, q) -> str:
 
 def run_benchmark(scenes, controllers, out_dir, noise: float | list[float] = 0.1,
                   max_steps: int = 3000, workers: int | None = None, seed: int = 0,
-                  kind: str = "free", noise_controllers=("rtvs",), videos: bool = True) -> dict:
+                  kind: str = "free", noise_controllers=("rtvs",), videos: bool = True,
+                  perturbation: dict | None = None) -> dict:
     """Runs every controller on every scene (and those of ``noise_controllers`` among them with
     each actuation ``noise`` sigma > 0, Table 3.4), writes the tables and figures into
     ``out_dir``, and with ``videos`` the first row's run on each scene as a video of the
-    camera's view (``videos/SCENE_ROW.mp4``). Without ``scenes``, the shipped scenes of
-    ``kind`` ("free" or "eye-in-hand")."""
+    camera's view (``videos/SCENE_ROW.mp4``). ``perturbation`` (``ServoOptions`` fields:
+    ``perturb``, ``perturb_seed``, ``focal_error``, ``principal_error``) applies to every run.
+    Without ``scenes``, the shipped scenes of ``kind`` ("free" or "eye-in-hand")."""
     from drake_rtvs.scenes.scene import load_scene, shipped_scenes
 
     scenes = list(scenes or shipped_scenes(kind))
@@ -125,11 +128,20 @@ def run_benchmark(scenes, controllers, out_dir, noise: float | list[float] = 0.1
                          f"{list(controllers)}: a noisy row needs its noise-free row")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(servo_job, (s, c, 0.0, max_steps, seed)) for c in controllers for s in scenes]
+    perturbation = dict(perturbation or {})
+    if perturbation:
+        from drake_rtvs.servo import ServoOptions
+
+        ServoOptions(**perturbation)  # bad names fail before any work
+    jobs = [(servo_job, (s, c, 0.0, max_steps, seed, perturbation)) for c in controllers
+            for s in scenes]
     sigmas = [sigma for sigma in np.atleast_1d(noise).tolist() if sigma > 0]
-    jobs += [(servo_job, (s, c, sigma, max_steps, seed)) for c in noise_controllers
+    jobs += [(servo_job, (s, c, sigma, max_steps, seed, perturbation)) for c in noise_controllers
              if c in controllers for sigma in sigmas for s in scenes]
-    runs = _resumable_runs(jobs, workers, out / PARTS, {"max_steps": max_steps, "seed": seed})
+    settings = {"max_steps": max_steps, "seed": seed}
+    if any(perturbation.values()):
+        settings["perturbation"] = perturbation
+    runs = _resumable_runs(jobs, workers, out / PARTS, settings)
     depth = run_parallel([(depth_mse_job, (s,)) for s in scenes], workers, "flow depth")
     _tables(runs, depth, controllers, scenes, noise, out, noise_controllers)
     _figures(runs, controllers, scenes, out)

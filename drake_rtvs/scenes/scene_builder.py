@@ -70,7 +70,8 @@ def camera_info(scene: Scene) -> CameraInfo:
     return CameraInfo(c.width, c.height, np.deg2rad(c.fov_y_deg))
 
 
-def add_scene(builder, scene: Scene, viewer: tuple[Path, dict[str, str]] | None = None):
+def add_scene(builder, scene: Scene, viewer: tuple[Path, dict[str, str]] | None = None,
+              lights=None):
     """Adds SceneGraph, a MultibodyPlant with the scene and the camera body (or the arm whose
     flange carries the camera), and the sensor.
 
@@ -79,11 +80,12 @@ def add_scene(builder, scene: Scene, viewer: tuple[Path, dict[str, str]] | None 
     (:func:`free_body_positions`) or the arm's joint angles. ``viewer`` (from
     :func:`drake_base.viewer_assets.viewer_models`) builds the scene for Meshcat: each textured
     box is illustrated by a mesh with its image, written into the viewer's folder, and the arm
-    is read from the viewer's packages."""
+    is read from the viewer's packages. ``lights`` replace :data:`WORLD_LIGHTS` (the ``light``
+    perturbation)."""
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     params = RenderEngineVtkParams()
     params.backend = os.environ.get(BACKEND_ENV, "EGL")
-    params.lights = WORLD_LIGHTS
+    params.lights = WORLD_LIGHTS if lights is None else list(lights)
     scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(params))
     plant = MultibodyPlant(0.0)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
