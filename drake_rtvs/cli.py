@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from drake_base.atomic_io import check_writable
 from drake_base.cli_support import (
@@ -147,6 +148,20 @@ def _cmd_benchmark(args) -> int:
     return 0
 
 
+def _cmd_protocol(args) -> int:
+    from drake_rtvs.reports.protocol import run_protocol
+
+    _quiet_torch()
+    result = run_protocol(args.scenes, args.controllers, args.out_dir, starts=args.starts,
+                          seed=args.seed, distance_m=args.distance, angle_deg=args.angle,
+                          min_overlap=args.min_overlap, max_steps=args.max_steps,
+                          workers=args.workers, engine=args.engine, scheduler=args.scheduler,
+                          perturbation=perturbation_options(args))
+    print((Path(args.out_dir) / "summary.md").read_text())
+    print(f"{len(result['runs'])} runs; tables and convergence.png in {args.out_dir}")
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from drake_rtvs.reports.demo import run_demo
 
@@ -259,6 +274,41 @@ def build_parser() -> argparse.ArgumentParser:
                         "(OUT_DIR/videos/SCENE_ROW.mp4)")
     add_perturbation_arguments(p)
     p.set_defaults(func=_cmd_benchmark)
+
+    from drake_base.parallel import ENGINES
+    from drake_rtvs.reports.protocol import ANGLE_DEG, CONTROLLERS, DISTANCE_M, MIN_OVERLAP
+
+    p = add_subcommand(sub, "protocol", "convergence over seeded random starts around each "
+                       "scene's goal, with Wilson intervals, by distance x angle; resumes from "
+                       "OUT_DIR/protocol.parts/ (other settings are refused)")
+    p.add_argument("--scenes", nargs="+", default=None,
+                   help="free-camera scene names or YAML paths (default: every shipped one)")
+    p.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=list(VARIANTS),
+                   help="benchmark rows to run from every start")
+    p.add_argument("--starts", type=positive_int, default=25, help="random starts per scene")
+    p.add_argument("--seed", type=int, default=0, help="seed of the starts and the controllers")
+    p.add_argument("--distance", type=nonnegative_float, nargs=2, default=None,
+                   metavar=("LOW", "HIGH"),
+                   help=f"start distance range (m; default {DISTANCE_M[0]:g} {DISTANCE_M[1]:g}, "
+                        "or the scene's own protocol.distance_m)")
+    p.add_argument("--angle", type=nonnegative_float, nargs=2, default=None,
+                   metavar=("LOW", "HIGH"),
+                   help=f"start rotation range (deg; default {ANGLE_DEG[0]:g} {ANGLE_DEG[1]:g}, "
+                        "or the scene's own protocol.angle_deg)")
+    p.add_argument("--min-overlap", type=nonnegative_float, default=MIN_OVERLAP,
+                   help="share of the goal view's surface the start image must see (0-1)")
+    p.add_argument("--max-steps", type=positive_int, default=defaults.max_steps,
+                   help="control-step budget per run")
+    p.add_argument("--out-dir", default="out/rtvs_protocol", help="folder for the tables")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="parallel processes (default: all cores)")
+    p.add_argument("--engine", default="local", choices=ENGINES,
+                   help="local process pool or a dask.distributed cluster")
+    p.add_argument("--scheduler", default=None,
+                   help="dask scheduler address (default: $DASK_SCHEDULER_ADDRESS or a local "
+                        "cluster)")
+    add_perturbation_arguments(p)
+    p.set_defaults(func=_cmd_protocol)
 
     p = add_subcommand(sub, "reproduce", "every RTVS table and figure, stage by stage (resumes)")
     add_reproduce_arguments(p, "two scenes, rtvs and dfvs, a short budget")

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from drake_rtvs.reports.replay import over_the_shoulder, scene_bounds
+from drake_rtvs.reports.replay import over_the_shoulder
+from drake_rtvs.scenes.scene import scene_bounds
 
 
 def test_the_viewer_looks_over_the_start_camera_and_stays_in_the_room():

@@ -11,7 +11,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_base.meshcat_replay import frame_points, make_meshcat, write_static_html
 from drake_base.viewer_assets import viewer_models
-from drake_rtvs.scenes.scene import Scene
+from drake_rtvs.scenes.scene import Scene, scene_bounds
 from drake_rtvs.scenes.scene_builder import add_scene
 
 
@@ -41,22 +41,6 @@ def write_run_html(scene: Scene, X_WC: np.ndarray, path, dt: float, frame_rate: 
         packages = [p for p in [get_robot(scene.arm.robot).model_package] if p]
     with viewer_models(packages) as viewer:
         _write_run_html(scene, X_WC, path, dt, frame_rate, q, viewer)
-
-
-def scene_bounds(scene: Scene) -> tuple[np.ndarray, np.ndarray] | None:
-    """The axis-aligned box (lower, upper corners) holding the scene's boxes, or None."""
-    from drake_rtvs.se3 import pose_from_xyz_rpy
-
-    corners = []
-    for obj in scene.config.objects:
-        if obj.box is not None:
-            X = pose_from_xyz_rpy(obj.xyz, obj.rpy_deg)
-            signs = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1)
-            corners.append((X[:3, :3] @ (signs * np.asarray(obj.box)[:, None])).T + X[:3, 3])
-    if not corners:
-        return None
-    points = np.vstack(corners)
-    return points.min(axis=0), points.max(axis=0)
 
 
 def over_the_shoulder(X_WC: np.ndarray, X_WC_goal: np.ndarray, bounds=None, back: float = 1.2,

@@ -5,6 +5,7 @@
     goal_pose:    {xyz: [x, y, z], rpy_deg: [r, p, y]}
     # or, eye-in-hand (instead of initial_pose / goal_pose): the camera on an arm's flange
     robot: {name: panda, q_initial: [...], q_goal: [...], camera: {xyz: [...], rpy_deg: [...]}}
+    protocol: {distance_m: [0.3, 2.0], angle_deg: [5, 30]}   # optional: random-start ranges
     objects:
       - {box: [sx, sy, sz], xyz: [...], rpy_deg: [...], texture: image.png}
       - {mesh: model.obj, xyz: [...], rpy_deg: [...], scale: 1.0}
@@ -65,6 +66,15 @@ class RobotCameraConfig:
 
 
 @dataclasses.dataclass
+class ProtocolConfig:
+    """A scene's own ranges for the random-start protocol (``drake-rtvs protocol``): the start's
+    distance from the goal (m) and its rotation from the goal's orientation (degrees)."""
+
+    distance_m: list[float] | None = None
+    angle_deg: list[float] | None = None
+
+
+@dataclasses.dataclass
 class SceneConfig:
     camera: CameraConfig = dataclasses.field(default_factory=CameraConfig)
     initial_pose: PoseConfig | None = None
@@ -72,6 +82,7 @@ class SceneConfig:
     robot: RobotCameraConfig | None = None
     objects: list[ObjectConfig] = dataclasses.field(default_factory=list)
     description: str = ""
+    protocol: ProtocolConfig | None = None
 
 
 @dataclasses.dataclass
@@ -158,6 +169,14 @@ def load_scene(name_or_path: str) -> Scene:
                  for key in ("initial_pose", "goal_pose")]
     if not config.objects:
         raise ConfigError(f"{where}: objects is empty")
+    if config.protocol is not None:
+        for key in ("distance_m", "angle_deg"):
+            value = getattr(config.protocol, key)
+            if value is not None:
+                low, high = _vector(value, 2, f"{where}: protocol.{key}")
+                if not 0 <= low <= high:
+                    raise ConfigError(f"{where}: protocol.{key} must be [low, high] with "
+                                      f"0 <= low <= high, got {value}")
     for k, obj in enumerate(config.objects):
         here = f"{where}: objects[{k}]"
         if (obj.box is None) == (obj.mesh is None):
@@ -204,3 +223,17 @@ def camera_pose_of(arm: EyeInHand, q) -> np.ndarray:
     from drake_rtvs.eye_in_hand import camera_kinematics
 
     return camera_kinematics(arm.robot, arm.X_FC).pose(q)
+
+
+def scene_bounds(scene: Scene) -> tuple[np.ndarray, np.ndarray] | None:
+    """The axis-aligned box (lower, upper corners) holding the scene's boxes, or None."""
+    corners = []
+    for obj in scene.config.objects:
+        if obj.box is not None:
+            X = pose_from_xyz_rpy(obj.xyz, obj.rpy_deg)
+            signs = np.array(np.meshgrid(*[[-0.5, 0.5]] * 3)).reshape(3, -1)
+            corners.append((X[:3, :3] @ (signs * np.asarray(obj.box)[:, None])).T + X[:3, 3])
+    if not corners:
+        return None
+    points = np.vstack(corners)
+    return points.min(axis=0), points.max(axis=0)
