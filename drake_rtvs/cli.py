@@ -219,9 +219,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="actuation noise sigma per axis (m/s, rad/s)")
     p.add_argument("--seed", type=int, default=0, help="seed of the controller and the noise")
     p.add_argument("--front-end", choices=FRONT_ENDS, default=defaults.front_end,
-                   help="flow: dense flow alone (the thesis); sift-coarse / orb-coarse: a "
+                   help="flow: dense flow alone (the thesis); sift-async / orb-async: a "
                         "pose-based phase on feature matches first, handing over to the flow "
-                        "near the goal")
+                        "near the goal, estimated in a worker thread from half-resolution "
+                        "images; sift-coarse / orb-coarse: the same from every full-resolution "
+                        "image, in the loop")
     p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
                    help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
                         "flow loss's minimum) or best (the best sample, the thesis)")

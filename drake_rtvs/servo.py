@@ -50,8 +50,9 @@ class ServoOptions:
     noise: float = 0.0  # actuation noise sigma (m/s and rad/s)
     seed: int = 0
     law_kwargs: dict = field(default_factory=dict)
-    #: "flow" (dense flow alone, the thesis) or a coarse phase on sparse matches first.
-    front_end: str = "sift-coarse"
+    #: "flow" (dense flow alone, the thesis) or a coarse phase on sparse matches first
+    #: (``control.laws.FRONT_ENDS``; "sift-async": in a worker thread, off the loop).
+    front_end: str = "sift-async"
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.

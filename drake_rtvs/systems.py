@@ -10,6 +10,7 @@ Two contexts of one diagram share nothing.
 from __future__ import annotations
 
 import copy
+import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -214,6 +215,7 @@ class VisualServoController(LeafSystem):
             return
         old = dict(zip(RECORD_FIELDS, context.get_discrete_state(self._record_index).value()))
         image = np.array(self._color.Eval(context).data[..., :3])  # a copy: the cache is reused
+        start = time.perf_counter()  # the step's computation, after its rendering
         if self._perturbation_index is not None:
             image = context.get_abstract_state(self._perturbation_index).get_value()(image)
         error = photometric_error(image, self._goal)
@@ -241,7 +243,11 @@ class VisualServoController(LeafSystem):
             depth = np.array(self._depth.Eval(context).data[..., 0]) if self._uses_depth else None
             v, info = self.law(context)(image, depth)
             twist.SetFromVector(np.clip(v, -1.0, 1.0) * self._scale)
-            values.update({key: info[key] for key in ("t_control", "t_flow", "loss")})
+            values.update({key: info[key] for key in ("t_flow", "loss")})
+            # t_control: the rest of the step (the law's control, the photometric error, the
+            # perturbation), so t_flow + t_control is all of the step but the rendering
+            values["t_control"] = max(time.perf_counter() - start - info["t_flow"],
+                                      info["t_control"])
             motion = float(info.get("motion_px", np.nan))
             values.update(motion_px=motion,
                           initial_motion_px=motion if first else old["initial_motion_px"],

@@ -7,9 +7,11 @@ the stride-7 grid) and returns a velocity in [-1, 1]^6, scaled to the twist by t
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from drake_rtvs.control.dcem import DcemController, DcemOptions, clamp_velocity
@@ -29,8 +31,34 @@ from drake_rtvs.perception.interaction import (
 )
 
 #: Front ends of the flow laws: dense flow alone (the thesis), or a coarse pose-based phase on
-#: sparse matches (SIFT or ORB) that hands over to the dense-flow law near the goal.
-FRONT_ENDS = ("flow", "sift-coarse", "orb-coarse")
+#: sparse matches (SIFT or ORB) that hands over to the dense-flow law near the goal. ``*-coarse``
+#: re-estimates the coarse pose from every full-resolution image, in the loop; ``*-async`` from
+#: images at ``coarse_scale`` in a worker thread, each estimate applied ``coarse_latency`` steps
+#: after its image, carried forward by the camera motion commanded since (so a run does not
+#: depend on the thread's timing), and the dense phase's two flows computed side by side.
+FRONT_ENDS = ("flow", "sift-coarse", "orb-coarse", "sift-async", "orb-async")
+
+
+class _Resolved:
+    """A finished job's result, as a copied law keeps a pending estimate (threads and futures
+    cannot be copied)."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
+@dataclass
+class _PendingEstimate:
+    """A coarse pose being estimated: its job, the step of its image, the inverse depth then,
+    and the steps (m, rad) commanded since."""
+
+    job: object
+    step: int
+    inverse_depth: np.ndarray
+    moves: list
 
 
 @dataclass
@@ -45,13 +73,17 @@ class LawOptions:
     #: Flow depth over the recent steps, forgotten as the camera moves this fraction of the
     #: scene depth (:class:`AccumulatedInverseDepth`); 0: the last two images alone (the thesis).
     depth_memory: float = 0.0
-    front_end: str = "sift-coarse"
+    front_end: str = "sift-async"
     #: Coarse phase: the fraction of the way to the goal commanded per step (before the clamp).
     coarse_gain: float = 0.2
     #: Hand over to the dense-flow law once the matches' median motion is below this (px); back
     #: to the coarse phase when the dense flow's median exceeds twice it.
     handover_px: float = 20.0
     features: int = 1000
+    #: ``*-async`` front ends: the resolution of the coarse phase's images (a fraction), and
+    #: the steps between an image and the use of its estimate (the worker's time budget).
+    coarse_scale: float = 0.5
+    coarse_latency: int = 3
 
 
 def levenberg_marquardt_matrix(L: np.ndarray, mu: float) -> np.ndarray:
@@ -82,10 +114,24 @@ class FlowLaw:
         self.rows, self.cols = pixel_grid(intrinsics, o.stride)
         self.phase = "fine"
         self._lost = False  # the coarse phase found no pose this step
+        self.asynchronous = o.front_end.endswith("-async")
+        # The asynchronous front end: a second flow (the two flows run side by side), the worker
+        # threads (started on first use), the estimate being computed and the one in use.
+        self._depth_flow = make_flow(o.flow) if self.asynchronous else self.flow
+        self._pool = None
+        self._pending: _PendingEstimate | None = None
+        self._estimate: coarse.CoarseEstimate | None = None
+        self._steps = 0
         if o.front_end != "flow":
-            self._detect, self._norm = coarse.make_detector(o.front_end.removesuffix("-coarse"),
-                                                            o.features)
-            self._goal_features = self._detect(goal_image)
+            if self.asynchronous and not (0 < o.coarse_scale <= 1 and o.coarse_latency >= 0):
+                raise ValueError(f"coarse_scale {o.coarse_scale} must be in (0, 1] and "
+                                 f"coarse_latency {o.coarse_latency} >= 0")
+            name, _, _ = o.front_end.partition("-")
+            self._detect, self._norm = coarse.make_detector(name, o.features)
+            scale = o.coarse_scale if self.asynchronous else 1.0
+            small = goal_image if scale == 1.0 else cv2.resize(
+                goal_image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+            self._goal_features = self._detect(small)
             self.phase = "coarse"
         self.previous: np.ndarray | None = None
         self.last_step: np.ndarray | None = None  # the commanded step (m, rad) since previous
@@ -94,10 +140,32 @@ class FlowLaw:
         self._L_unit = interaction_matrix(intrinsics, self.rows, self.cols,
                                           np.ones(len(self.rows)))
 
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_pool"] = None
+        if self._pending is not None:
+            state["_pending"] = dataclasses.replace(
+                self._pending, job=_Resolved(self._pending.job.result()),
+                moves=list(self._pending.moves))
+        return state
+
+    def _workers(self):
+        """The worker threads (two: the coarse pose, and a flow beside the loop's)."""
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(2, thread_name_prefix="rtvs-front-end")
+        return self._pool
+
     def __call__(self, image, depth=None) -> tuple[np.ndarray, dict]:
         """The velocity in [-1, 1]^6 for ``image`` and the step's figures (``t_flow``,
         ``t_control``, ``loss``, ``motion_px``: the image motion to the goal the law sees,
         ``lost``: whether it found no usable measurement)."""
+        self._steps += 1
+        start = time.perf_counter()
+        goal_flow = None
+        if self.asynchronous and self.phase == "fine":  # the flow to the goal beside the depth's
+            goal_flow = self._workers().submit(self.flow, image, self.goal)
         rho, t_depth = self.inverse_depth(image, depth)
         self.last_inverse_depth = rho
         lost = False
@@ -105,11 +173,14 @@ class FlowLaw:
             step = self.coarse_step(image, rho)
             if step is not None:
                 v, info = step
-                info["t_flow"] += t_depth
+                info["t_flow"] = time.perf_counter() - start if self.asynchronous \
+                    else info["t_flow"] + t_depth
                 self.previous = image
                 return self.record_step(v), info
             lost = self._lost
-        L, target, t_flow = self.prepare(image, rho)
+        L, target, t_flow = self.prepare(image, rho, goal_flow)
+        if self.asynchronous:
+            t_flow, t_depth = time.perf_counter() - start, 0.0
         self.previous = image
         motion = float(np.median(np.hypot(target[0::2], target[1::2])))
         if self.options.front_end != "flow" and motion > 2 * self.options.handover_px:
@@ -128,6 +199,8 @@ class FlowLaw:
         """A pose-based step from sparse matches to the goal, or None (the law hands over to the
         dense flow) once the pose's image motion is within the flow's reach, or when no pose
         is found (``_lost``)."""
+        if self.asynchronous:
+            return self._coarse_step_async(image, inverse_depth)
         start = time.perf_counter()
         features = self._detect(image)
         current_px, goal_px = coarse.match(features, self._goal_features, self._norm)
@@ -148,6 +221,54 @@ class FlowLaw:
         v = clamp_velocity(step / self.step_scale)
         return v, {"t_flow": time.perf_counter() - start, "t_control": 0.0, "loss": np.nan,
                    "motion_px": motion, "lost": False}
+
+    def _estimate_job(self, image):
+        k, o = self.intrinsics, self.options
+        return coarse.estimate_pose(image, self._detect, self._goal_features, self._norm, k,
+                                    o.coarse_scale)
+
+    def _coarse_estimate(self, pose, inverse_depth, moves) -> coarse.CoarseEstimate | None:
+        """The estimate of ``pose`` (its distance from ``inverse_depth`` of its image), moved by
+        the steps commanded since; None (lost) without a pose."""
+        if pose is None:
+            return None
+        depth_at = self._depth_at(1.0 / np.maximum(inverse_depth, 1e-6))
+        estimate = coarse.CoarseEstimate.from_pose(
+            pose, coarse.goal_distance(pose, depth_at), float(np.median(depth_at(pose.pixels))))
+        for move in moves:
+            estimate = estimate.moved(move)
+        return estimate
+
+    def _coarse_step_async(self, image, inverse_depth) -> tuple[np.ndarray, dict] | None:
+        """The asynchronous coarse phase (see :data:`FRONT_ENDS`): a step toward the latest
+        estimate, carried to this image; a new estimate started whenever none is pending."""
+        o, k = self.options, self.intrinsics
+        pending = self._pending
+        if pending is not None and self._steps - pending.step >= o.coarse_latency:
+            self._pending = None
+            self._estimate = self._coarse_estimate(pending.job.result(), pending.inverse_depth,
+                                                   pending.moves)
+            self._lost = self._estimate is None
+        elif self._estimate is None and pending is None:  # entering the phase: one in the loop
+            self._estimate = self._coarse_estimate(self._estimate_job(image), inverse_depth, [])
+            self._lost = self._estimate is None
+        if self._estimate is None and self._lost:
+            self._pending = None
+            self.phase = "fine"
+            return None
+        if self._pending is None:
+            self._pending = _PendingEstimate(self._workers().submit(self._estimate_job, image),
+                                             self._steps, inverse_depth.copy(), [])
+        motion = self._estimate.motion_px(0.5 * (k.fx + k.fy))
+        if motion < o.handover_px:
+            self.phase, self._estimate, self._pending = "fine", None, None
+            return None
+        v = clamp_velocity(self._estimate.step(o.coarse_gain) / self.step_scale)
+        move = np.clip(v, -1.0, 1.0) * self.step_scale
+        self._estimate = self._estimate.moved(move)
+        self._pending.moves.append(move)
+        return v, {"t_flow": 0.0, "t_control": 0.0, "loss": np.nan, "motion_px": motion,
+                   "lost": False}
 
     def _depth_at(self, grid_depth: np.ndarray):
         """Nearest-grid-point lookup of ``grid_depth`` (on the stride grid) at pixels (M, 2)."""
@@ -175,7 +296,7 @@ class FlowLaw:
                 return self.last_inverse_depth, 0.0
             return np.full(len(self.rows), o.initial_inverse_depth), 0.0
         start = time.perf_counter()
-        flow_prev = sample_flow(self.flow(self.previous, image), self.rows, self.cols)
+        flow_prev = sample_flow(self._depth_flow(self.previous, image), self.rows, self.cols)
         seconds = time.perf_counter() - start
         rho = self._flow_depth.update(flow_prev, self._L_unit, self.last_step)
         return (normalise(rho) if o.depth == "flow-normalised" else rho), seconds
@@ -186,11 +307,12 @@ class FlowLaw:
         self.last_step = v * self.step_scale
         return v
 
-    def prepare(self, image, inverse_depth: np.ndarray):
+    def prepare(self, image, inverse_depth: np.ndarray, goal_flow=None):
         """(L in pixels per unit velocity per step at ``inverse_depth``, target flow on the
-        grid, flow seconds)."""
+        grid, flow seconds); ``goal_flow``: the flow to the goal being computed (a job)."""
         start = time.perf_counter()
-        target = sample_flow(self.flow(image, self.goal), self.rows, self.cols)
+        flow = self.flow(image, self.goal) if goal_flow is None else goal_flow.result()
+        target = sample_flow(flow, self.rows, self.cols)
         t_flow = time.perf_counter() - start
         L = interaction_matrix(self.intrinsics, self.rows, self.cols,
                                inverse_depth) * self.step_scale

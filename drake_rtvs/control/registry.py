@@ -12,20 +12,23 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
           "dcem_precondition": False, "depth_memory": 0.0, "flow_converged_px": 0.0}
 
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (a 0.02 s
-#: control period, coarse phase on SIFT matches, DCEM whitened and its mean velocity applied,
-#: the multi-view flow depth, settling), the thesis's RTVS and DFVS (0.1 s, dense flow alone,
-#: plain DCEM's best sample, two-view depth, the first crossing), one row per addition, each
+#: control period, coarse phase on half-resolution SIFT matches in a worker thread, DCEM
+#: whitened and its mean velocity applied, the multi-view flow depth, settling, a settled image
+#: motion converging too), the thesis's RTVS and DFVS (0.1 s, dense flow alone, plain DCEM's
+#: best sample, two-view depth, the first photometric crossing), one row per addition, each
 #: the default without it (``rtvs-10hz``: a 0.1 s period; ``rtvs-no-precond``: plain DCEM;
 #: ``rtvs-two-view`` / ``dfvs-two-view``: the depth from the last two images; ``rtvs-no-coarse``:
 #: no coarse phase; ``rtvs-best``: the best sample applied; ``rtvs-orb``: the coarse phase on ORB
-#: instead of SIFT matches, a fifth of the detection time), and the depth ablations (raw flow
-#: depth without eq. 3.7, true depth, an oracle).
+#: instead of SIFT matches; ``rtvs-sift-sync``: the coarse pose from every full-resolution
+#: image in the loop, the accuracy reference of the worker thread's), and the depth ablations
+#: (raw flow depth without eq. 3.7, true depth, an oracle).
 VARIANTS = {name: {"controller": name} for name in CONTROLLER_NAMES}
 VARIANTS.update({
     "rtvs-thesis": {"controller": "rtvs", **THESIS},
     "rtvs-no-coarse": {"controller": "rtvs", "front_end": "flow"},
     "rtvs-best": {"controller": "rtvs", "dcem_velocity": "best"},
-    "rtvs-orb": {"controller": "rtvs", "front_end": "orb-coarse"},
+    "rtvs-orb": {"controller": "rtvs", "front_end": "orb-async"},
+    "rtvs-sift-sync": {"controller": "rtvs", "front_end": "sift-coarse"},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},

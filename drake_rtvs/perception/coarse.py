@@ -136,3 +136,50 @@ def coarse_step(pose: CoarsePose, distance: float, gain: float) -> np.ndarray:
     translation along the goal's direction, rotation toward its orientation (pose-based, so
     both vanish together at the goal)."""
     return gain * np.r_[distance * pose.direction, rotation_vector(pose.rotation)]
+
+
+@dataclass(frozen=True)
+class CoarseEstimate:
+    """The goal camera's pose in the current camera frame, T_CG (4x4, metric), and the scene's
+    median depth (m) where it was measured: a coarse pose carried from image to image by the
+    camera motion commanded in between (:meth:`moved`)."""
+
+    T_CG: np.ndarray
+    depth: float
+
+    @classmethod
+    def from_pose(cls, pose: CoarsePose, distance: float, depth: float) -> CoarseEstimate:
+        T = np.eye(4)
+        T[:3, :3] = pose.rotation
+        T[:3, 3] = distance * pose.direction
+        return cls(T, depth)
+
+    def moved(self, step: np.ndarray) -> CoarseEstimate:
+        """The estimate after the camera moved by ``step`` (m, rad; its own frame):
+        T_C'G = exp(step)^-1 T_CG."""
+        from drake_rtvs.se3 import se3_exp
+
+        return CoarseEstimate(np.linalg.inv(se3_exp(np.asarray(step, float))) @ self.T_CG,
+                              self.depth)
+
+    def motion_px(self, focal: float) -> float:
+        """A bound on the image motion (px) to the goal: rotation angle plus distance over the
+        scene depth, times the focal length (as :func:`pose_motion_px`)."""
+        angle = float(np.linalg.norm(rotation_vector(self.T_CG[:3, :3])))
+        return focal * (angle + float(np.linalg.norm(self.T_CG[:3, 3])) / max(self.depth, 1e-6))
+
+    def step(self, gain: float) -> np.ndarray:
+        """The camera step covering ``gain`` of the way to the goal (as :func:`coarse_step`)."""
+        return gain * np.r_[self.T_CG[:3, 3], rotation_vector(self.T_CG[:3, :3])]
+
+
+def estimate_pose(image: np.ndarray, detect, goal_features: Features, norm: int,
+                  k: Intrinsics, scale: float = 1.0) -> CoarsePose | None:
+    """The coarse pose of the goal from ``image``: features detected at ``scale`` of the image's
+    resolution (``goal_features`` detected at the same scale), matched, and the essential matrix
+    solved in full-resolution pixels. Safe to run in a worker thread (OpenCV releases the GIL)."""
+    small = image if scale == 1.0 else cv2.resize(image, None, fx=scale, fy=scale,
+                                                  interpolation=cv2.INTER_AREA)
+    current_px, goal_px = match(detect(small), goal_features, norm)
+    # (pixel centres at integers at both resolutions)
+    return relative_pose((current_px + 0.5) / scale - 0.5, (goal_px + 0.5) / scale - 0.5, k)
