@@ -101,7 +101,8 @@ def _cmd_servo(args) -> int:
 def perturbation_options(args) -> dict:
     """The ``ServoOptions`` fields of :func:`add_perturbation_arguments`' flags."""
     return {"perturb": args.perturb, "perturb_seed": args.perturb_seed,
-            "focal_error": args.focal_error, "principal_error": args.principal_error}
+            "focal_error": args.focal_error, "principal_error": args.principal_error,
+            "hand_eye_error": args.hand_eye_error}
 
 
 def add_perturbation_arguments(p) -> None:
@@ -124,6 +125,16 @@ def add_perturbation_arguments(p) -> None:
                    help="the controller's focal length is off by this fraction (e.g. 0.1)")
     p.add_argument("--principal-error", type=nonnegative_float, default=0.0,
                    help="the controller's principal point is off by this many pixels")
+
+    def metres_degrees(text: str) -> tuple[float, float]:
+        parts = text.split(",")
+        if len(parts) != 2:
+            raise argparse.ArgumentTypeError(f"{text!r} must be M,DEG (e.g. 0.01,1)")
+        return nonnegative_float(parts[0]), nonnegative_float(parts[1])
+
+    p.add_argument("--hand-eye-error", type=metres_degrees, default=(0.0, 0.0), metavar="M,DEG",
+                   help="eye-in-hand: the camera mount the arm's differential IK uses is off by "
+                        "M metres and DEG degrees")
 
 
 def _nonnegative_int(text: str) -> int:

@@ -135,11 +135,11 @@ class CameraOnArm:
                                                  self._parameters(dt))
         refused = result.joint_velocities is None
         r = self.robot
+        bounds = velocity_bounds(q, v_previous, dt, r)
         if refused:
-            v = nearest_feasible_velocity(J, V, *velocity_bounds(q, v_previous, dt, r),
-                                          np.asarray(v_previous, float))
-        else:
-            v = np.asarray(result.joint_velocities, float).ravel()
+            v = nearest_feasible_velocity(J, V, *bounds, np.asarray(v_previous, float))
+        else:  # (the solver's tolerance can leave it a fraction of a percent outside the box)
+            v = np.clip(np.asarray(result.joint_velocities, float).ravel(), *bounds)
         q_next = np.clip(q + v * dt, r.position_lower, r.position_upper)
         size = float(np.linalg.norm(V))
         delivered = 1.0 if size < 1e-12 else float(np.linalg.norm(J @ v) / size)

@@ -72,11 +72,18 @@ class ServoOptions:
     #: its principal point off by this many pixels (direction drawn from ``perturb_seed``).
     focal_error: float = 0.0
     principal_error: float = 0.0
+    #: Eye-in-hand: the camera mount X_FC the arm's differential IK uses is off by this
+    #: translation (m) and rotation (degrees); the camera itself stays where the scene says.
+    hand_eye_error: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self):
         from drake_rtvs.perception.perturbations import parse_perturbations
 
         self.perturb = parse_perturbations(self.perturb)
+        self.hand_eye_error = tuple(float(x) for x in self.hand_eye_error)
+        if len(self.hand_eye_error) != 2 or min(self.hand_eye_error) < 0:
+            raise ValueError(f"hand_eye_error must be (metres, degrees) >= 0, got "
+                             f"{self.hand_eye_error}")
 
     @property
     def step_scale(self) -> np.ndarray:
@@ -151,7 +158,12 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
     from pydrake.systems.primitives import RandomSource
     from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-    from drake_rtvs.perception.perturbations import ImagePerturbation, miscalibrated, moved_lights
+    from drake_rtvs.perception.perturbations import (
+        ImagePerturbation,
+        hand_eye_error,
+        miscalibrated,
+        moved_lights,
+    )
     from drake_rtvs.scenes.scene_builder import WORLD_LIGHTS
 
     builder = DiagramBuilder()
@@ -162,8 +174,9 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
         kinematics = builder.AddNamedSystem("camera_kinematics", CameraKinematics(
             X_WC0=scene.X_WC_initial, dt=options.dt, noise_sigma=options.noise))
     else:
+        X_FC = hand_eye_error(scene.arm.X_FC, *options.hand_eye_error, options.perturb_seed)
         kinematics = builder.AddNamedSystem("camera_kinematics", ArmKinematics(
-            camera=camera_kinematics(scene.arm.robot, scene.arm.X_FC), q0=scene.arm.q_initial,
+            camera=camera_kinematics(scene.arm.robot, X_FC), q0=scene.arm.q_initial,
             dt=options.dt, noise_sigma=options.noise))
     if options.noise > 0:
         noise = builder.AddNamedSystem("noise", RandomSource(RandomDistribution.kGaussian, 6,
@@ -265,6 +278,9 @@ def run_servo(scene: Scene, options: ServoOptions | None = None, progress=None) 
     K = int(running.sum())
     # The pose log publishes at k dt, between the camera's mid-period moves: X_k, k = 0..K.
     X = logged("pose_log").reshape(-1, 4, 4)[: K + 1]
+    if scene.arm is not None:  # the true camera (the arm's model may hold a hand-eye error)
+        true_camera = camera_kinematics(scene.arm.robot, scene.arm.X_FC)
+        X = np.array([true_camera.pose(qk) for qk in logged("q_log")[: K + 1]])
     final_t, final_r = pose_error(X[-1], scene.X_WC_goal)
     init_t, init_r = pose_error(X[0], scene.X_WC_goal)
     meta = {"scene": scene.name, "kind": scene.kind, "options": asdict(options),

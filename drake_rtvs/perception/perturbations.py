@@ -16,7 +16,8 @@ protocol, with the goal image left clean):
 
 They are applied in the order light (render), blur (optics), illumination, occlusion, noise
 (sensor). Calibration errors (:func:`miscalibrated`) give the controller intrinsics with a focal
-length off by a fraction and a principal point off by some pixels.
+length off by a fraction and a principal point off by some pixels; :func:`hand_eye_error` an
+eye-in-hand controller a camera mount off by some millimetres and degrees.
 """
 
 from __future__ import annotations
@@ -173,3 +174,19 @@ def miscalibrated(k: Intrinsics, focal_error: float = 0.0, principal_error_px: f
     return dataclasses.replace(k, fx=k.fx * (1 + focal_error), fy=k.fy * (1 + focal_error),
                                cx=k.cx + principal_error_px * np.cos(angle),
                                cy=k.cy + principal_error_px * np.sin(angle))
+
+
+def hand_eye_error(X_FC: np.ndarray, error_m: float = 0.0, error_deg: float = 0.0,
+                   seed: int = 0) -> np.ndarray:
+    """The camera mount X_FC a controller believes: the true one moved ``error_m`` (m) in a
+    direction and turned ``error_deg`` about an axis, both drawn from ``seed``."""
+    from drake_rtvs.reports.protocol import rotation_about
+
+    if error_m < 0 or error_deg < 0:
+        raise ValueError(f"hand-eye error {error_m} m, {error_deg} deg must be >= 0")
+    rng = np.random.default_rng([seed, len(PERTURBATIONS) + 3])
+    direction, axis = rng.normal(size=3), rng.normal(size=3)
+    offset = np.eye(4)
+    offset[:3, :3] = rotation_about(axis, np.deg2rad(error_deg))
+    offset[:3, 3] = error_m * direction / np.linalg.norm(direction)
+    return np.asarray(X_FC, float) @ offset

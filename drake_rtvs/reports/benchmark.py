@@ -138,9 +138,7 @@ def run_benchmark(scenes, controllers, out_dir, noise: float | list[float] = 0.1
     sigmas = [sigma for sigma in np.atleast_1d(noise).tolist() if sigma > 0]
     jobs += [(servo_job, (s, c, sigma, max_steps, seed, perturbation)) for c in noise_controllers
              if c in controllers for sigma in sigmas for s in scenes]
-    settings = {"max_steps": max_steps, "seed": seed}
-    if any(perturbation.values()):
-        settings["perturbation"] = perturbation
+    settings = {"max_steps": max_steps, "seed": seed, "perturbation": perturbation}
     runs = _resumable_runs(jobs, workers, out / PARTS, settings)
     depth = run_parallel([(depth_mse_job, (s,)) for s in scenes], workers, "flow depth")
     _tables(runs, depth, controllers, scenes, noise, out, noise_controllers)
