@@ -18,7 +18,7 @@ from drake_rtvs.control.dcem import DcemOptions
 from drake_rtvs.control.laws import LawOptions
 from drake_rtvs.control.registry import make_law
 from drake_rtvs.eye_in_hand import ARM_EVENTS, camera_kinematics
-from drake_rtvs.perception.photometric import ServoStatus
+from drake_rtvs.perception.photometric import DIVERGE_REASONS, ServoStatus
 from drake_rtvs.scenes.scene import Scene
 from drake_rtvs.scenes.scene_builder import (
     SceneRenderer,
@@ -64,6 +64,9 @@ class ServoOptions:
     #: settled: the stopping rule where the photometric error cannot fall (0: photometric
     #: only, the thesis).
     flow_converged_px: float = 0.5
+    #: Diverged once neither the photometric error nor the law's image motion has improved by
+    #: 10% for this long (s): a stalled run stops, flagged (0: never, the thesis).
+    stall_seconds: float = 5.0
     #: Image perturbations of the current image (``perception.perturbations``; the goal image
     #: stays clean), drawn from ``perturb_seed``.
     perturb: tuple[str, ...] = ()
@@ -202,7 +205,8 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
         law=law, goal_image=goal_image, dt=options.dt, velocity_scale=step_scale / options.dt,
         max_steps=options.max_steps, width=c.width, height=c.height,
         settle_steps=options.settle_steps, perturbation=perturbation,
-        flow_converged_px=options.flow_converged_px))
+        flow_converged_px=options.flow_converged_px,
+        stall_steps=int(round(options.stall_seconds / options.dt))))
     builder.Connect(sensor.color_image_output_port(), controller.GetInputPort("color_image"))
     builder.Connect(sensor.depth_image_32F_output_port(), controller.GetInputPort("depth_image"))
     builder.Connect(controller.GetOutputPort("twist"), kinematics.GetInputPort("twist"))
@@ -283,7 +287,9 @@ def run_servo(scene: Scene, options: ServoOptions | None = None, progress=None) 
         X = np.array([true_camera.pose(qk) for qk in logged("q_log")[: K + 1]])
     final_t, final_r = pose_error(X[-1], scene.X_WC_goal)
     init_t, init_r = pose_error(X[0], scene.X_WC_goal)
+    reason = DIVERGE_REASONS[int(last[RECORD_FIELDS.index("stop_reason")])]
     meta = {"scene": scene.name, "kind": scene.kind, "options": asdict(options),
+            "stop_reason": reason or (status.label if status != ServoStatus.DIVERGED else ""),
             "versions": package_versions(),
             "final_translation_error_m": final_t, "final_rotation_error_deg": final_r}
     q = None

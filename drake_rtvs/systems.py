@@ -20,7 +20,9 @@ from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 from drake_rtvs.eye_in_hand import ARM_EVENTS, CameraOnArm
 from drake_rtvs.perception.photometric import (
     ServoStatus,
+    divergence_reason,
     photometric_error,
+    progress_update,
     run_status,
     settle_update,
 )
@@ -30,7 +32,8 @@ from drake_rtvs.se3 import apply_twist
 #: Entries of the controller's ``step_record`` output, in order.
 RECORD_FIELDS = ("step", "photometric_error", "initial_error", "t_control", "t_flow", "loss",
                  "status", "motion_px", "initial_motion_px", "lost_steps", "reference_error",
-                 "stall_steps", "reference_motion_px", "motion_stall_steps")
+                 "stall_steps", "reference_motion_px", "motion_stall_steps", "best_error",
+                 "best_motion_px", "steps_since_progress", "stop_reason")
 
 
 class CameraKinematics(LeafSystem):
@@ -159,7 +162,8 @@ class VisualServoController(LeafSystem):
     ``RUNNING`` (not converged, diverged or out of budget; see :func:`run_status`, converged
     waits ``settle_steps`` without improvement; with ``flow_converged_px`` > 0 the law's image
     motion to the goal below it, settled the same way, converges too), the law's velocity in
-    [-1, 1]^6,
+    [-1, 1]^6 (diverged, too, once neither the photometric error nor the image motion has
+    improved for ``stall_steps`` steps, when > 0; ``stop_reason`` in the record says why),
     scaled by ``velocity_scale`` to the twist (m/s, rad/s). ``step_record`` holds the latest
     step's figures (:data:`RECORD_FIELDS`), for a ``VectorLogSink``; ``status`` is the
     :class:`ServoStatus` as a number.
@@ -173,11 +177,12 @@ class VisualServoController(LeafSystem):
 
     def __init__(self, *, law, goal_image: np.ndarray, dt: float, velocity_scale: np.ndarray,
                  max_steps: int, width: int, height: int, settle_steps: int = 0,
-                 perturbation=None, flow_converged_px: float = 0.0):
+                 perturbation=None, flow_converged_px: float = 0.0, stall_steps: int = 0):
         super().__init__()
         self._goal = goal_image
         self._settle_steps = settle_steps
         self._flow_converged_px = flow_converged_px
+        self._stall_steps = stall_steps
         self._scale = np.asarray(velocity_scale, float)
         self._max_steps = max_steps
         self._uses_depth = law.options.depth == "true"
@@ -228,15 +233,25 @@ class VisualServoController(LeafSystem):
             np.nan if first else old["motion_px"],
             np.nan if first else old["reference_motion_px"],
             int(old["motion_stall_steps"]), threshold=self._flow_converged_px)
+        best_error, best_motion, since = progress_update(
+            error, np.nan if first else old["motion_px"],
+            np.nan if first else old["best_error"], np.nan if first else old["best_motion_px"],
+            0 if first else int(old["steps_since_progress"]))
+        progress = dict(lost_steps=int(old["lost_steps"]), motion=old["motion_px"],
+                        initial_motion=old["initial_motion_px"], since_progress=since,
+                        stall_limit=self._stall_steps)
         status = run_status(error, initial, step, self._max_steps, stall=stall,
-                            settle_steps=self._settle_steps, lost_steps=int(old["lost_steps"]),
-                            motion=old["motion_px"], initial_motion=old["initial_motion_px"],
+                            settle_steps=self._settle_steps,
                             flow_converged_px=self._flow_converged_px,
-                            motion_stall=motion_stall)
+                            motion_stall=motion_stall, **progress)
+        reason = divergence_reason(error, initial, step, **progress) \
+            if status == ServoStatus.DIVERGED else 0
         values = dict(old, step=step, photometric_error=error, initial_error=initial,
                       t_control=0.0, t_flow=0.0, loss=np.nan, status=float(status),
                       reference_error=reference, stall_steps=stall,
-                      reference_motion_px=motion_reference, motion_stall_steps=motion_stall)
+                      reference_motion_px=motion_reference, motion_stall_steps=motion_stall,
+                      best_error=best_error, best_motion_px=best_motion,
+                      steps_since_progress=since, stop_reason=reason)
         if status != ServoStatus.RUNNING:
             twist.SetFromVector(np.zeros(6))
         else:

@@ -9,7 +9,8 @@ CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
 #: applied, the depth from the last two images, a 0.1 s period, and stopping at the first
 #: photometric error below the threshold.
 THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt": 0.1,
-          "dcem_precondition": False, "depth_memory": 0.0, "flow_converged_px": 0.0}
+          "dcem_precondition": False, "depth_memory": 0.0, "flow_converged_px": 0.0,
+          "stall_seconds": 0.0}
 
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (a 0.02 s
 #: control period, coarse phase on half-resolution SIFT matches in a worker thread, DCEM

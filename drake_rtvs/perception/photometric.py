@@ -20,6 +20,9 @@ LOST_STEPS = 10
 #: Settling: an improvement counts when the error falls below (1 - SETTLE_GAIN) times the error
 #: at the previous improvement.
 SETTLE_GAIN = 0.1
+#: Why a run diverged (the run file's ``stop_reason``), by code; 0: it did not.
+DIVERGE_REASONS = ("", "photometric error doubled", "goal lost", "image motion doubled",
+                   "stalled")
 
 
 class ServoStatus(enum.IntEnum):
@@ -38,9 +41,12 @@ class ServoStatus(enum.IntEnum):
 
 def photometric_error(image: np.ndarray, goal: np.ndarray) -> float:
     """Sum of squared RGB differences over all pixels and channels, divided by H * W."""
-    a = np.asarray(image[..., :3], np.float32)
-    b = np.asarray(goal[..., :3], np.float32)
-    return float(np.sum((a - b) ** 2) / (a.shape[0] * a.shape[1]))
+    import cv2
+
+    a = np.ascontiguousarray(image[..., :3], np.uint8)
+    b = np.ascontiguousarray(goal[..., :3], np.uint8)
+    # (exact, in double precision, and a hundred times faster than the float32 numpy sum)
+    return float(cv2.norm(a, b, cv2.NORM_L2SQR) / (a.shape[0] * a.shape[1]))
 
 
 def settle_update(error: float, reference: float, stall: int, gain: float = SETTLE_GAIN,
@@ -56,10 +62,44 @@ def settle_update(error: float, reference: float, stall: int, gain: float = SETT
     return float(reference), stall + 1
 
 
+def progress_update(error: float, motion: float, best_error: float, best_motion: float,
+                    since: int, gain: float = SETTLE_GAIN) -> tuple[float, float, int]:
+    """(best error, best motion, steps since either improved by ``gain``) after a step with
+    photometric ``error`` and image ``motion`` (nan where the law measured none)."""
+    improved = False
+    if not error >= (1.0 - gain) * best_error:  # (true when best_error is nan)
+        best_error, improved = error, True
+    if np.isfinite(motion) and not motion >= (1.0 - gain) * best_motion:
+        best_motion, improved = motion, True
+    return float(best_error), float(best_motion), 0 if improved else since + 1
+
+
+def divergence_reason(error: float, initial_error: float, steps: int, *, lost_steps: int = 0,
+                      motion: float = np.nan, initial_motion: float = np.nan,
+                      since_progress: int = 0, stall_limit: int = 0) -> int:
+    """The :data:`DIVERGE_REASONS` code of a run after ``steps`` steps (0: not diverged):
+    the photometric error doubled, the law lost the goal (``lost_steps`` without a
+    measurement), the image ``motion`` to the goal doubled, or, with ``stall_limit`` > 0,
+    neither the error nor the motion improved by :data:`SETTLE_GAIN` for ``stall_limit``
+    steps (``since_progress``)."""
+    if steps <= DIVERGE_AFTER:
+        return 0
+    if error > DIVERGE_FACTOR * initial_error:
+        return 1
+    if lost_steps >= LOST_STEPS:
+        return 2
+    if motion > DIVERGE_FACTOR * initial_motion:
+        return 3
+    if stall_limit > 0 and since_progress >= stall_limit:
+        return 4
+    return 0
+
+
 def run_status(error: float, initial_error: float, steps: int, max_steps: int, *,
                stall: int = 0, settle_steps: int = 0, lost_steps: int = 0,
                motion: float = np.nan, initial_motion: float = np.nan,
-               flow_converged_px: float = 0.0, motion_stall: int = 0) -> ServoStatus:
+               flow_converged_px: float = 0.0, motion_stall: int = 0,
+               since_progress: int = 0, stall_limit: int = 0) -> ServoStatus:
     """The status after ``steps`` control steps whose latest error is ``error``.
 
     Converged below :data:`CONVERGED` once the error has stopped improving (``stall`` >=
@@ -74,9 +114,9 @@ def run_status(error: float, initial_error: float, steps: int, max_steps: int, *
         return ServoStatus.CONVERGED
     if flow_converged_px > 0 and motion < flow_converged_px and motion_stall >= settle_steps:
         return ServoStatus.CONVERGED
-    if steps > DIVERGE_AFTER and (error > DIVERGE_FACTOR * initial_error
-                                  or lost_steps >= LOST_STEPS
-                                  or motion > DIVERGE_FACTOR * initial_motion):
+    if divergence_reason(error, initial_error, steps, lost_steps=lost_steps, motion=motion,
+                         initial_motion=initial_motion, since_progress=since_progress,
+                         stall_limit=stall_limit):
         return ServoStatus.DIVERGED
     if steps > max_steps:
         return ServoStatus.BUDGET

@@ -186,6 +186,7 @@ def protocol_job(scene_name: str, index: int, X_WC: np.ndarray, variant: str, ma
                                         **options))
     step_ms = 1e3 * (run.t_flow + run.t_control)
     return {"scene": scene.name, "start": index, "controller": variant, "status": run.status,
+            "reason": run.meta["stop_reason"],
             "steps": run.steps, "converged": bool(run.final_translation_error < tolerance[0]
                                                   and run.final_rotation_error_deg < tolerance[1]),
             "initial_t": run.initial_translation_error, "initial_r": run.initial_rotation_error_deg,
@@ -270,10 +271,11 @@ def write_report(starts: list[Start], runs: list[dict], controllers, out: Path, 
                 [[s.scene, s.index, s.distance_m, s.angle_deg, s.overlap, *s.X_WC[:3, 3]]
                  for s in starts], "The protocol's starts")
     write_table(out / "runs", ["scene", "start", "controller", "initial_m", "initial_deg",
-                               "status", "converged", "steps", "final_cm", "final_deg",
-                               "step_ms_p50", "step_ms_p99", "step_ms_max"],
+                               "status", "reason", "converged", "steps", "final_cm",
+                               "final_deg", "step_ms_p50", "step_ms_p99", "step_ms_max"],
                 [[r["scene"], r["start"], r["controller"], r["initial_t"], r["initial_r"],
-                  r["status"], r["converged"], r["steps"], 100 * r["final_t"], r["final_r"],
+                  r["status"], r["reason"], r["converged"], r["steps"], 100 * r["final_t"],
+                  r["final_r"],
                   *_times(r["step_ms"])] for r in runs], "Every run of the protocol")
     header = ["controller", "runs", "converged", "rate_%", "wilson95_low_%", "wilson95_high_%",
               "diverged", "budget", "failed_not_diverged", "mean_steps_converged",
