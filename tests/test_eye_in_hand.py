@@ -226,7 +226,8 @@ def test_servo_cli_eye_in_hand(tmp_path):
 def test_rtvs_converges_eye_in_hand(seed):
     """The default loop with the camera on the Panda, starting 0.05 rad from joint 7's limit,
     three seeds, a budget over twice the slowest run measured (306, 314 and 270 steps for seeds
-    0, 1, 2 in results/rtvs_eye_in_hand): within 1 cm and 0.5 degree by forward kinematics of
+    0, 1, 2 in results/rtvs_eye_in_hand, with the in-loop SIFT front end; 259 at seed 0 with
+    the asynchronous default): within 1 cm and 0.5 degree by forward kinematics of
     the final q, the joint limits never exceeded, the acceleration limits kept at every step
     (a refused twist, turning faster than the joints can follow, gets the nearest feasible
     velocity: at most 3% of the steps, twice the 1.3% measured)."""

@@ -263,6 +263,41 @@ def test_settling_and_divergence_status():
     assert run_status(4e3, 9e3, 101, 100) == ServoStatus.BUDGET
 
 
+def test_settled_image_motion_converges_and_a_stall_diverges():
+    from drake_rtvs.perception.photometric import (
+        DIVERGE_REASONS,
+        ServoStatus,
+        divergence_reason,
+        progress_update,
+        run_status,
+    )
+
+    # the photometric error floors above the threshold; the image motion settles below 0.5 px
+    kwargs = dict(flow_converged_px=0.5, settle_steps=30)
+    assert run_status(900, 9e3, 80, 3000, motion=0.3, motion_stall=29, **kwargs) \
+        == ServoStatus.RUNNING
+    assert run_status(900, 9e3, 80, 3000, motion=0.3, motion_stall=30, **kwargs) \
+        == ServoStatus.CONVERGED
+    assert run_status(900, 9e3, 80, 3000, motion=0.6, motion_stall=99, **kwargs) \
+        == ServoStatus.RUNNING
+    assert run_status(900, 9e3, 80, 3000, motion=0.3, motion_stall=99) == ServoStatus.RUNNING
+    # progress: either measure 10% better than its best resets the count
+    best_e, best_m, since = np.nan, np.nan, 0
+    counts = []
+    for error, motion in ((5e3, np.nan), (4.8e3, 30.0), (4.7e3, 29.0), (4.6e3, 26.0),
+                          (4.0e3, 25.0), (3.9e3, 24.0)):
+        best_e, best_m, since = progress_update(error, motion, best_e, best_m, since)
+        counts.append(since)
+    assert counts == [0, 0, 1, 0, 0, 1]
+    assert best_e == 4.0e3 and best_m == 26.0
+    stalled = dict(since_progress=250, stall_limit=250)
+    assert divergence_reason(4e3, 9e3, 300, **stalled) == DIVERGE_REASONS.index("stalled")
+    assert divergence_reason(4e3, 9e3, 300, since_progress=249, stall_limit=250) == 0
+    assert divergence_reason(4e3, 9e3, 300, since_progress=10 ** 6) == 0  # no limit: never
+    assert DIVERGE_REASONS[divergence_reason(2e4, 9e3, 300)] == "photometric error doubled"
+    assert run_status(4e3, 9e3, 300, 3000, **stalled) == ServoStatus.DIVERGED
+
+
 def test_dcem_copy_learns_on_its_own_parameters():
     import copy
 

@@ -181,3 +181,18 @@ def test_benchmark_on_two_scenes(tmp_path):
         assert (tmp_path / f"{name}.csv").exists() and (tmp_path / f"{name}.md").exists()
     assert (tmp_path / "fig_3_3_error_vs_time.png").stat().st_size > 1000
     assert (tmp_path / "fig_3_6_trajectories.png").stat().st_size > 1000
+
+
+def test_a_stalled_run_stops_early_flagged_diverged():
+    """A random start the method does not recover from (boxes_depth, the protocol's first start
+    at seed 1: 1.5 m / 10 deg; measured stalled after 398 steps, the camera still 1.57 m off):
+    stopped and flagged diverged, with its reason, well before the 3,000-step budget."""
+    import dataclasses
+
+    from drake_rtvs.reports.protocol import sample_starts
+
+    scene = load_scene("boxes_depth")
+    start = sample_starts(scene, 1, seed=1)[0]
+    run = run_servo(dataclasses.replace(scene, X_WC_initial=start.X_WC), ServoOptions())
+    assert run.status == "diverged" and run.meta["stop_reason"] == "stalled"
+    assert run.steps < 900
