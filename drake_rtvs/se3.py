@@ -46,3 +46,10 @@ def pose_error(X_a: np.ndarray, X_b: np.ndarray) -> tuple[float, float]:
     R = RotationMatrix(X_a[:3, :3]).inverse().multiply(RotationMatrix(X_b[:3, :3]))
     angle = float(np.degrees(R.ToAngleAxis().angle()))
     return dt, angle
+
+
+def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation matrix of ``angle`` (rad) about the unit ``axis``."""
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K

@@ -39,6 +39,10 @@ from drake_rtvs.perception.interaction import (
 FRONT_ENDS = ("flow", "sift-coarse", "orb-coarse", "sift-async", "orb-async")
 
 
+#: Coarse estimates failed in a row after which the asynchronous coarse phase hands over.
+COARSE_FAILURES = 3
+
+
 class _Resolved:
     """A finished job's result, as a copied law keeps a pending estimate (threads and futures
     cannot be copied)."""
@@ -52,13 +56,16 @@ class _Resolved:
 
 @dataclass
 class _PendingEstimate:
-    """A coarse pose being estimated: its job, the step of its image, the inverse depth then,
-    and the steps (m, rad) commanded since."""
+    """A coarse pose being estimated: its job, the step it was started, the inverse depth at
+    its image, the steps (m, rad) commanded since the image, the image, and whether it is the
+    full-resolution retry of a failed half-resolution estimate (given twice the latency)."""
 
     job: object
     step: int
     inverse_depth: np.ndarray
     moves: list
+    image: np.ndarray
+    full: bool = False
 
 
 @dataclass
@@ -84,6 +91,10 @@ class LawOptions:
     #: the steps between an image and the use of its estimate (the worker's time budget).
     coarse_scale: float = 0.5
     coarse_latency: int = 3
+    #: ``*-async``: the dense phase re-estimates the coarse pose after this many steps without
+    #: a 10% smaller image motion, and goes back to the coarse phase if the goal is far (0:
+    #: never; only a dense-flow motion over twice the handover sends it back).
+    coarse_recheck_steps: int = 50
 
 
 def levenberg_marquardt_matrix(L: np.ndarray, mu: float) -> np.ndarray:
@@ -122,6 +133,9 @@ class FlowLaw:
         self._pending: _PendingEstimate | None = None
         self._estimate: coarse.CoarseEstimate | None = None
         self._steps = 0
+        self._failures = 0  # coarse estimates failed in a row
+        self._fine_best, self._fine_since = np.nan, 0  # the dense phase's progress
+        self._goal_features_full = None
         if o.front_end != "flow":
             if self.asynchronous and not (0 < o.coarse_scale <= 1 and o.coarse_latency >= 0):
                 raise ValueError(f"coarse_scale {o.coarse_scale} must be in (0, 1] and "
@@ -146,7 +160,7 @@ class FlowLaw:
         if self._pending is not None:
             state["_pending"] = dataclasses.replace(
                 self._pending, job=_Resolved(self._pending.job.result()),
-                moves=list(self._pending.moves))
+                moves=list(self._pending.moves), image=self._pending.image.copy())
         return state
 
     def _workers(self):
@@ -164,6 +178,8 @@ class FlowLaw:
         self._steps += 1
         start = time.perf_counter()
         goal_flow = None
+        if self.asynchronous and self.phase == "fine":
+            self._fine_recheck()
         if self.asynchronous and self.phase == "fine":  # the flow to the goal beside the depth's
             goal_flow = self._workers().submit(self.flow, image, self.goal)
         rho, t_depth = self.inverse_depth(image, depth)
@@ -185,6 +201,8 @@ class FlowLaw:
         motion = float(np.median(np.hypot(target[0::2], target[1::2])))
         if self.options.front_end != "flow" and motion > 2 * self.options.handover_px:
             self.phase = "coarse"
+        elif self.asynchronous:
+            self._fine_progress(image, rho, motion)
         start = time.perf_counter()
         v, loss = self.fine_step(L, target)
         v = self.record_step(v)
@@ -222,8 +240,13 @@ class FlowLaw:
         return v, {"t_flow": time.perf_counter() - start, "t_control": 0.0, "loss": np.nan,
                    "motion_px": motion, "lost": False}
 
-    def _estimate_job(self, image):
+    def _estimate_job(self, image, full: bool = False):
         k, o = self.intrinsics, self.options
+        if full:
+            if self._goal_features_full is None:
+                self._goal_features_full = self._detect(self.goal)
+            return coarse.estimate_pose(image, self._detect, self._goal_features_full,
+                                        self._norm, k, 1.0)
         return coarse.estimate_pose(image, self._detect, self._goal_features, self._norm, k,
                                     o.coarse_scale)
 
@@ -239,36 +262,97 @@ class FlowLaw:
             estimate = estimate.moved(move)
         return estimate
 
+    def _accept(self, estimate: coarse.CoarseEstimate | None) -> None:
+        """Takes a new estimate; a failed one (None) keeps the carried one and counts."""
+        if estimate is None:
+            self._failures += 1
+            self._lost = True
+        else:
+            self._estimate, self._failures, self._lost = estimate, 0, False
+
     def _coarse_step_async(self, image, inverse_depth) -> tuple[np.ndarray, dict] | None:
         """The asynchronous coarse phase (see :data:`FRONT_ENDS`): a step toward the latest
-        estimate, carried to this image; a new estimate started whenever none is pending."""
+        estimate, carried to this image; a new estimate started whenever none is pending. On
+        entering the phase without one, the estimate comes from the full-resolution image, in
+        the loop; a failed estimate keeps the carried one, and :data:`COARSE_FAILURES` failed
+        in a row hand over to the dense flow."""
         o, k = self.options, self.intrinsics
+        self._lost = False
         pending = self._pending
-        if pending is not None and self._steps - pending.step >= o.coarse_latency:
-            self._pending = None
-            self._estimate = self._coarse_estimate(pending.job.result(), pending.inverse_depth,
-                                                   pending.moves)
-            self._lost = self._estimate is None
-        elif self._estimate is None and pending is None:  # entering the phase: one in the loop
-            self._estimate = self._coarse_estimate(self._estimate_job(image), inverse_depth, [])
-            self._lost = self._estimate is None
-        if self._estimate is None and self._lost:
-            self._pending = None
-            self.phase = "fine"
+        if pending is not None:
+            arrived, pose = self._arrived(wait=self._estimate is None)
+            if arrived:
+                self._accept(self._coarse_estimate(pose, pending.inverse_depth, pending.moves))
+        if self._estimate is None and self._pending is None:  # entering: one in the loop
+            self._accept(self._coarse_estimate(self._estimate_job(image, full=True),
+                                               inverse_depth, []))
+        if self._estimate is None or self._failures >= COARSE_FAILURES:
+            self.phase, self._estimate, self._pending = "fine", None, None
+            self._fine_best, self._fine_since = np.nan, 0
             return None
         if self._pending is None:
-            self._pending = _PendingEstimate(self._workers().submit(self._estimate_job, image),
-                                             self._steps, inverse_depth.copy(), [])
+            self._submit_estimate(image, inverse_depth)
         motion = self._estimate.motion_px(0.5 * (k.fx + k.fy))
         if motion < o.handover_px:
             self.phase, self._estimate, self._pending = "fine", None, None
+            self._fine_best, self._fine_since = np.nan, 0
             return None
         v = clamp_velocity(self._estimate.step(o.coarse_gain) / self.step_scale)
-        move = np.clip(v, -1.0, 1.0) * self.step_scale
-        self._estimate = self._estimate.moved(move)
-        self._pending.moves.append(move)
+        self._estimate = self._estimate.moved(np.clip(v, -1.0, 1.0) * self.step_scale)
         return v, {"t_flow": 0.0, "t_control": 0.0, "loss": np.nan, "motion_px": motion,
-                   "lost": False}
+                   "lost": self._lost}
+
+    def _submit_estimate(self, image, inverse_depth) -> None:
+        self._pending = _PendingEstimate(self._workers().submit(self._estimate_job, image),
+                                         self._steps, inverse_depth.copy(), [], image)
+
+    def _arrived(self, wait: bool = False):
+        """(True, pose) once the pending estimate is due (its latency, twice that for a
+        full-resolution retry) or at once with ``wait``; (False, None) before. A failed
+        half-resolution estimate is retried at full resolution (still pending)."""
+        pending, o = self._pending, self.options
+        due = self._steps - pending.step >= o.coarse_latency * (2 if pending.full else 1)
+        if not (due or wait):
+            return False, None
+        pose = pending.job.result()
+        if pose is None and not pending.full:
+            self._pending = dataclasses.replace(
+                pending, job=self._workers().submit(self._estimate_job, pending.image, True),
+                step=self._steps, full=True)
+            if not wait:
+                return False, None
+            pose = self._pending.job.result()
+        self._pending = None
+        return True, pose
+
+    def _fine_recheck(self) -> None:
+        """The dense phase's check on itself: an estimate started after it stalled (see
+        ``LawOptions.coarse_recheck_steps``) that finds the goal far (beyond twice the handover
+        motion) sends the law back to the coarse phase, carried to this image."""
+        pending, o = self._pending, self.options
+        if pending is None:
+            return
+        arrived, pose = self._arrived()
+        if not arrived:
+            return
+        estimate = self._coarse_estimate(pose, pending.inverse_depth, pending.moves)
+        k = self.intrinsics
+        if estimate is not None and estimate.motion_px(0.5 * (k.fx + k.fy)) \
+                > 2 * o.handover_px:
+            self.phase, self._estimate, self._failures = "coarse", estimate, 0
+        self._fine_since = 0
+
+    def _fine_progress(self, image, inverse_depth, motion: float) -> None:
+        """Counts the dense phase's steps without a 10% smaller image motion; after
+        ``coarse_recheck_steps`` of them, starts a coarse estimate (:meth:`_fine_recheck`)."""
+        o = self.options
+        if not motion >= 0.9 * self._fine_best:  # (true while the best is nan)
+            self._fine_best, self._fine_since = motion, 0
+        else:
+            self._fine_since += 1
+        if o.coarse_recheck_steps > 0 and self._fine_since >= o.coarse_recheck_steps \
+                and self._pending is None:
+            self._submit_estimate(image, inverse_depth)
 
     def _depth_at(self, grid_depth: np.ndarray):
         """Nearest-grid-point lookup of ``grid_depth`` (on the stride grid) at pixels (M, 2)."""
@@ -302,9 +386,12 @@ class FlowLaw:
         return (normalise(rho) if o.depth == "flow-normalised" else rho), seconds
 
     def record_step(self, v: np.ndarray) -> np.ndarray:
-        """Remembers the commanded step of velocity ``v`` (for the next two-view depth)."""
+        """Remembers the commanded step of velocity ``v`` (for the next two-view depth, and
+        to carry a pending coarse estimate to the current image)."""
         v = np.clip(v, -1.0, 1.0)
         self.last_step = v * self.step_scale
+        if self._pending is not None:
+            self._pending.moves.append(self.last_step)
         return v
 
     def prepare(self, image, inverse_depth: np.ndarray, goal_flow=None):

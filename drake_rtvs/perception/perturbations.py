@@ -180,7 +180,7 @@ def hand_eye_error(X_FC: np.ndarray, error_m: float = 0.0, error_deg: float = 0.
                    seed: int = 0) -> np.ndarray:
     """The camera mount X_FC a controller believes: the true one moved ``error_m`` (m) in a
     direction and turned ``error_deg`` about an axis, both drawn from ``seed``."""
-    from drake_rtvs.reports.protocol import rotation_about
+    from drake_rtvs.se3 import rotation_about
 
     if error_m < 0 or error_deg < 0:
         raise ValueError(f"hand-eye error {error_m} m, {error_deg} deg must be >= 0")

@@ -29,6 +29,7 @@ import numpy as np
 from drake_base.statistics import wilson_interval
 from drake_base.tables import write_table
 from drake_rtvs.control.registry import VARIANTS
+from drake_rtvs.se3 import rotation_about
 
 #: The protocol's defaults: distance (m) and rotation (degrees) ranges, overlap, tolerance.
 DISTANCE_M = (0.3, 2.0)
@@ -41,13 +42,6 @@ BINS = 4
 #: Clearance (m) a start keeps from the room's bounds and from every box.
 CLEARANCE = 0.1
 PARTS = "protocol.parts"
-
-
-def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
-    """The rotation matrix of ``angle`` (rad) about the unit ``axis``."""
-    axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
 def random_start(X_WC_goal: np.ndarray, rng: np.random.Generator, distance_m, angle_deg
