@@ -13,13 +13,15 @@ pytestmark = pytest.mark.skipif(CHROMIUM is None,
 
 
 def screenshot(html, png, tmp_path) -> np.ndarray:
-    """The page at 800 x 600 after its scripts ran, as a BGR image."""
+    """The page at 800 x 600 after its scripts ran (and its meshes loaded), as a BGR image."""
     import cv2
 
     subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--use-angle=swiftshader",
                     "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
                     "--disable-background-networking", "--disable-component-update",
                     "--disable-sync", f"--user-data-dir={tmp_path / 'profile'}",
+                    # (draw only complete frames: the glTF meshes load asynchronously)
+                    "--run-all-compositor-stages-before-draw",
                     "--window-size=800,600", "--virtual-time-budget=15000",
                     f"--screenshot={png}", html.resolve().as_uri()],
                    capture_output=True, timeout=120, check=True)
