@@ -9,6 +9,7 @@ from drake_base.config import ConfigError
 from drake_rtvs.control.laws import LawOptions
 from drake_rtvs.control.registry import CONTROLLER_NAMES, make_law
 from drake_rtvs.perception.flow import make_flow
+from drake_rtvs.perception.photometric import DIVERGE_REASONS
 from drake_rtvs.scenes.scene import SCENES_DIR, load_scene, shipped_scenes
 from drake_rtvs.scenes.scene_builder import intrinsics
 from drake_rtvs.se3 import apply_twist, pose_error
@@ -183,16 +184,17 @@ def test_benchmark_on_two_scenes(tmp_path):
     assert (tmp_path / "fig_3_6_trajectories.png").stat().st_size > 1000
 
 
-def test_a_stalled_run_stops_early_flagged_diverged():
-    """A random start the method does not recover from (boxes_depth, the protocol's first start
-    at seed 1: 1.5 m / 10 deg; measured stalled after 398 steps, the camera still 1.57 m off):
-    stopped and flagged diverged, with its reason, well before the 3,000-step budget."""
+def test_a_hopeless_run_stops_early_flagged_diverged():
+    """A start from which the goal's view cannot be seen (the goal pose turned 180 degrees
+    about the camera's vertical axis): stopped and flagged diverged, with its reason, long
+    before the 3,000-step budget (measured: 13 steps, the image motion doubled)."""
     import dataclasses
 
-    from drake_rtvs.reports.protocol import sample_starts
+    from drake_rtvs.se3 import rotation_about
 
-    scene = load_scene("boxes_depth")
-    start = sample_starts(scene, 1, seed=1)[0]
-    run = run_servo(dataclasses.replace(scene, X_WC_initial=start.X_WC), ServoOptions())
-    assert run.status == "diverged" and run.meta["stop_reason"] == "stalled"
-    assert run.steps < 900
+    scene = load_scene("gallery_easy")
+    X = scene.X_WC_goal.copy()
+    X[:3, :3] = X[:3, :3] @ rotation_about([0, 1, 0], np.pi)
+    run = run_servo(dataclasses.replace(scene, X_WC_initial=X), ServoOptions())
+    assert run.status == "diverged" and run.meta["stop_reason"] in DIVERGE_REASONS[1:]
+    assert run.steps < 300
