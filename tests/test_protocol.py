@@ -130,3 +130,21 @@ def test_the_protocol_writes_its_report_and_resumes(tmp_path):
     claim_parts(parts, {"starts": 2, "seed": 1})
     with pytest.raises(ValueError, match="other settings"):
         run_protocol(["gallery_easy"], ["dfvs"], out, starts=2, max_steps=3, workers=1)
+
+
+def test_the_report_draws_rates_of_100_and_0_percent(tmp_path):
+    """Where every run of a bin converged (or none did), the interval's end may sit a rounding
+    error inside the rate: the figure is still drawn."""
+    from drake_rtvs import load_scene
+    from drake_rtvs.reports.protocol import Start, write_report
+
+    scene = load_scene("gallery_easy")
+    starts = [Start("gallery_easy", k, np.eye(4), 0.3 + 0.4 * k, 5.0 + 6 * k, 0.9)
+              for k in range(4)]
+    runs = [{"scene": "gallery_easy", "start": k, "controller": "rtvs", "status": "converged",
+             "reason": "converged", "steps": 300, "converged": k < 3, "initial_t": 1.0,
+             "initial_r": 10.0, "final_t": 0.001, "final_r": 0.01,
+             "step_ms": np.full(300, 12.0, np.float32)} for k in range(4)]
+    write_report(starts, runs, ["rtvs"], tmp_path, [scene])
+    assert (tmp_path / "convergence.png").exists()
+    assert "rtvs,4,3,75.0" in (tmp_path / "summary.csv").read_text()

@@ -324,8 +324,10 @@ def write_report(starts: list[Start], runs: list[dict], controllers, out: Path, 
                 values.append((rate, low, high))
                 plotted.append([c, key, centres[i], n, rate, low, high])
             rate, low, high = np.array(values).T
-            axis.errorbar(centres, rate, yerr=[rate - low, high - rate], capsize=3, marker="o",
-                          label=c)
+            # (the interval's ends can sit a rounding error inside a 0% or 100% rate)
+            below, above = np.maximum(rate - low, 0), np.maximum(high - rate, 0)
+            axis.errorbar(centres, rate, yerr=[np.nan_to_num(below), np.nan_to_num(above)],
+                          capsize=3, marker="o", label=c)
         axis.set_xlabel(label)
         axis.set_ylabel("converged (%)")
         axis.set_ylim(0, 102)
