@@ -56,9 +56,8 @@ def test_illumination_gain_and_contrast_are_in_range_and_drift_slowly():
         assert GAIN[0] <= perturb.gain <= GAIN[1] and CONTRAST[0] <= perturb.contrast <= CONTRAST[1]
         gains.append(perturb.gain)
         out = perturb(clean).astype(float)
-        expected = np.clip(clean.mean() * gains[-1] + perturb.contrast * 0, 0, 255)
-        if gains[-1] < 1.2:  # (no clipping) the mean scales with the gain
-            assert abs(out.mean() - expected) < 3
+        if gains[-1] < 1.2:  # (no clipping) the mean scales with the gain; contrast keeps it
+            assert abs(out.mean() - clean.mean() * gains[-1]) < 3
     assert np.ptp(gains) > 0.8  # drawn over the whole range
     perturb = ImagePerturbation("illumination", 5, W, H)
     start = perturb.gain
