@@ -61,6 +61,7 @@ def _cmd_servo(args) -> int:
 
         check_writable(check_video_path(args.video, "--video"), "--video")
     options = ServoOptions(controller=args.controller, depth=args.depth, flow=args.flow,
+                           flow_input=args.flow_input, outlier_factor=args.outlier_factor,
                            max_steps=args.max_steps, noise=args.noise, seed=args.seed,
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
@@ -197,6 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
         EARLIER_ROWS,
         VARIANTS,
     )
+    from drake_rtvs.perception.flow import FLOW_INPUTS
     from drake_rtvs.perception.flow_depth import DEPTH_MODES
     from drake_rtvs.servo import ServoOptions
 
@@ -215,10 +217,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a shipped scene's name or a YAML path (free camera or eye-in-hand)")
     p.add_argument("--controller", default="rtvs", choices=CONTROLLER_NAMES,
                    help="control law (rtvs is the method)")
-    p.add_argument("--depth", choices=DEPTH_MODES, default="flow-normalised",
+    p.add_argument("--depth", choices=DEPTH_MODES, default=defaults.depth,
                    help="flow depth with eq. 3.7 (the method), raw flow depth, or true depth")
-    p.add_argument("--flow", default="dis", help="optical flow: dis, dis-ultrafast, dis-medium, "
-                                                 "farneback, or module:function")
+    p.add_argument("--flow", default=defaults.flow,
+                   help="optical flow: dis, dis-ultrafast, dis-medium, farneback, or "
+                        "module:function")
+    p.add_argument("--flow-input", choices=FLOW_INPUTS, default=defaults.flow_input,
+                   help="the images the flow compares: normalised (smoothed, locally "
+                        "contrast-normalised: robust to gain, shading, noise and blur) or grey "
+                        "(as they are, the thesis)")
+    p.add_argument("--outlier-factor", type=nonnegative_float, default=defaults.outlier_factor,
+                   help="leave out the grid points whose flow residual, after a least-squares "
+                        "fit of the camera motion, exceeds this many times the median "
+                        "(occluders, depth outliers); 0: every point, the thesis")
     p.add_argument("--out", required=True, help="RUN.npz to write")
     p.add_argument("--html", default=None, help="also write a Meshcat replay")
     p.add_argument("--video", default=None,
@@ -226,9 +237,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "per step): .mp4, .avi, or an animated .gif / .png")
     p.add_argument("--max-steps", type=positive_int, default=defaults.max_steps,
                    help="control-step budget")
-    p.add_argument("--noise", type=nonnegative_float, default=0.0,
+    p.add_argument("--noise", type=nonnegative_float, default=defaults.noise,
                    help="actuation noise sigma per axis (m/s, rad/s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the controller and the noise")
+    p.add_argument("--seed", type=int, default=defaults.seed,
+                   help="seed of the controller and the noise")
     p.add_argument("--front-end", choices=FRONT_ENDS, default=defaults.front_end,
                    help="flow: dense flow alone (the thesis); sift-async / orb-async: a "
                         "pose-based phase on feature matches first, handing over to the flow "

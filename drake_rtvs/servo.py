@@ -43,6 +43,13 @@ class ServoOptions:
     #: scene depth; 0: from the last two images alone (the thesis).
     depth_memory: float = 0.05
     flow: str = "dis"
+    #: The images the dense flows compare: "normalised" (smoothed, locally contrast-normalised:
+    #: robust to gain, shading, noise and blur) or "grey" (as they are, the thesis).
+    flow_input: str = "normalised"
+    #: Grid points whose flow the interaction model cannot explain (residual over this many
+    #: times the median) left out of the law (``LawOptions.outlier_factor``; 0: none, the
+    #: thesis).
+    outlier_factor: float = 3.0
     dt: float = 0.02  # control period (s); the thesis's loop ran at about 10 Hz (0.1 s)
     max_speed: float = 0.5  # m/s at |v| = 1
     max_rate: float = 0.5  # rad/s at |v| = 1
@@ -96,6 +103,7 @@ class ServoOptions:
     def law_options(self) -> LawOptions:
         """The control law's options for these loop options."""
         return LawOptions(depth=self.depth, depth_memory=self.depth_memory, flow=self.flow,
+                          flow_input=self.flow_input, outlier_factor=self.outlier_factor,
                           seed=self.seed, front_end=self.front_end,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition))

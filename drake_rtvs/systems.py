@@ -265,6 +265,7 @@ class VisualServoController(LeafSystem):
                                       info["t_control"])
             motion = float(info.get("motion_px", np.nan))
             values.update(motion_px=motion,
-                          initial_motion_px=motion if first else old["initial_motion_px"],
+                          initial_motion_px=old["initial_motion_px"] if not first and
+                          np.isfinite(old["initial_motion_px"]) else motion,
                           lost_steps=old["lost_steps"] + 1 if info.get("lost") else 0)
         record.SetFromVector(np.array([values[key] for key in RECORD_FIELDS], float))

@@ -16,7 +16,7 @@ import numpy as np
 
 from drake_rtvs.control.dcem import DcemController, DcemOptions, clamp_velocity
 from drake_rtvs.perception import coarse
-from drake_rtvs.perception.flow import make_flow
+from drake_rtvs.perception.flow import FLOW_INPUTS, make_flow, normalised_grey
 from drake_rtvs.perception.flow_depth import (
     DEPTH_MODES,
     AccumulatedInverseDepth,
@@ -95,6 +95,40 @@ class LawOptions:
     #: a 10% smaller image motion, and goes back to the coarse phase if the goal is far (0:
     #: never; only a dense-flow motion over twice the handover sends it back).
     coarse_recheck_steps: int = 50
+    #: ``*-async``: a new coarse estimate that disagrees with the carried one by more than this
+    #: fraction of its image motion (and by more than the handover motion) is held back until a
+    #: second one agrees with it (two in a row outvote the carried one); a planar scene's twin
+    #: solution of the essential matrix, say, never steers the camera (0: every estimate is
+    #: taken).
+    coarse_consistency: float = 0.25
+    #: The images the dense flows compare (:data:`~drake_rtvs.perception.flow.FLOW_INPUTS`):
+    #: "grey" (the RGB images as they are, the thesis) or "normalised" (robust to a changed
+    #: brightness, shading, noise and blur; the flow function then gets grey images).
+    flow_input: str = "grey"
+    #: Grid points whose flow the interaction model cannot explain (a residual over this many
+    #: times the median residual, after a least-squares fit of the camera motion) are left out
+    #: of the law: an occluder, a reflection, a depth outlier (0: every point, the thesis).
+    outlier_factor: float = 0.0
+
+
+def _as_is(image: np.ndarray) -> np.ndarray:
+    return image
+
+
+def explained_points(L: np.ndarray, target: np.ndarray, factor: float,
+                     floor_px: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of ``L`` (2M, 6) and ``target`` (2M,) of the grid points whose flow the
+    interaction model explains: after a least-squares fit of the motion, those whose residual
+    is at most ``factor`` times the median residual (and at least ``floor_px``); every point
+    when fewer than half would remain."""
+    v = np.linalg.lstsq(L, target, rcond=None)[0]
+    r = target - L @ v
+    residual = np.hypot(r[0::2], r[1::2])
+    keep = residual <= max(factor * float(np.median(residual)), floor_px)
+    if keep.sum() < 0.5 * len(keep):
+        return L, target
+    rows = np.repeat(keep, 2)
+    return L[rows], target[rows]
 
 
 def levenberg_marquardt_matrix(L: np.ndarray, mu: float) -> np.ndarray:
@@ -122,6 +156,13 @@ class FlowLaw:
         if o.front_end not in FRONT_ENDS:
             raise ValueError(f"unknown front end {o.front_end!r}; choose one of {FRONT_ENDS}")
         self.flow = make_flow(o.flow)
+        if o.flow_input not in FLOW_INPUTS:
+            raise ValueError(f"unknown flow input {o.flow_input!r}; choose one of "
+                             f"{', '.join(FLOW_INPUTS)}")
+        if o.outlier_factor < 0:
+            raise ValueError(f"outlier_factor {o.outlier_factor} must be >= 0")
+        self._flow_image = normalised_grey if o.flow_input == "normalised" else _as_is
+        self._goal_flow_image = self._flow_image(goal_image)
         self.rows, self.cols = pixel_grid(intrinsics, o.stride)
         self.phase = "fine"
         self._lost = False  # the coarse phase found no pose this step
@@ -132,6 +173,8 @@ class FlowLaw:
         self._pool = None
         self._pending: _PendingEstimate | None = None
         self._estimate: coarse.CoarseEstimate | None = None
+        self._candidate: coarse.CoarseEstimate | None = None  # a disagreeing estimate, held back
+        self._retrying = False  # the entry estimate failed: one more is being made
         self._steps = 0
         self._failures = 0  # coarse estimates failed in a row
         self._fine_best, self._fine_since = np.nan, 0  # the dense phase's progress
@@ -148,6 +191,7 @@ class FlowLaw:
             self._goal_features = self._detect(small)
             self.phase = "coarse"
         self.previous: np.ndarray | None = None
+        self._previous_flow_image: np.ndarray | None = None
         self.last_step: np.ndarray | None = None  # the commanded step (m, rad) since previous
         self.last_inverse_depth: np.ndarray | None = None
         self._flow_depth = AccumulatedInverseDepth(o.depth_memory)  # before normalisation
@@ -178,11 +222,12 @@ class FlowLaw:
         self._steps += 1
         start = time.perf_counter()
         goal_flow = None
+        flow_image = self._flow_image(image)
         if self.asynchronous and self.phase == "fine":
             self._fine_recheck()
         if self.asynchronous and self.phase == "fine":  # the flow to the goal beside the depth's
-            goal_flow = self._workers().submit(self.flow, image, self.goal)
-        rho, t_depth = self.inverse_depth(image, depth)
+            goal_flow = self._workers().submit(self.flow, flow_image, self._goal_flow_image)
+        rho, t_depth = self.inverse_depth(flow_image, depth)
         self.last_inverse_depth = rho
         lost = False
         if self.phase == "coarse":
@@ -191,13 +236,15 @@ class FlowLaw:
                 v, info = step
                 info["t_flow"] = time.perf_counter() - start if self.asynchronous \
                     else info["t_flow"] + t_depth
-                self.previous = image
+                self.previous, self._previous_flow_image = image, flow_image
                 return self.record_step(v), info
             lost = self._lost
-        L, target, t_flow = self.prepare(image, rho, goal_flow)
+        L, target, t_flow = self.prepare(flow_image, rho, goal_flow)
+        if self.options.outlier_factor > 0:
+            L, target = explained_points(L, target, self.options.outlier_factor)
         if self.asynchronous:
             t_flow, t_depth = time.perf_counter() - start, 0.0
-        self.previous = image
+        self.previous, self._previous_flow_image = image, flow_image
         motion = float(np.median(np.hypot(target[0::2], target[1::2])))
         if self.options.front_end != "flow" and motion > 2 * self.options.handover_px:
             self.phase = "coarse"
@@ -263,31 +310,57 @@ class FlowLaw:
         return estimate
 
     def _accept(self, estimate: coarse.CoarseEstimate | None) -> None:
-        """Takes a new estimate; a failed one (None) keeps the carried one and counts."""
+        """Takes a new estimate; a failed one (None) keeps the carried one and counts; one that
+        disagrees with the carried one waits for a second (``LawOptions.coarse_consistency``)."""
         if estimate is None:
             self._failures += 1
             self._lost = True
+            return
+        self._failures, self._lost = 0, False
+        if self._estimate is None or self._agrees(self._estimate, estimate) or (
+                self._candidate is not None and self._agrees(self._candidate, estimate)):
+            self._estimate, self._candidate = estimate, None
         else:
-            self._estimate, self._failures, self._lost = estimate, 0, False
+            self._candidate = estimate
+
+    def _agrees(self, carried: coarse.CoarseEstimate, new: coarse.CoarseEstimate) -> bool:
+        o, k = self.options, self.intrinsics
+        if o.coarse_consistency <= 0:
+            return True
+        focal = 0.5 * (k.fx + k.fy)
+        return carried.disagreement_px(new, focal) <= max(
+            o.handover_px, o.coarse_consistency * carried.motion_px(focal))
 
     def _coarse_step_async(self, image, inverse_depth) -> tuple[np.ndarray, dict] | None:
         """The asynchronous coarse phase (see :data:`FRONT_ENDS`): a step toward the latest
         estimate, carried to this image; a new estimate started whenever none is pending. On
         entering the phase without one, the estimate comes from the full-resolution image, in
-        the loop; a failed estimate keeps the carried one, and :data:`COARSE_FAILURES` failed
-        in a row hand over to the dense flow."""
+        the loop (if that fails, the camera holds still for one more, from a later image, in
+        the worker); a failed estimate keeps the carried one, and :data:`COARSE_FAILURES`
+        failed in a row hand over to the dense flow."""
         o, k = self.options, self.intrinsics
         self._lost = False
         pending = self._pending
         if pending is not None:
-            arrived, pose = self._arrived(wait=self._estimate is None)
+            arrived, pose = self._arrived(wait=self._estimate is None and not self._retrying)
             if arrived:
                 self._accept(self._coarse_estimate(pose, pending.inverse_depth, pending.moves))
-        if self._estimate is None and self._pending is None:  # entering: one in the loop
+        if self._estimate is None and self._pending is None and not self._retrying:
+            # entering: one in the loop; if it fails, one more from a later image, off the loop
             self._accept(self._coarse_estimate(self._estimate_job(image, full=True),
                                                inverse_depth, []))
+            if self._estimate is None:
+                self._retrying = True
+                self._pending = _PendingEstimate(
+                    self._workers().submit(self._estimate_job, image, True), self._steps,
+                    inverse_depth.copy(), [], image, full=True)
+        if self._retrying and self._estimate is None and self._pending is not None:
+            return np.zeros(6), {"t_flow": 0.0, "t_control": 0.0, "loss": np.nan,
+                                 "motion_px": np.nan, "lost": True}  # holding still
+        self._retrying = False
         if self._estimate is None or self._failures >= COARSE_FAILURES:
             self.phase, self._estimate, self._pending = "fine", None, None
+            self._candidate = None
             self._fine_best, self._fine_since = np.nan, 0
             return None
         if self._pending is None:
@@ -295,10 +368,13 @@ class FlowLaw:
         motion = self._estimate.motion_px(0.5 * (k.fx + k.fy))
         if motion < o.handover_px:
             self.phase, self._estimate, self._pending = "fine", None, None
+            self._candidate = None
             self._fine_best, self._fine_since = np.nan, 0
             return None
         v = clamp_velocity(self._estimate.step(o.coarse_gain) / self.step_scale)
         self._estimate = self._estimate.moved(np.clip(v, -1.0, 1.0) * self.step_scale)
+        if self._candidate is not None:
+            self._candidate = self._candidate.moved(np.clip(v, -1.0, 1.0) * self.step_scale)
         return v, {"t_flow": 0.0, "t_control": 0.0, "loss": np.nan, "motion_px": motion,
                    "lost": self._lost}
 
@@ -375,12 +451,13 @@ class FlowLaw:
             return inverse_depth_from_image(np.asarray(depth)[self.rows, self.cols], k.near,
                                             k.far), 0.0
         moved = self.last_step is not None and np.linalg.norm(self.last_step[:3]) > 1e-6
-        if self.previous is None or not moved:
+        if self._previous_flow_image is None or not moved:
             if self.last_inverse_depth is not None:
                 return self.last_inverse_depth, 0.0
             return np.full(len(self.rows), o.initial_inverse_depth), 0.0
         start = time.perf_counter()
-        flow_prev = sample_flow(self._depth_flow(self.previous, image), self.rows, self.cols)
+        flow_prev = sample_flow(self._depth_flow(self._previous_flow_image, image), self.rows,
+                                self.cols)
         seconds = time.perf_counter() - start
         rho = self._flow_depth.update(flow_prev, self._L_unit, self.last_step)
         return (normalise(rho) if o.depth == "flow-normalised" else rho), seconds
@@ -396,9 +473,11 @@ class FlowLaw:
 
     def prepare(self, image, inverse_depth: np.ndarray, goal_flow=None):
         """(L in pixels per unit velocity per step at ``inverse_depth``, target flow on the
-        grid, flow seconds); ``goal_flow``: the flow to the goal being computed (a job)."""
+        grid, flow seconds) for ``image`` (as the flow sees it: :attr:`LawOptions.flow_input`);
+        ``goal_flow``: the flow to the goal being computed (a job)."""
         start = time.perf_counter()
-        flow = self.flow(image, self.goal) if goal_flow is None else goal_flow.result()
+        flow = self.flow(image, self._goal_flow_image) if goal_flow is None \
+            else goal_flow.result()
         target = sample_flow(flow, self.rows, self.cols)
         t_flow = time.perf_counter() - start
         L = interaction_matrix(self.intrinsics, self.rows, self.cols,

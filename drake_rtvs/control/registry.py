@@ -7,22 +7,24 @@ CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
 
 #: The thesis's configuration of the loop: dense flow alone, plain DCEM with its best sample
 #: applied, the depth from the last two images, a 0.1 s period, and stopping at the first
-#: photometric error below the threshold.
+#: photometric error below the threshold, the flow on the grey images, every grid point used.
 THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt": 0.1,
           "dcem_precondition": False, "depth_memory": 0.0, "flow_converged_px": 0.0,
-          "stall_seconds": 0.0}
+          "stall_seconds": 0.0, "flow_input": "grey", "outlier_factor": 0.0}
 
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (a 0.02 s
 #: control period, coarse phase on half-resolution SIFT matches in a worker thread, DCEM
 #: whitened and its mean velocity applied, the multi-view flow depth, settling, a settled image
-#: motion converging too), the thesis's RTVS and DFVS (0.1 s, dense flow alone, plain DCEM's
+#: motion converging too, the flow on normalised images, the points the interaction model
+#: cannot explain left out), the thesis's RTVS and DFVS (0.1 s, dense flow alone, plain DCEM's
 #: best sample, two-view depth, the first photometric crossing), one row per addition, each
 #: the default without it (``rtvs-10hz``: a 0.1 s period; ``rtvs-no-precond``: plain DCEM;
 #: ``rtvs-two-view`` / ``dfvs-two-view``: the depth from the last two images; ``rtvs-no-coarse``:
 #: no coarse phase; ``rtvs-best``: the best sample applied; ``rtvs-orb``: the coarse phase on ORB
 #: instead of SIFT matches; ``rtvs-sift-sync``: the coarse pose from every full-resolution
-#: image in the loop, the accuracy reference of the worker thread's), and the depth ablations
-#: (raw flow depth without eq. 3.7, true depth, an oracle).
+#: image in the loop, the accuracy reference of the worker thread's; ``rtvs-grey-flow``: the
+#: flow on the grey images as they are; ``rtvs-all-points``: every grid point in the law), and
+#: the depth ablations (raw flow depth without eq. 3.7, true depth, an oracle).
 VARIANTS = {name: {"controller": name} for name in CONTROLLER_NAMES}
 VARIANTS.update({
     "rtvs-thesis": {"controller": "rtvs", **THESIS},
@@ -30,6 +32,8 @@ VARIANTS.update({
     "rtvs-best": {"controller": "rtvs", "dcem_velocity": "best"},
     "rtvs-orb": {"controller": "rtvs", "front_end": "orb-async"},
     "rtvs-sift-sync": {"controller": "rtvs", "front_end": "sift-coarse"},
+    "rtvs-grey-flow": {"controller": "rtvs", "flow_input": "grey"},
+    "rtvs-all-points": {"controller": "rtvs", "outlier_factor": 0.0},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},

@@ -51,6 +51,22 @@ def _matrix(k: Intrinsics) -> np.ndarray:
     return np.array([[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]])
 
 
+#: Feature detection sees the grey image smoothed by this Gaussian (px) and its intensities
+#: stretched from these percentiles to the full range: a dim, flat or noisy image keeps its
+#: keypoints (SIFT's contrast threshold is absolute).
+DETECTION_SMOOTHING = 1.0
+STRETCH_PERCENTILES = (1.0, 99.0)
+
+
+def stretched_grey(image: np.ndarray) -> np.ndarray:
+    """The grey image detection sees (:data:`DETECTION_SMOOTHING`,
+    :data:`STRETCH_PERCENTILES`)."""
+    g = cv2.GaussianBlur(grey(image), (0, 0), DETECTION_SMOOTHING)
+    low, high = np.percentile(g[::4, ::4], STRETCH_PERCENTILES)
+    shifted = cv2.subtract(g, np.full_like(g, int(low)))  # (saturates at 0)
+    return cv2.convertScaleAbs(shifted, alpha=255.0 / max(float(high - low), 1.0))
+
+
 def make_detector(name: str, features: int = 1000):
     """``detect(rgb) -> Features`` for a detector of :data:`DETECTORS`, and its norm. (A closure:
     copies of a law share it, as they share the flow; OpenCV's detectors cannot be copied.)"""
@@ -58,7 +74,7 @@ def make_detector(name: str, features: int = 1000):
     detector = factory(features)
 
     def detect(image: np.ndarray) -> Features:
-        keypoints, descriptors = detector.detectAndCompute(grey(image), None)
+        keypoints, descriptors = detector.detectAndCompute(stretched_grey(image), None)
         return Features(np.array([kp.pt for kp in keypoints], float).reshape(-1, 2),
                         descriptors)
 
@@ -80,6 +96,11 @@ def match(current: Features, goal: Features, norm: int, ratio: float = 0.75
             goal.points[[m.trainIdx for m in good]])
 
 
+#: The robust estimator of the essential matrix: MAGSAC++ (OpenCV's USAC), more accurate than
+#: plain RANSAC on the same matches and faster.
+ESSENTIAL_METHOD = cv2.USAC_MAGSAC
+
+
 def relative_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
                   min_inliers: int = 15, threshold_px: float = 1.0) -> CoarsePose | None:
     """The goal's pose relative to the current camera from matched pixels, or None when fewer
@@ -88,7 +109,8 @@ def relative_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
         return None
     K = _matrix(k)
     try:
-        E, mask = cv2.findEssentialMat(current_px, goal_px, K, cv2.RANSAC, 0.999, threshold_px)
+        E, mask = cv2.findEssentialMat(current_px, goal_px, K, ESSENTIAL_METHOD, 0.999,
+                                       threshold_px)
         if E is None or E.shape != (3, 3):
             return None
         count, R, t, mask, points = cv2.recoverPose(
@@ -167,6 +189,12 @@ class CoarseEstimate:
         scene depth, times the focal length (as :func:`pose_motion_px`)."""
         angle = float(np.linalg.norm(rotation_vector(self.T_CG[:3, :3])))
         return focal * (angle + float(np.linalg.norm(self.T_CG[:3, 3])) / max(self.depth, 1e-6))
+
+    def disagreement_px(self, other: CoarseEstimate, focal: float) -> float:
+        """The image motion (px) between this goal pose and ``other``'s, bounded as
+        :meth:`motion_px` (rotation angle plus distance over the scene depth)."""
+        T = np.linalg.solve(self.T_CG, other.T_CG)
+        return CoarseEstimate(T, self.depth).motion_px(focal)
 
     def step(self, gain: float) -> np.ndarray:
         """The camera step covering ``gain`` of the way to the goal (as :func:`coarse_step`)."""

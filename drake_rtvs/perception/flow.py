@@ -22,8 +22,42 @@ _REGISTRY: dict[str, Callable[[], FlowFunction]] = {}
 
 
 def grey(image: np.ndarray) -> np.ndarray:
-    """The grey image of an RGB image."""
+    """The grey image of an RGB image (a grey image as it is)."""
+    if image.ndim == 2:
+        return image
     return cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
+
+
+#: The images the flow compares (:func:`flow_input`): ``grey`` (the thesis), or ``normalised``:
+#: smoothed and locally contrast-normalised, so a gain, a contrast, a slowly varying shading
+#: (a moved light), sensor noise and a mild blur change it little.
+FLOW_INPUTS = ("grey", "normalised")
+#: ``normalised``: the smoothing (px) that averages sensor noise out and a blur's mismatch
+#: away, the window (px) of the local mean and spread, and the spread (grey levels) below
+#: which a region counts as flat (its noise is not amplified).
+SMOOTHING_SIGMA = 1.5
+LOCAL_WINDOW = 21
+FLAT_SPREAD = 6.0
+
+
+def normalised_grey(image: np.ndarray, smoothing: float = SMOOTHING_SIGMA,
+                    window: int = LOCAL_WINDOW, flat: float = FLAT_SPREAD) -> np.ndarray:
+    """The grey image smoothed by a Gaussian of ``smoothing`` px, less its local mean, over its
+    local spread (box windows of ``window`` px; spreads below ``flat`` count as ``flat``),
+    mapped to uint8 as 128 + 40 z: invariant to an affine change of brightness, and to one
+    that varies slowly across the image."""
+    g = cv2.GaussianBlur(grey(image).astype(np.float32), (0, 0), smoothing)
+    centred = g - cv2.blur(g, (window, window))
+    spread = np.sqrt(cv2.blur(centred * centred, (window, window)))
+    z = centred / np.maximum(spread, flat)
+    return np.clip(128.0 + 40.0 * z, 0, 255).astype(np.uint8)
+
+
+def flow_input(name: str) -> Callable[[np.ndarray], np.ndarray]:
+    """The image preparation ``name`` of :data:`FLOW_INPUTS`: RGB (or grey) to grey uint8."""
+    if name not in FLOW_INPUTS:
+        raise ValueError(f"unknown flow input {name!r}; choose one of {', '.join(FLOW_INPUTS)}")
+    return grey if name == "grey" else normalised_grey
 
 
 def _dis(preset: int) -> FlowFunction:
