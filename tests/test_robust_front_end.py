@@ -1,0 +1,134 @@
+"""What keeps the loop on its goal under perturbed images: the flow on normalised images, the
+grid points the interaction model cannot explain left out, and coarse estimates that must agree
+before they steer."""
+
+import numpy as np
+import pytest
+
+from drake_rtvs.perception.flow import grey, make_flow, normalised_grey
+
+
+@pytest.fixture(scope="module")
+def goal_image():
+    from drake_rtvs import load_scene, render_at
+
+    scene = load_scene("lounge")
+    return render_at(scene, scene.X_WC_goal)[0]
+
+
+def _dimmed(image, gain, contrast, offset=0.0):
+    bright = image.astype(np.float32) * gain
+    mean = float(bright.mean())
+    return np.clip(mean + contrast * (bright - mean) + offset, 0, 255).astype(np.uint8)
+
+
+def test_normalised_images_barely_change_with_gain_contrast_and_shading(goal_image):
+    ramp = np.linspace(0.7, 1.2, goal_image.shape[1], dtype=np.float32)[None, :, None]
+    shaded = np.clip(goal_image * ramp, 0, 255).astype(np.uint8)
+    for changed in (_dimmed(goal_image, 0.5, 0.7), _dimmed(goal_image, 1.3, 1.2, -30), shaded):
+        grey_change = np.abs(grey(changed).astype(float) - grey(goal_image)).mean()
+        normalised_change = np.abs(normalised_grey(changed).astype(float)
+                                   - normalised_grey(goal_image)).mean()
+        assert grey_change > 5.0  # grey levels
+        assert normalised_change < 0.25 * grey_change
+
+
+def test_flow_on_normalised_images_finds_a_shift_across_a_brightness_change(goal_image):
+    shift = np.array([3.0, -2.0])  # px (u, v)
+    M = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])  # moved(p + shift) = goal(p)
+    import cv2
+
+    moved = cv2.warpAffine(goal_image, M, goal_image.shape[1::-1], borderMode=cv2.BORDER_REFLECT)
+    current = _dimmed(goal_image, 0.45, 0.65)
+    flow = make_flow("dis")
+    inner = (slice(40, -40), slice(40, -40))
+
+    def error(first, second):
+        f = flow(first, second)[inner]
+        return float(np.median(np.linalg.norm(f - shift, axis=-1)))
+
+    # first(p) ~ second(p + flow): the current image flows to the shifted goal by the shift
+    normalised = error(normalised_grey(current), normalised_grey(moved))
+    assert normalised < 0.3
+    assert normalised < error(current, moved)
+
+
+def test_points_the_interaction_model_cannot_explain_are_left_out():
+    from drake_rtvs.control.laws import explained_points
+    from drake_rtvs.perception.interaction import Intrinsics, interaction_matrix, pixel_grid
+
+    k = Intrinsics(fx=256.0, fy=256.0, cx=255.5, cy=191.5, width=512, height=384)
+    rows, cols = pixel_grid(k, 7)
+    rng = np.random.default_rng(0)
+    L = interaction_matrix(k, rows, cols, rng.uniform(0.2, 1.0, len(rows)))
+    v = np.array([0.02, -0.01, 0.03, 0.01, -0.02, 0.005])
+    target = L @ v + rng.normal(0, 0.1, 2 * len(rows))
+    bad = rng.random(len(rows)) < 0.15  # an occluder's garbage flow
+    target[np.repeat(bad, 2)] += rng.normal(0, 8.0, 2 * bad.sum())
+    L_in, target_in = explained_points(L, target, 3.0)
+    kept = len(target_in) // 2
+    assert 0.8 * (~bad).sum() < kept <= len(rows) - 0.9 * bad.sum()
+    fit = np.linalg.lstsq(L_in, target_in, rcond=None)[0]
+    plain = np.linalg.lstsq(L, target, rcond=None)[0]
+    assert np.linalg.norm(fit - v) < 0.2 * np.linalg.norm(plain - v)
+    # with too few points left (most of the flow is unexplained), every point stays
+    assert len(explained_points(L, rng.normal(0, 5, len(target)), 0.1)[1]) == len(target)
+
+
+def test_a_disagreeing_coarse_estimate_waits_for_a_second_that_agrees(goal_image):
+    from drake_rtvs import ServoOptions
+    from drake_rtvs.control.registry import make_law
+    from drake_rtvs.perception.coarse import CoarseEstimate
+    from drake_rtvs.perception.interaction import Intrinsics
+    from drake_rtvs.se3 import pose_from_xyz_rpy
+
+    k = Intrinsics(fx=256.0, fy=256.0, cx=255.5, cy=191.5, width=512, height=384)
+    options = ServoOptions()
+    law = make_law("rtvs", k, goal_image, options.step_scale, options.law_options())
+    true = CoarseEstimate(pose_from_xyz_rpy([0.5, 0.1, 1.0], [2, 10, -3]), depth=3.0)
+    near = CoarseEstimate(pose_from_xyz_rpy([0.52, 0.1, 0.98], [2, 10.5, -3]), depth=3.0)
+    twin = CoarseEstimate(pose_from_xyz_rpy([-0.6, 0.4, 0.7], [-8, 2, 5]), depth=3.0)
+    law._accept(true)
+    assert law._estimate is true
+    law._accept(near)  # agrees: taken
+    assert law._estimate is near and law._candidate is None
+    law._accept(twin)  # disagrees: held back, the carried one steers
+    assert law._estimate is near and law._candidate is twin
+    law._accept(near)  # the carried one confirmed: the twin is dropped
+    assert law._estimate is near and law._candidate is None
+    law._accept(twin)
+    law._accept(twin)  # two in a row outvote the carried one
+    assert law._estimate is twin and law._candidate is None
+    law._accept(None)  # a failure keeps the estimate, and counts
+    assert law._estimate is twin and law._failures == 1
+
+
+def test_a_failed_entry_estimate_holds_still_for_one_more_then_hands_over(goal_image):
+    from drake_rtvs import ServoOptions
+    from drake_rtvs.control.registry import make_law
+    from drake_rtvs.perception.interaction import Intrinsics
+
+    k = Intrinsics(fx=256.0, fy=256.0, cx=255.5, cy=191.5, width=512, height=384)
+    options = ServoOptions()
+    law = make_law("rtvs", k, goal_image, options.step_scale, options.law_options())
+    blank = np.full_like(goal_image, 128)  # no features: every estimate fails
+    v, info = law(blank)
+    assert law.phase == "coarse" and info["lost"] and not np.any(v)
+    held = 1
+    while law.phase == "coarse":
+        v, info = law(blank)
+        held += 1
+        if law.phase == "coarse":
+            assert not np.any(v) and info["lost"]
+    # the retry is used twice the estimate latency after its image, then the dense flow takes over
+    assert held == 2 * law.options.coarse_latency + 1
+
+
+def test_detection_sees_a_dim_flat_image_stretched(goal_image):
+    from drake_rtvs.perception.coarse import make_detector, stretched_grey
+
+    dim = _dimmed(goal_image, 0.45, 0.6)
+    g = stretched_grey(dim)
+    assert g.min() == 0 and g.max() == 255
+    detect, _ = make_detector("sift", 1000)
+    assert len(detect(dim).points) > 0.6 * len(detect(goal_image).points)
