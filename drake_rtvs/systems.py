@@ -36,6 +36,23 @@ RECORD_FIELDS = ("step", "photometric_error", "initial_error", "t_control", "t_f
                  "best_motion_px", "steps_since_progress", "stop_reason")
 
 
+class NoisyTwistInput:
+    """The ``twist`` and optional ``noise`` input ports of a system moved by a commanded twist:
+    :meth:`Eval` gives twist + sigma n (n a unit Gaussian 6-vector, e.g. from a
+    ``RandomSource``; zero while the noise port is unconnected)."""
+
+    def __init__(self, system: LeafSystem, sigma: float):
+        self.sigma = float(sigma)
+        self.twist = system.DeclareVectorInputPort("twist", 6)
+        self.noise = system.DeclareVectorInputPort("noise", 6)
+
+    def Eval(self, context) -> np.ndarray:
+        twist = self.twist.Eval(context).copy()
+        if self.sigma > 0 and self.noise.HasValue(context):
+            twist += self.sigma * self.noise.Eval(context)
+        return twist
+
+
 class CameraKinematics(LeafSystem):
     """Moves the free camera body: X_WC <- X_WC exp((twist + sigma n) dt) once per period (at
     mid-period, after the controller's tick); ``noise`` n is a unit Gaussian 6-vector, e.g. from
@@ -55,9 +72,7 @@ class CameraKinematics(LeafSystem):
     def __init__(self, *, X_WC0: np.ndarray, dt: float, noise_sigma: float = 0.0):
         super().__init__()
         self._dt = dt
-        self._sigma = noise_sigma
-        self._twist = self.DeclareVectorInputPort("twist", 6)
-        self._noise = self.DeclareVectorInputPort("noise", 6)
+        self._twist = NoisyTwistInput(self, noise_sigma)
         state = self.DeclareDiscreteState(np.asarray(X_WC0, float).ravel())
         self.DeclarePeriodicDiscreteUpdateEvent(dt, dt / 2, self._update)
         self.DeclareVectorOutputPort("positions", 7, self._calc_positions,
@@ -66,10 +81,7 @@ class CameraKinematics(LeafSystem):
 
     def _update(self, context, discrete_state):
         X = context.get_discrete_state_vector().CopyToVector().reshape(4, 4)
-        twist = self._twist.Eval(context).copy()
-        if self._sigma > 0 and self._noise.HasValue(context):
-            twist += self._sigma * self._noise.Eval(context)
-        X_new = apply_twist(X, twist, self._dt)
+        X_new = apply_twist(X, self._twist.Eval(context), self._dt)
         # Re-orthonormalise to keep the rotation exact over thousands of steps.
         u, _, vt = np.linalg.svd(X_new[:3, :3])
         X_new[:3, :3] = u @ vt
@@ -108,13 +120,11 @@ class ArmKinematics(LeafSystem):
         super().__init__()
         self._camera = camera
         self._dt = dt
-        self._sigma = noise_sigma
         n = camera.robot.num_positions
         q0 = np.asarray(q0, float)
         if q0.shape != (n,):
             raise ValueError(f"q0 has shape {q0.shape}; {camera.robot.name} has {n} joints")
-        self._twist = self.DeclareVectorInputPort("twist", 6)
-        self._noise = self.DeclareVectorInputPort("noise", 6)
+        self._twist = NoisyTwistInput(self, noise_sigma)
         self._q = self.DeclareDiscreteState(q0)
         self._v = self.DeclareDiscreteState(n)
         self._events = self.DeclareDiscreteState(np.r_[np.zeros(len(ARM_EVENTS)), np.inf])
@@ -126,9 +136,7 @@ class ArmKinematics(LeafSystem):
         self.DeclareStateOutputPort("events", self._events)
 
     def _update(self, context, discrete_state):
-        twist = self._twist.Eval(context).copy()
-        if self._sigma > 0 and self._noise.HasValue(context):
-            twist += self._sigma * self._noise.Eval(context)
+        twist = self._twist.Eval(context)
         q = context.get_discrete_state(self._q).value()
         v = context.get_discrete_state(self._v).value()
         step = self._camera.step(q, v, twist, self._dt)
