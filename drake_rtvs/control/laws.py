@@ -3,6 +3,12 @@
 Every law shares the same pieces (flow to the goal, a depth source, the interaction matrix on
 the stride-7 grid) and returns a velocity in [-1, 1]^6, scaled to the twist by the loop.
 ``rtvs`` is the method (DirectionNN + DCEM); the baselines of the benchmark live beside it.
+
+Against perturbed images (``perception.perturbations``) the shared pieces hold on by three
+means, each a setting of :class:`LawOptions` that the thesis's row turns off: the flows compare
+normalised images (``flow_input``), the grid points the interaction model cannot explain are
+left out (``outlier_factor``), and the asynchronous coarse phase takes an estimate that
+disagrees with the carried one only once a second agrees (``coarse_consistency``).
 """
 
 from __future__ import annotations
