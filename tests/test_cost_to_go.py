@@ -163,19 +163,22 @@ def test_value_ik_controller_step(panda):
     system.GetInputPort("measured_position").FixValue(context, q)
     system.GetInputPort("goal").FixValue(context, goal)
     np.testing.assert_array_equal(system.GetOutputPort("commanded_velocity").Eval(context), 0.0)
-    update = system.EvalUniquePeriodicDiscreteUpdate(context)
-    qd = update.get_vector(0).CopyToVector()
-    held = update.get_vector(1).CopyToVector()
-    n = panda.num_positions
-    assert held[-1] == 1.0 and np.linalg.norm(panda.fk(held[:n]) - goal) < 1e-6  # corrected
-    np.testing.assert_array_equal(held[n:n + 3], goal)
+    assert system.leg(context) is None
+    qd = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    leg = system.leg(context)
+    held = leg.q_target
+    assert not leg.fallback and np.linalg.norm(panda.fk(held) - goal) < 1e-6  # corrected
+    np.testing.assert_array_equal(leg.x_goal, goal)
     assert np.all(np.abs(qd) <= panda.acceleration_limit * 0.02 + 1e-9)  # from rest
-    direction = (held[:n] - q) / np.linalg.norm(held[:n] - q)
+    direction = (held - q) / np.linalg.norm(held - q)
     # Along the straight line to the solution, even when the acceleration bounds bind.
     assert np.dot(qd / np.linalg.norm(qd), direction) > 1 - 1e-9
-    system.GetInputPort("goal").FixValue(context, panda.fk(q))  # at the goal: hold still
-    qd = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
+    still = system.CreateDefaultContext()
+    system.GetInputPort("measured_position").FixValue(still, q)
+    system.GetInputPort("goal").FixValue(still, panda.fk(q))  # at the goal: hold still
+    qd = system.EvalUniquePeriodicDiscreteUpdate(still).get_vector().CopyToVector()
     np.testing.assert_array_equal(qd, 0.0)
+    assert system.leg(still) is None
 
 
 class _PointCost:
@@ -269,20 +272,25 @@ def test_value_ik_controller_looks_ahead_with_next_goal(panda):
     from drake_pickplace.execution.value_ik import lookahead_solution
 
     system = ValueIkController(panda)
-    context = system.CreateDefaultContext()
     q = panda.nominal_q
     goals = NEAR_BOX.sample(2, np.random.default_rng(5))
-    system.GetInputPort("measured_position").FixValue(context, q)
-    system.GetInputPort("goal").FixValue(context, goals[0])
-    alone = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(1).CopyToVector()
-    system.GetInputPort("next_goal").FixValue(context, goals[1])
-    ahead = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(1).CopyToVector()
-    n = panda.num_positions
-    expected, _ = lookahead_solution(panda, get_cost_to_go("panda"), q, goals, alone[:n],
+
+    def held(next_goal=None):
+        context = system.CreateDefaultContext()
+        system.GetInputPort("measured_position").FixValue(context, q)
+        system.GetInputPort("goal").FixValue(context, goals[0])
+        if next_goal is not None:
+            system.GetInputPort("next_goal").FixValue(context, next_goal)
+        system.EvalUniquePeriodicDiscreteUpdate(context)
+        return system.leg(context)
+
+    alone, ahead = held(), held(goals[1])
+    expected, _ = lookahead_solution(panda, get_cost_to_go("panda"), q, goals, alone.q_target,
                                      ExecutorSettings())
-    np.testing.assert_allclose(ahead[:n], expected, atol=1e-9)
-    assert np.linalg.norm(ahead[:n] - alone[:n]) > 1e-3  # the next goal moved this leg's end
-    assert np.linalg.norm(panda.fk(ahead[:n]) - goals[0]) < 1e-6
+    np.testing.assert_allclose(ahead.q_target, expected, atol=1e-9)
+    assert ahead.lookahead and not alone.lookahead
+    assert np.linalg.norm(ahead.q_target - alone.q_target) > 1e-3  # the next goal moved its end
+    assert np.linalg.norm(panda.fk(ahead.q_target) - goals[0]) < 1e-6
 
 
 @pytest.mark.parametrize("robot_name", ["panda", "ur5e"])

@@ -28,28 +28,36 @@ def test_value_function_outputs(panda):
 
 def test_metric_ik_controller_step(panda):
     system = MetricIKController(panda)
-    context = system.CreateDefaultContext()
     q = panda.nominal_q
     goal = panda.fk(q) + np.array([0.05, -0.03, 0.02])
-    system.GetInputPort("measured_position").FixValue(context, q)
-    system.GetInputPort("goal").FixValue(context, goal)
-    system.GetInputPort("metric").FixValue(context, np.eye(3).ravel())
-    np.testing.assert_allclose(system.GetOutputPort("flange_position").Eval(context), panda.fk(q))
-    np.testing.assert_array_equal(system.GetOutputPort("commanded_velocity").Eval(context), 0.0)
-    qd = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+
+    def first_tick(error=None, at=goal):
+        context = system.CreateDefaultContext()  # each context holds its own leg
+        system.GetInputPort("measured_position").FixValue(context, q)
+        system.GetInputPort("goal").FixValue(context, at)
+        system.GetInputPort("metric").FixValue(context, np.eye(3).ravel())
+        if error is not None:
+            system.GetInputPort("error").FixValue(context, error)
+        np.testing.assert_allclose(system.GetOutputPort("flange_position").Eval(context),
+                                   panda.fk(q))
+        np.testing.assert_array_equal(system.GetOutputPort("commanded_velocity").Eval(context),
+                                      0.0)
+        qd = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+        return qd, system.leg(context)
+
+    qd, leg = first_tick()
     dt = system._step.options.dt
+    assert leg.k == 1 and not leg.done and np.array_equal(leg.x_goal, goal)
     assert np.linalg.norm(panda.fk(q + qd * dt) - goal) < np.linalg.norm(panda.fk(q) - goal)
     assert np.all(np.abs(qd) <= panda.velocity_limit + 1e-9)
     # The error input, when connected, is what H weighs instead of flange - goal.
-    system.GetInputPort("error").FixValue(context, panda.fk(q) - goal)
-    same = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    same, _ = first_tick(panda.fk(q) - goal)
     np.testing.assert_allclose(same, qd, atol=1e-9)
-    system.GetInputPort("error").FixValue(context, -(panda.fk(q) - goal))
-    away = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    away, _ = first_tick(-(panda.fk(q) - goal))
     assert np.linalg.norm(panda.fk(q + away * dt) - goal) > np.linalg.norm(panda.fk(q) - goal)
-    system.GetInputPort("goal").FixValue(context, panda.fk(q))  # at the goal: hold still
-    qd = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    qd, leg = first_tick(at=panda.fk(q))  # at the goal: hold still, the leg is over
     np.testing.assert_array_equal(qd, 0.0)
+    assert leg.done and leg.result.reached and leg.result.steps == 0
 
 
 def test_camera_kinematics_applies_the_twist():

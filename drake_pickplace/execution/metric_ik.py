@@ -35,6 +35,7 @@ unchanged.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -60,6 +61,15 @@ class MetricIkOptions:
     max_steps: int = 3000
     keep_pointing_down: bool = False
     orientation_weight: float = 1.0
+
+    @classmethod
+    def from_settings(cls, settings, w_rel: float | None = None) -> MetricIkOptions:
+        """The step options of an executor's
+        :class:`~drake_pickplace.execution.legs.ExecutorSettings` (at gain ``w_rel``, the
+        settings' by default)."""
+        return cls(dt=settings.dt, w_rel=settings.w_rel if w_rel is None else w_rel,
+                   tolerance=settings.tolerance, max_steps=settings.max_steps,
+                   keep_pointing_down=settings.keep_pointing_down)
 
 
 @dataclass
@@ -165,12 +175,146 @@ def line_velocity(direction: np.ndarray, speed: float, lower: np.ndarray,
     return np.clip(speed * direction, lower, upper)
 
 
+class MetricIkLeg:
+    """One metric-IK leg stepped one period at a time, with the stall and creep rules and the
+    recovery (the module's docstring): the object the benchmark loop (:func:`run_leg`) and the
+    Drake controller (:class:`~drake_pickplace.execution.systems.MetricIKController`, which keeps
+    it in its Context) both step.
+
+    Each :meth:`velocity` call takes the configuration the arm has reached and returns the joint
+    velocity for the next period, or ``None`` once the leg is over (``result`` then holds it).
+    ``q`` is the configuration that velocity applies from: the one passed in, or the leg's start
+    where a stall dropped the stalled part (``rewind``; a planner can, a running arm cannot, so
+    the controller steps its legs with ``rewind=False`` and finishes from where it stalled).
+    ``ik_solutions(x_goal) -> (K, n)`` (optional) enables the recovery; ``give_up_above`` as in
+    :func:`run_leg`."""
+
+    def __init__(self, step: MetricIkStep, q_start: np.ndarray, x_goal: np.ndarray,
+                 qd_start: np.ndarray | None = None,
+                 ik_solutions: Callable[[np.ndarray], np.ndarray] | None = None,
+                 give_up_above: float = np.inf, rewind: bool = True):
+        self.step = step
+        self.x_goal = x_goal
+        self.ik_solutions = ik_solutions
+        self.rewind = rewind
+        self.q = np.array(q_start, float)
+        self._qd_start = None if qd_start is None else np.array(qd_start, float)
+        self.qd = np.zeros_like(self.q) if qd_start is None else np.array(qd_start, float)
+        self.path = [self.q.copy()]
+        self.step_times: list[float] = []
+        self.k = 0  # steps taken (the index of the next one)
+        self.w_rel = step.options.w_rel
+        self._best, self._since_best, self._last_stall = np.inf, 0, 0
+        self._distances: list[float] = []
+        self.q_target = None  # the IK solution a stalled leg heads for
+        self.recovery_steps = 0
+        self._travelled, self._from_start_distance = 0.0, None  # for give_up_above
+        self._limit = give_up_above * (1 + 1e-9) + 1e-9  # a margin over the running sum's rounding
+        #: the finished leg (None while it runs)
+        self.result: LegResult | None = None
+
+    def __deepcopy__(self, memo):
+        # Each Context holds its own leg; the program (``step``) and the callables are shared.
+        clone = copy.copy(self)
+        for name, value in vars(self).items():
+            if name not in ("step", "ik_solutions", "x_goal"):
+                setattr(clone, name, copy.deepcopy(value, memo))
+        return clone
+
+    @property
+    def done(self) -> bool:
+        return self.result is not None
+
+    def _finish(self, reached: bool, steps: int, abandoned: bool = False) -> None:
+        self.result = LegResult(np.array(self.path), bool(reached), steps, self.step_times,
+                                self.recovery_steps, abandoned=abandoned)
+
+    def _solutions(self) -> np.ndarray:
+        return (np.empty((0, len(self.q))) if self.ik_solutions is None
+                else self.ik_solutions(self.x_goal))
+
+    def velocity(self, q: np.ndarray, metric: Callable[[np.ndarray], np.ndarray],
+                 error: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray | None:
+        """The joint velocity from ``q`` (the arm after the previous velocity) for one period,
+        or ``None`` once the leg is over. ``metric(x) -> H`` (3x3) at the flange position x,
+        evaluated only while the method steps (not on the recovery line); ``error(x)`` the
+        xyz error H weighs (x - x_goal without it)."""
+        if self.result is not None:
+            return None
+        o, robot, x_goal = self.step.options, self.step.robot, self.x_goal
+        lower, upper = robot.position_lower, robot.position_upper
+        if self.k > 0:
+            q_next = np.array(q, float)
+            self._travelled += float(np.linalg.norm(q_next - self.q))
+            self.q = q_next
+            self.path.append(q_next.copy())
+            if self._travelled > self._limit:
+                # Longer for certain unless a stall can still drop the path for the line from
+                # the start to its nearest IK solution (only before the recovery has begun).
+                if self.q_target is None and self._from_start_distance is None:
+                    solutions = self._solutions()
+                    self._from_start_distance = np.inf if not len(solutions) else float(
+                        np.linalg.norm(nearest_solution(solutions, self.path[0], lower, upper)
+                                       - self.path[0]))
+                if self.q_target is not None or self._from_start_distance > self._limit:
+                    self._finish(False, self.k, abandoned=True)
+                    return None
+        k, q = self.k, self.q
+        if k == o.max_steps:
+            self._finish(np.linalg.norm(robot.fk(q) - x_goal) <= o.tolerance, o.max_steps)
+            return None
+        kinematics = robot.kinematics.pose_and_jacobians(q) if self.q_target is None else None
+        x = robot.fk(q) if kinematics is None else kinematics[1]
+        distance = float(np.linalg.norm(x - x_goal))
+        self._distances.append(distance)
+        if distance <= o.tolerance:
+            self._finish(True, k)
+            return None
+        if distance < 0.99 * self._best:
+            self._best, self._since_best = distance, 0
+        else:
+            self._since_best += 1
+        creeping = (k - self._last_stall >= CREEP_STEPS
+                    and distance > 0.5 * self._distances[k - CREEP_STEPS])
+        if self.q_target is None and (self._since_best >= STALL_STEPS or creeping):
+            self._since_best, self._last_stall = 0, k
+            solutions = self._solutions()
+            if len(solutions):
+                path = self.path
+                self.q_target = nearest_solution(solutions, q, lower, upper)
+                # the exact sum (the running one may differ in the last bits), as before
+                self._travelled = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+                if self.rewind:
+                    from_start = nearest_solution(solutions, path[0], lower, upper)
+                    if (np.linalg.norm(from_start - path[0])
+                            < self._travelled + np.linalg.norm(self.q_target - q)):
+                        # the line from the leg's start is shorter: the stalled part is dropped
+                        self.q_target, q, self.path = from_start, path[0].copy(), path[:1]
+                        self.q, self._travelled = q, 0.0
+                        self.qd = (np.zeros_like(q) if self._qd_start is None
+                                   else self._qd_start.copy())
+            else:  # no recovery available: lean towards the Gauss-Newton step
+                self.w_rel = max(self.w_rel * 0.3, 1e-3)
+        start = time.perf_counter()
+        if self.q_target is None:
+            qd = self.step.solve(q, self.qd, x_goal, metric(x), self.w_rel,
+                                 None if error is None else error(x), kinematics)
+        else:
+            qd = self.step.joint_step(q, self.qd, self.q_target)
+            self.recovery_steps += 1
+        self.step_times.append(time.perf_counter() - start)
+        self.qd = qd
+        self.k = k + 1
+        return qd
+
+
 def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
             qd_start: np.ndarray | None = None,
             ik_solutions: Callable[[np.ndarray], np.ndarray] | None = None,
             error: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
-            give_up_above: float = np.inf) -> LegResult:
-    """Steps from ``q_start`` until FK is within tolerance of ``x_goal`` or the budget ends.
+            give_up_above: float = np.inf, rewind: bool = True) -> LegResult:
+    """Steps a :class:`MetricIkLeg` from ``q_start`` until FK is within tolerance of ``x_goal``
+    or the budget ends, the arm moving by velocity x dt a period (clipped to the limits).
 
     ``metric(x, x_goal) -> H`` (3x3) is evaluated at the current position every step, and
     ``error(x, x_goal)`` (optional; x - x_goal without it) the error it weighs;
@@ -178,68 +322,14 @@ def run_leg(step: MetricIkStep, metric, q_start: np.ndarray, x_goal: np.ndarray,
     ``give_up_above``: the leg stops, unreached and ``abandoned``, as soon as its joint arc
     length is certain to exceed this (a bound for a caller that only wants a shorter leg; a leg
     that is not abandoned is the same as without it)."""
-    o = step.options
-    robot = step.robot
-    q = np.array(q_start, float)
-    qd = np.zeros_like(q) if qd_start is None else np.array(qd_start, float)
-    path = [q.copy()]
-    times = []
-    w_rel, best, since_best, last_stall, distances = o.w_rel, np.inf, 0, 0, []
-    q_target, recovery = None, 0  # the IK solution a stalled leg heads for
-    travelled, from_start_distance = 0.0, None  # for give_up_above
-    limit = give_up_above * (1 + 1e-9) + 1e-9  # a margin over the running sum's rounding
-    for k in range(o.max_steps):
-        kinematics = robot.kinematics.pose_and_jacobians(q) if q_target is None else None
-        x = robot.fk(q) if kinematics is None else kinematics[1]
-        distance = float(np.linalg.norm(x - x_goal))
-        distances.append(distance)
-        if distance <= o.tolerance:
-            return LegResult(np.array(path), True, k, times, recovery)
-        if distance < 0.99 * best:
-            best, since_best = distance, 0
-        else:
-            since_best += 1
-        creeping = (k - last_stall >= CREEP_STEPS
-                    and distance > 0.5 * distances[k - CREEP_STEPS])
-        if q_target is None and (since_best >= STALL_STEPS or creeping):
-            since_best, last_stall = 0, k
-            solutions = np.empty((0, len(q))) if ik_solutions is None else ik_solutions(x_goal)
-            if len(solutions):
-                lower, upper = robot.position_lower, robot.position_upper
-                q_target = nearest_solution(solutions, q, lower, upper)
-                from_start = nearest_solution(solutions, path[0], lower, upper)
-                # the exact sum (the running one may differ in the last bits), as before
-                travelled = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
-                if (np.linalg.norm(from_start - path[0])
-                        < travelled + np.linalg.norm(q_target - q)):
-                    # the line from the leg's start is shorter: the stalled part is dropped
-                    q_target, q, path = from_start, path[0].copy(), path[:1]
-                    travelled = 0.0
-                    qd = np.zeros_like(q) if qd_start is None else np.array(qd_start, float)
-            else:  # no recovery available: lean towards the Gauss-Newton step
-                w_rel = max(w_rel * 0.3, 1e-3)
-        start = time.perf_counter()
-        if q_target is None:
-            qd = step.solve(q, qd, x_goal, metric(x, x_goal), w_rel,
-                            None if error is None else error(x, x_goal), kinematics)
-        else:
-            qd = step.joint_step(q, qd, q_target)
-            recovery += 1
-        times.append(time.perf_counter() - start)
-        q_next = np.clip(q + qd * o.dt, robot.position_lower, robot.position_upper)
-        travelled += float(np.linalg.norm(q_next - q))
-        q = q_next
-        path.append(q.copy())
-        if travelled > limit:
-            # Longer for certain unless a stall can still drop the path for the line from the
-            # start to its nearest IK solution (only before the recovery has begun).
-            if q_target is None and from_start_distance is None:
-                solutions = (np.empty((0, len(q))) if ik_solutions is None
-                             else ik_solutions(x_goal))
-                from_start_distance = np.inf if not len(solutions) else float(np.linalg.norm(
-                    nearest_solution(solutions, path[0], robot.position_lower,
-                                     robot.position_upper) - path[0]))
-            if q_target is not None or from_start_distance > limit:
-                return LegResult(np.array(path), False, k + 1, times, recovery, abandoned=True)
-    reached = np.linalg.norm(robot.fk(q) - x_goal) <= o.tolerance
-    return LegResult(np.array(path), bool(reached), o.max_steps, times, recovery)
+    leg = MetricIkLeg(step, q_start, x_goal, qd_start, ik_solutions, give_up_above, rewind)
+    robot, dt = step.robot, step.options.dt
+
+    def leg_metric(x):
+        return metric(x, x_goal)
+
+    leg_error = None if error is None else (lambda x: error(x, x_goal))
+    q = leg.q
+    while (qd := leg.velocity(q, leg_metric, leg_error)) is not None:
+        q = np.clip(leg.q + qd * dt, robot.position_lower, robot.position_upper)
+    return leg.result

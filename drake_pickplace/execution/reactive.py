@@ -58,12 +58,8 @@ def metric_ik_sweep(robot: Robot, q0, targets, settings: ExecutorSettings, metri
     if settings.w_rel <= 0:
         raise ValueError(f"w_rel: must be positive, got {settings.w_rel}")
 
-    def options(w: float) -> MetricIkOptions:
-        return MetricIkOptions(dt=settings.dt, w_rel=w, tolerance=settings.tolerance,
-                               max_steps=settings.max_steps,
-                               keep_pointing_down=settings.keep_pointing_down)
-
-    steps = {w: MetricIkStep(robot, options(w)) for w in {*gains, settings.w_rel}}
+    steps = {w: MetricIkStep(robot, MetricIkOptions.from_settings(settings, w))
+             for w in {*gains, settings.w_rel}}
     rollouts: dict[tuple, tuple[float, LegResult, float]] = {}
 
     def solutions(goal: np.ndarray) -> np.ndarray:

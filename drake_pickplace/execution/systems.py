@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 
@@ -51,6 +52,13 @@ class ValueFunction(LeafSystem):
         output.SetFromVector(np.asarray(self._cost.error(x, goal)))
 
 
+class _LegSlot:
+    """A controller's abstract state: the leg it steps (None before the first tick)."""
+
+    def __init__(self):
+        self.leg = None
+
+
 class MetricIKController(LeafSystem):
     """The metric-IK executor as a controller: holds a joint-velocity command between ticks.
 
@@ -66,46 +74,76 @@ class MetricIKController(LeafSystem):
         - commanded_velocity
         - flange_position
 
-    Every ``dt`` it solves one :class:`~drake_pickplace.execution.metric_ik.MetricIkStep` with the
-    metric H
+    Every ``dt`` it steps a :class:`~drake_pickplace.execution.metric_ik.MetricIkLeg` (the object
+    the benchmark's executor steps, kept in this Context as abstract state) with the metric H
     read from ``metric`` (9 entries, e.g. a :class:`ValueFunction`'s output fed with this
     system's ``flange_position``), and the error it weighs from ``error`` when connected
-    (flange position - goal otherwise), and stores the joint velocity as its discrete state; the
-    command is zero once the flange is within tolerance of ``goal``. No direct feedthrough from
-    the inputs to ``commanded_velocity``, so the loop through the value function is not algebraic.
+    (flange position - goal otherwise), and stores the joint velocity as its discrete state. A
+    leg that stalls recovers on the line to the goal's nearest IK solution, as the benchmark's
+    legs do (``recovery=False``: it leans towards the Gauss-Newton step instead); unlike the
+    planner, the controller cannot drop a stalled part, so it finishes from where it stalled. A
+    new leg starts when ``goal`` changes, or when the flange has left the tolerance of a reached
+    goal; the command is zero once a leg is over. No direct feedthrough from the inputs to
+    ``commanded_velocity``, so the loop through the value function is not algebraic.
+
+    ``options`` (:class:`~drake_pickplace.execution.metric_ik.MetricIkOptions`) default to those
+    of ``settings`` (:class:`~drake_pickplace.execution.legs.ExecutorSettings`, whose
+    ``ik_starts`` and ``seed`` also seed the recovery's IK solutions).
     """
 
-    def __init__(self, robot, options=None):
-        from drake_pickplace.execution.metric_ik import MetricIkStep
+    def __init__(self, robot, options=None, *, settings=None, recovery: bool = True):
+        from drake_pickplace.execution.ik_based import ik_solutions_for
+        from drake_pickplace.execution.legs import ExecutorSettings
+        from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep
 
         super().__init__()
+        settings = settings or ExecutorSettings()
         self._robot = robot
-        self._step = MetricIkStep(robot, options)
+        self._step = MetricIkStep(robot, options or MetricIkOptions.from_settings(settings))
+        self._ik_solutions = ((lambda goal: ik_solutions_for(robot, goal, settings))
+                              if recovery else None)
         n = robot.num_positions
         self._q = self.DeclareVectorInputPort("measured_position", n)
         self._goal = self.DeclareVectorInputPort("goal", 3)
         self._metric = self.DeclareVectorInputPort("metric", 9)
         self._error = self.DeclareVectorInputPort("error", 3)
-        state = self.DeclareDiscreteState(n)
+        self._velocity_index = self.DeclareDiscreteState(n)
+        self._leg_index = self.DeclareAbstractState(AbstractValue.Make(_LegSlot()))
         self.DeclarePeriodicDiscreteUpdateEvent(self._step.options.dt, 0.0, self._update)
-        self.DeclareStateOutputPort("commanded_velocity", state)
+        self.DeclareStateOutputPort("commanded_velocity", self._velocity_index)
         self.DeclareVectorOutputPort("flange_position", 3, self._calc_flange,
                                      prerequisites_of_calc={self._q.ticket()})
+
+    def leg(self, context):
+        """The :class:`~drake_pickplace.execution.metric_ik.MetricIkLeg` of this context (after
+        its latest tick; None before the first)."""
+        return context.get_abstract_state(self._leg_index).get_value().leg
 
     def _calc_flange(self, context, output):
         output.SetFromVector(self._robot.fk(self._q.Eval(context)))
 
     def _update(self, context, discrete_state):
+        from drake_pickplace.execution.metric_ik import MetricIkLeg
+
         q = self._q.Eval(context)
-        goal = self._goal.Eval(context)
-        qd_prev = context.get_discrete_state_vector().CopyToVector()
-        if np.linalg.norm(self._robot.fk(q) - goal) <= self._step.options.tolerance:
-            qd = np.zeros_like(q)
-        else:
-            H = self._metric.Eval(context).reshape(3, 3)
-            error = self._error.Eval(context) if self._error.HasValue(context) else None
-            qd = self._step.solve(q, qd_prev, goal, H, error=error)
-        discrete_state.get_mutable_vector().SetFromVector(qd)
+        goal = np.array(self._goal.Eval(context))
+        slot = context.get_abstract_state(self._leg_index).get_value()  # advanced in place
+        leg = slot.leg
+        tolerance = self._step.options.tolerance
+        if (leg is None or not np.array_equal(leg.x_goal, goal)
+                or (leg.done and leg.result.reached
+                    and np.linalg.norm(self._robot.fk(q) - goal) > tolerance)):
+            qd_now = context.get_discrete_state(self._velocity_index).CopyToVector()
+            leg = slot.leg = MetricIkLeg(self._step, q, goal, qd_start=qd_now,
+                                         ik_solutions=self._ik_solutions, rewind=False)
+
+        def metric(x):
+            return self._metric.Eval(context).reshape(3, 3)
+
+        error = (lambda x: self._error.Eval(context)) if self._error.HasValue(context) else None
+        qd = leg.velocity(q, metric, error)
+        discrete_state.get_mutable_vector(self._velocity_index).SetFromVector(
+            np.zeros_like(q) if qd is None else qd)
 
 
 class ValueIkController(LeafSystem):
@@ -121,20 +159,22 @@ class ValueIkController(LeafSystem):
         output_ports:
         - commanded_velocity
 
-    Every ``dt`` it moves toward the cost-to-go network's predicted nearest solution q*(q, goal)
-    (:func:`~drake_pickplace.execution.value_ik.value_ik_velocity`); once the prediction is
-    within ``HANDOVER`` rad (by default at the first update) it solves the exact refine program
-    once, warm-started at the prediction, and heads for that solution
-    (held in a second discrete state group: the solution, its goal and a flag). With
-    ``next_goal`` connected, that solution is moved to where this leg plus the cost-to-go of the
-    next goal is least (:func:`~drake_pickplace.execution.value_ik.lookahead_solution`). The joint
-    velocity is the first discrete state group; zero once the flange is within tolerance of
-    ``goal``.
+    Every ``dt`` it steps a :class:`~drake_pickplace.execution.value_ik.ValueIkLeg` (the object
+    the benchmark's executor steps, kept in this Context as abstract state): toward the
+    cost-to-go network's predicted nearest solution q*(q, goal) until the prediction is within
+    ``handover`` rad (by default at the first update) or stops closing in, then the exact refine
+    program once, warm-started at the prediction, and the line onto that solution; should the
+    step budget run out first, the line to the exact nearest solution. With ``next_goal``
+    connected when a leg starts, that solution is moved to where this leg plus the cost-to-go of
+    the next goal is least (:func:`~drake_pickplace.execution.value_ik.lookahead_solution`). A
+    new leg starts when ``goal`` changes (none while the flange is already within tolerance of
+    it); the joint velocity is the discrete state, zero once a leg is over.
     """
 
-    def __init__(self, robot, cost_to_go=None, settings=None):
+    def __init__(self, robot, cost_to_go=None, settings=None, *, handover: float | None = None):
         from drake_pickplace.execution.legs import ExecutorSettings
         from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep
+        from drake_pickplace.execution.value_ik import HANDOVER
 
         super().__init__()
         if cost_to_go is None:
@@ -144,61 +184,59 @@ class ValueIkController(LeafSystem):
         self._robot = robot
         self._cost_to_go = cost_to_go
         self._settings = settings or ExecutorSettings()
-        self._step = MetricIkStep(robot, MetricIkOptions(dt=self._settings.dt,
-                                                         tolerance=self._settings.tolerance))
+        self._handover = HANDOVER if handover is None else handover
+        self._step = MetricIkStep(robot, MetricIkOptions.from_settings(self._settings))
         n = robot.num_positions
         self._q = self.DeclareVectorInputPort("measured_position", n)
         self._goal = self.DeclareVectorInputPort("goal", 3)
         self._next_goal = self.DeclareVectorInputPort("next_goal", 3)
-        velocity = self.DeclareDiscreteState(n)
-        self.DeclareDiscreteState(n + 4)  # the corrected solution, its goal, whether it is set
+        self._velocity_index = self.DeclareDiscreteState(n)
+        self._leg_index = self.DeclareAbstractState(AbstractValue.Make(_LegSlot()))
         self.DeclarePeriodicDiscreteUpdateEvent(self._settings.dt, 0.0, self._update)
-        self.DeclareStateOutputPort("commanded_velocity", velocity)
+        self.DeclareStateOutputPort("commanded_velocity", self._velocity_index)
+
+    def leg(self, context):
+        """The :class:`~drake_pickplace.execution.value_ik.ValueIkLeg` of this context (after
+        its latest tick; None before the first, or while no leg was needed)."""
+        return context.get_abstract_state(self._leg_index).get_value().leg
 
     def _update(self, context, discrete_state):
-        from drake_pickplace.execution.value_ik import (
-            HANDOVER,
-            exact_solution,
-            lookahead_solution,
-            value_ik_velocity,
-        )
+        from drake_pickplace.execution.value_ik import ValueIkLeg
 
         q = self._q.Eval(context)
-        goal = self._goal.Eval(context)
-        qd_prev = context.get_discrete_state(0).CopyToVector()
-        held = context.get_discrete_state(1).CopyToVector()
-        n = len(q)
-        if np.linalg.norm(self._robot.fk(q) - goal) <= self._settings.tolerance:
-            qd = np.zeros(n)
-        elif held[-1] > 0.5 and np.array_equal(held[n:n + 3], goal):
-            qd = self._step.joint_step(q, qd_prev, held[:n])
-        else:
-            qd, q_star = value_ik_velocity(self._step, self._cost_to_go, q, qd_prev, goal)
-            if np.linalg.norm(q_star - q) <= HANDOVER:
-                target, fallback = exact_solution(self._robot, q, goal, q_star, self._settings)
-                if self._next_goal.HasValue(context) and not fallback:
-                    targets = np.vstack([goal, self._next_goal.Eval(context)])
-                    target, _ = lookahead_solution(self._robot, self._cost_to_go, q, targets,
-                                                   target, self._settings)
-                held = np.concatenate([target, goal, [1.0]])
-                qd = self._step.joint_step(q, qd_prev, target)
-        discrete_state.get_mutable_vector(0).SetFromVector(qd)
-        discrete_state.get_mutable_vector(1).SetFromVector(held)
+        goal = np.array(self._goal.Eval(context))
+        slot = context.get_abstract_state(self._leg_index).get_value()  # advanced in place
+        leg = slot.leg
+        if leg is None or not np.array_equal(leg.x_goal, goal):
+            if np.linalg.norm(self._robot.fk(q) - goal) <= self._settings.tolerance:
+                slot.leg = None
+                discrete_state.get_mutable_vector(self._velocity_index).SetZero()
+                return
+            ahead = (self._next_goal.Eval(context)[None] if self._next_goal.HasValue(context)
+                     else None)
+            leg = slot.leg = ValueIkLeg(self._step, self._cost_to_go, q, goal, self._settings,
+                                        self._handover, ahead)
+        qd = leg.velocity(q)
+        discrete_state.get_mutable_vector(self._velocity_index).SetFromVector(
+            np.zeros_like(q) if qd is None else qd)
 
 
 def build_metric_ik_diagram(robot, cost, goal: np.ndarray, *, q0: np.ndarray | None = None,
-                            options=None, meshcat=None):
+                            options=None, meshcat=None, settings=None):
     """The metric-IK loop as a Diagram: ``controller`` (:class:`MetricIKController`), ``value``
     (:class:`ValueFunction` feeding H), ``joint_integrator`` (a velocity-controlled arm starting
     at ``q0``, the robot's nominal configuration by default) and ``goal``; with ``meshcat``
-    also ``scene_graph``, ``plant`` and a visualiser. Exported outputs: ``q`` (joint positions)
+    also ``scene_graph``, ``plant`` and a visualiser; ``options`` and ``settings`` as for
+    :class:`MetricIKController` (the benchmark's executor settings by default, stall recovery
+    included). Exported outputs: ``q`` (joint positions)
     and ``flange_position``; reach parts with ``GetSubsystemByName``."""
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
     builder = DiagramBuilder()
-    controller = builder.AddNamedSystem("controller", MetricIKController(robot, options))
+    controller = builder.AddNamedSystem("controller", MetricIKController(robot, options,
+                                                                      settings=settings))
     value = builder.AddNamedSystem("value", ValueFunction(cost))
     integrator = builder.AddNamedSystem("joint_integrator", Integrator(robot.num_positions))
     integrator.set_default_integral_value(robot.nominal_q if q0 is None

@@ -23,6 +23,7 @@ there; ``Legs.stats["lookahead_legs"]`` counts the legs whose end it moved.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 
@@ -181,54 +182,119 @@ def corrected_value(robot: Robot, cost_to_go, q: np.ndarray, x: np.ndarray,
     return float(np.linalg.norm(solution - q)), solution
 
 
+class ValueIkLeg:
+    """One value-ik leg stepped one period at a time: the object the benchmark loop
+    (:func:`run_value_leg`) and the Drake controller
+    (:class:`~drake_pickplace.execution.systems.ValueIkController`, which keeps it in its
+    Context) both step.
+
+    While no solution is held, each step heads for the network's prediction q*; once it is within
+    ``handover`` rad, or has stopped closing in (``STALL_STEPS``), the exact correction (moved by
+    :func:`lookahead_solution` when ``next_targets`` are given) becomes the held solution
+    (``q_target``) and the steps follow the line onto it. Should the step budget run out first,
+    the leg finishes on the line to the exact nearest solution (``fallback``). :meth:`velocity`
+    returns ``None`` once the arm is on the held solution (``ARRIVED``)."""
+
+    def __init__(self, step: MetricIkStep, cost_to_go, q_start: np.ndarray, x_goal: np.ndarray,
+                 settings: ExecutorSettings, handover: float = HANDOVER,
+                 next_targets: np.ndarray | None = None):
+        self.step, self.cost_to_go, self.settings = step, cost_to_go, settings
+        self.x_goal = x_goal
+        self.handover, self.next_targets = handover, next_targets
+        self.q = np.array(q_start, float)
+        self.qd = np.zeros_like(self.q)
+        self.path = [self.q.copy()]
+        self.step_times: list[float] = []
+        #: the solution the leg heads for once corrected (None before)
+        self.q_target: np.ndarray | None = None
+        self.fallback = False  # the correction fell back to an IK solution, or the budget ran out
+        self.lookahead = False  # the lookahead moved the held solution
+        self.steps = 0
+        self._budget_spent = False
+        self._main_steps, self._finish_steps = 0, 0
+        self._best, self._since_best = np.inf, 0
+        self.done = False
+
+    def __deepcopy__(self, memo):
+        # Each Context holds its own leg; the program, network and settings are shared.
+        clone = copy.copy(self)
+        for name, value in vars(self).items():
+            if name not in ("step", "cost_to_go", "settings", "x_goal", "next_targets"):
+                setattr(clone, name, copy.deepcopy(value, memo))
+        return clone
+
+    def counts(self) -> dict:
+        return {"steps": self.steps, "step_times": self.step_times, "fallback": self.fallback,
+                "lookahead": self.lookahead}
+
+    def _arrived(self, q: np.ndarray) -> bool:
+        return self.q_target is not None and np.linalg.norm(self.q_target - q) <= ARRIVED
+
+    def velocity(self, q: np.ndarray) -> np.ndarray | None:
+        """The joint velocity from ``q`` (the arm after the previous velocity) for one period,
+        or ``None`` once the leg is over."""
+        if self.done:
+            return None
+        step, robot, settings, x_goal = self.step, self.step.robot, self.settings, self.x_goal
+        if self.steps > 0:
+            self.q = np.array(q, float)
+            self.path.append(self.q.copy())
+        q = self.q
+        if not self._budget_spent:
+            if self._main_steps > 0 and self._arrived(q):
+                self.done = True
+                return None
+            if self._main_steps < settings.max_steps:
+                self._main_steps += 1
+                self.steps += 1
+                if self.q_target is None:
+                    start = time.perf_counter()
+                    qd_star, q_star = value_ik_velocity(step, self.cost_to_go, q, self.qd, x_goal)
+                    self.step_times.append(time.perf_counter() - start)
+                    ahead = float(np.linalg.norm(q_star - q))
+                    if ahead < 0.99 * self._best:
+                        self._best, self._since_best = ahead, 0
+                    else:
+                        self._since_best += 1
+                    if ahead <= self.handover or self._since_best >= STALL_STEPS:
+                        self.q_target, self.fallback = exact_solution(robot, q, x_goal, q_star,
+                                                                      settings)
+                        ahead_targets = self.next_targets
+                        if ahead_targets is not None and len(ahead_targets) and not self.fallback:
+                            self.q_target, self.lookahead = lookahead_solution(
+                                robot, self.cost_to_go, q, np.vstack([x_goal, ahead_targets]),
+                                self.q_target, settings)
+                        self.qd = step.joint_step(q, self.qd, self.q_target)  # from the last
+                    else:
+                        self.qd = qd_star
+                else:
+                    self.qd = step.joint_step(q, self.qd, self.q_target)
+                return self.qd
+            # Budget spent: finish on the straight line to the exact nearest solution.
+            self._budget_spent, self.fallback = True, True
+            if self.q_target is None:
+                self.q_target, _ = exact_solution(robot, q, x_goal, q, settings)
+        if self._finish_steps >= settings.max_steps or self._arrived(q):
+            self.done = True
+            return None
+        self._finish_steps += 1
+        self.steps += 1
+        self.qd = step.joint_step(q, self.qd, self.q_target)
+        return self.qd
+
+
 def run_value_leg(step: MetricIkStep, cost_to_go, q_start: np.ndarray, x_goal: np.ndarray,
                   settings: ExecutorSettings, handover: float = HANDOVER,
                   next_targets: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
-    """Waypoints of one leg (first = ``q_start``) and its counts (steps, step times, ...);
-    with ``next_targets`` the corrected end is moved by :func:`lookahead_solution`."""
+    """Waypoints of one leg (first = ``q_start``) and its counts (steps, step times, ...):
+    a :class:`ValueIkLeg` stepped with the arm moving by velocity x dt a period (clipped to the
+    limits); with ``next_targets`` the corrected end is moved by :func:`lookahead_solution`."""
+    leg = ValueIkLeg(step, cost_to_go, q_start, x_goal, settings, handover, next_targets)
     robot, dt = step.robot, step.options.dt
-    q = np.array(q_start, float)
-    qd = np.zeros_like(q)
-    path, times = [q.copy()], []
-    q_target, fallback, steps, moved = None, False, 0, False
-    best, since_best = np.inf, 0
-    for _ in range(settings.max_steps):
-        steps += 1
-        if q_target is None:
-            start = time.perf_counter()
-            qd_star, q_star = value_ik_velocity(step, cost_to_go, q, qd, x_goal)
-            times.append(time.perf_counter() - start)
-            ahead = float(np.linalg.norm(q_star - q))
-            best, since_best = (ahead, 0) if ahead < 0.99 * best else (best, since_best + 1)
-            if ahead <= handover or since_best >= STALL_STEPS:
-                q_target, fallback = exact_solution(robot, q, x_goal, q_star, settings)
-                if next_targets is not None and len(next_targets) and not fallback:
-                    q_target, moved = lookahead_solution(
-                        robot, cost_to_go, q, np.vstack([x_goal, next_targets]), q_target,
-                        settings)
-                qd = step.joint_step(q, qd, q_target)  # from the previous velocity
-            else:
-                qd = qd_star
-        else:
-            qd = step.joint_step(q, qd, q_target)
+    q = leg.q
+    while (qd := leg.velocity(q)) is not None:
         q = np.clip(q + qd * dt, robot.position_lower, robot.position_upper)
-        path.append(q.copy())
-        if q_target is not None and np.linalg.norm(q_target - q) <= ARRIVED:
-            break
-    else:
-        # Budget spent: finish on the straight line to the exact nearest solution.
-        if q_target is None:
-            q_target, fallback = exact_solution(robot, q, x_goal, q, settings)
-        for _ in range(settings.max_steps):
-            if np.linalg.norm(q_target - q) <= ARRIVED:
-                break
-            qd = step.joint_step(q, qd, q_target)
-            q = np.clip(q + qd * dt, robot.position_lower, robot.position_upper)
-            path.append(q.copy())
-            steps += 1
-        fallback = True
-    return np.array(path), {"steps": steps, "step_times": times, "fallback": fallback,
-                            "lookahead": moved}
+    return np.array(leg.path), leg.counts()
 
 
 def value_ik(robot: Robot, q0, targets, settings: ExecutorSettings, cost_to_go=None,
@@ -241,8 +307,7 @@ def value_ik(robot: Robot, q0, targets, settings: ExecutorSettings, cost_to_go=N
         from drake_pickplace.learning.cost_to_go import get_cost_to_go
 
         cost_to_go = get_cost_to_go(robot.name)
-    step = MetricIkStep(robot, MetricIkOptions(dt=settings.dt, tolerance=settings.tolerance,
-                                               max_steps=settings.max_steps))
+    step = MetricIkStep(robot, MetricIkOptions.from_settings(settings))
     legs = Legs(stats={"steps": 0, "fallback_legs": 0, "lookahead_legs": 0})
     q = np.asarray(q0, float)
     targets = np.asarray(targets, float)
