@@ -1,5 +1,5 @@
 """V(q, x) on the held-out cost-to-go samples, the network alone and as value-ik uses it:
-``python benchmarks/cost_to_go_heldout.py [--samples N] [--out-dir results/issue15]``.
+``python benchmarks/cost_to_go_heldout.py [--samples N] [--out-dir results/value_ik]``.
 
 Per robot, on the first N solved rows of ``models/datasets/{robot}_cost_to_go_heldout.npz``
 (seed 1, drawn independently of the training set): the relative error of the network's V head,
@@ -20,7 +20,7 @@ from drake_base.robots import get_robot
 from drake_base.tables import write_table
 from drake_pickplace.execution.legs import ExecutorSettings
 from drake_pickplace.execution.value_ik import corrected_value
-from drake_pickplace.ground_truth.cost_to_go import load_cost_to_go_dataset
+from drake_pickplace.ground_truth.cost_to_go_dataset import load_cost_to_go_dataset
 from drake_pickplace.learning.cost_to_go import get_cost_to_go
 
 

@@ -11,9 +11,8 @@ import torch
 
 from drake_base.robots import get_robot
 from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep, run_leg
-from drake_pickplace.ground_truth.task_space import TABLETOP_BOX
 from drake_pickplace.learning.value_functions import get_cost
-from drake_pickplace.sequencing.layout import random_layout
+from drake_pickplace.tasks import TABLETOP_BOX, random_layout
 
 
 def main() -> None:

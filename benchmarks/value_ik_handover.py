@@ -12,8 +12,8 @@ from drake_base.robots import get_robot
 from drake_pickplace.execution.ik_based import oracle
 from drake_pickplace.execution.legs import ExecutorSettings, path_arc_length
 from drake_pickplace.execution.value_ik import value_ik
-from drake_pickplace.ground_truth.ik_seeds import reachable
-from drake_pickplace.ground_truth.task_space import SEED_BOX
+from drake_pickplace.ik.seeds import reachable
+from drake_pickplace.tasks import SEED_BOX
 
 HANDOVERS = (0.05, 0.5, np.inf)
 

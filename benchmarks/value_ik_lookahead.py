@@ -1,6 +1,6 @@
 """value-ik's lookahead against the whole-sequence oracle, on whole tasks:
 ``python benchmarks/value_ik_lookahead.py [--robots ..] [--sizes ..] [--layouts N]
-[--lookaheads 0 1 2] [--out-dir results/issue15]``.
+[--lookaheads 0 1 2] [--out-dir results/value_ik]``.
 
 The benchmark's layouts (``benchmark_layout``: seed box, seed 0) in the DeLaN order; per robot,
 size and layout the joint arc length of value-ik at each lookahead (0 = the greedy nearest

@@ -20,9 +20,8 @@ from drake_pickplace.execution.value_ik import (
     run_value_leg,
     value_ik_velocity,
 )
-from drake_pickplace.ground_truth.task_space import SEED_BOX
 from drake_pickplace.learning.cost_to_go import get_cost_to_go
-from drake_pickplace.sequencing.layout import random_layout
+from drake_pickplace.tasks import SEED_BOX, random_layout
 
 
 def main() -> None:

@@ -17,11 +17,11 @@ from drake_base._lazy import lazy_api
 
 _API = {
     "get_cost": "drake_pickplace.learning.value_functions",
-    "load_layout": "drake_pickplace.sequencing.layout",
-    "random_layout": "drake_pickplace.sequencing.layout",
-    "make_layout": "drake_pickplace.sequencing.layout",
-    "Layout": "drake_pickplace.sequencing.layout",
-    "get_box": "drake_pickplace.ground_truth.task_space",
+    "load_layout": "drake_pickplace.tasks",
+    "random_layout": "drake_pickplace.tasks",
+    "make_layout": "drake_pickplace.tasks",
+    "Layout": "drake_pickplace.tasks",
+    "get_box": "drake_pickplace.tasks",
     "sequence_layout": "drake_pickplace.sequencing.sequence",
     "plan_layout": "drake_pickplace.execution.planning",
     "Plan": "drake_pickplace.execution.planning",
@@ -33,7 +33,7 @@ _API = {
     "build_metric_ik_diagram": "drake_pickplace.execution.systems",
     "write_plan_html": "drake_pickplace.reports.replay",
     "get_cost_to_go": "drake_pickplace.learning.cost_to_go",
-    "CostToGoSolver": "drake_pickplace.ground_truth.cost_to_go",
+    "CostToGoSolver": "drake_pickplace.ik.refine",
     "ValueIkController": "drake_pickplace.execution.systems",
 }
 __all__ = sorted(_API)

@@ -41,7 +41,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 
 
 def _cmd_cost_to_go_dataset(args: argparse.Namespace) -> int:
-    from drake_pickplace.ground_truth.cost_to_go import (
+    from drake_pickplace.ground_truth.cost_to_go_dataset import (
         CostToGoConfig,
         CostToGoWriter,
         load_cost_to_go_dataset,
@@ -102,7 +102,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_train_cost_to_go(args: argparse.Namespace) -> int:
-    from drake_pickplace.ground_truth.cost_to_go import load_cost_to_go_dataset
+    from drake_pickplace.ground_truth.cost_to_go_dataset import load_cost_to_go_dataset
     from drake_pickplace.learning.cost_to_go import (
         CostToGoTrainConfig,
         save_cost_to_go,
@@ -205,8 +205,8 @@ def _cmd_value_benchmark(args: argparse.Namespace) -> int:
 def _cmd_sequence(args: argparse.Namespace) -> int:
     from drake_base.atomic_io import save_json
     from drake_pickplace.learning.value_functions import get_cost
-    from drake_pickplace.sequencing.layout import load_layout
     from drake_pickplace.sequencing.sequence import sequence_layout
+    from drake_pickplace.tasks import load_layout
 
     robot = get_robot(args.robot)
     check_writable(args.out)
@@ -221,7 +221,7 @@ def _cmd_sequence(args: argparse.Namespace) -> int:
 
 
 def _cmd_sequence_benchmark(args: argparse.Namespace) -> int:
-    from drake_pickplace.sequencing.sequence import table_4_3
+    from drake_pickplace.reports.sequencing_time import table_4_3
 
     for robot in args.robots:
         get_robot(robot)
@@ -240,7 +240,7 @@ def _executor_settings(args):
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from drake_pickplace.execution.planning import plan_layout
-    from drake_pickplace.sequencing.layout import load_layout
+    from drake_pickplace.tasks import load_layout
 
     robot = get_robot(args.robot)
     check_writable(args.out)
@@ -355,11 +355,11 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_base.robots import known_robots
     from drake_pickplace.execution.executors import EXECUTORS, METRIC_EXECUTORS
     from drake_pickplace.execution.planning import SEQUENCERS
-    from drake_pickplace.ground_truth.arc_length import SOLVERS
-    from drake_pickplace.ground_truth.task_space import BOXES
+    from drake_pickplace.ik.solvers import SOLVERS
     from drake_pickplace.learning.networks import DISPLACEMENTS, FEATURES
     from drake_pickplace.learning.training import LOSSES, LR_SCHEDULES
     from drake_pickplace.learning.value_functions import COSTS, NETWORKS
+    from drake_pickplace.tasks import BOXES
 
     robots, boxes = known_robots(), list(BOXES)
     parser = argparse.ArgumentParser(prog="drake-pickplace", description=__doc__)

@@ -58,7 +58,7 @@ def delan():
 
 @pytest.mark.parametrize("case", ["method", "stall_recovery", "reversed_error"])
 def test_metric_ik_controller_steps_the_benchmark_leg(panda, delan, case):
-    from drake_pickplace.execution.ik_based import ik_solutions_for
+    from drake_pickplace.ik.solutions import ik_solutions_for
 
     settings = ExecutorSettings()
     q0 = panda.nominal_q
@@ -130,8 +130,8 @@ def test_metric_ik_diagram_recovers_from_a_stall(panda):
 @pytest.mark.parametrize("case", ["first_step", "lookahead", "steered", "budget_spent"])
 def test_value_ik_controller_steps_the_benchmark_leg(panda, case):
     from drake_pickplace.execution.value_ik import HANDOVER, run_value_leg
-    from drake_pickplace.ground_truth.task_space import TaskBox
     from drake_pickplace.learning.cost_to_go import get_cost_to_go
+    from drake_pickplace.tasks import TaskBox
 
     cost_to_go = get_cost_to_go("panda")
     goals = TaskBox("near", (0.35, -0.2, 0.3), (0.55, 0.2, 0.5)).sample(2, np.random.default_rng(5))

@@ -7,14 +7,13 @@ import pytest
 import torch
 
 from drake_pickplace.execution.legs import ExecutorSettings
-from drake_pickplace.ground_truth.cost_to_go import (
+from drake_pickplace.ground_truth.cost_to_go_dataset import (
     CostToGoConfig,
-    CostToGoSolver,
     CostToGoWriter,
     load_cost_to_go_dataset,
-    rank_candidates,
 )
-from drake_pickplace.ground_truth.task_space import TaskBox
+from drake_pickplace.ik.joint_space import rank_candidates
+from drake_pickplace.ik.refine import CostToGoSolver
 from drake_pickplace.learning.cost_to_go import (
     CostToGoTrainConfig,
     get_cost_to_go,
@@ -28,6 +27,7 @@ from drake_pickplace.sequencing.value_order import (
     neighbours,
     order_score,
 )
+from drake_pickplace.tasks import TaskBox
 
 NEAR_BOX = TaskBox("near", (0.35, -0.2, 0.3), (0.55, 0.2, 0.5))
 
@@ -70,7 +70,7 @@ def test_dataset_resumes_refuses_other_settings_and_merges(tmp_path):
     out = tmp_path / "ctg.npz"
     writer = CostToGoWriter(config, out)
     writer._prepare_parts()
-    from drake_pickplace.ground_truth.cost_to_go import _run_chunk
+    from drake_pickplace.ground_truth.cost_to_go_dataset import _run_chunk
 
     _run_chunk(config, 0, str(writer.chunk_path(0)))
     first = dict(np.load(writer.chunk_path(0)))
@@ -132,7 +132,7 @@ def test_shipped_network_reproduces_its_heldout_metrics(robot_name):
     value, _ = cost.predict(data["q"], data["x"])
     rel = np.abs(value - data["value"]) / data["value"]
     assert np.median(rel) == pytest.approx(heldout["median_relative"], rel=1e-3)
-    assert np.median(rel) < 0.15  # a regression bound; the issue's target is 3% (see README)
+    assert np.median(rel) < 0.15  # a regression bound (the corrected V below meets 0.03)
 
 
 @pytest.mark.parametrize("robot_name", ["panda", "ur5e"])
@@ -190,7 +190,7 @@ class _PointCost:
 
 
 def test_value_order_search_is_deterministic_and_never_worse():
-    from drake_pickplace.sequencing.layout import Layout
+    from drake_pickplace.tasks import Layout
 
     rng = np.random.default_rng(2)
     layout = Layout(np.zeros(3), np.zeros(3), rng.uniform(-1, 1, (6, 3)),
@@ -212,7 +212,7 @@ def test_value_order_search_is_deterministic_and_never_worse():
 
 def test_value_sequencer_plan(tmp_path, ur5e):
     from drake_pickplace.execution.planning import plan_layout
-    from drake_pickplace.sequencing.layout import random_layout
+    from drake_pickplace.tasks import random_layout
 
     layout = random_layout(ur5e, 3, NEAR_BOX, np.random.default_rng(4))
     plan = plan_layout(ur5e, layout, "value", "value-ik")
@@ -295,7 +295,7 @@ def test_value_ik_controller_looks_ahead_with_next_goal(panda):
 
 @pytest.mark.parametrize("robot_name", ["panda", "ur5e"])
 def test_corrected_value_on_heldout_samples(robot_name, request):
-    """value-ik's V (network q* + exact correction) on 40 held-out rows: the issue's 3% median
+    """value-ik's V (network q* + exact correction) on 40 held-out rows: a median below 0.03
     (measured on 1,000 rows: 0.00% for both robots, ``benchmarks/cost_to_go_heldout.py``)."""
     from drake_base.packages import MODELS_DIR
     from drake_pickplace.execution.value_ik import corrected_value

@@ -10,9 +10,8 @@ from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings
 from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep, run_leg
 from drake_pickplace.execution.planning import plan_layout
 from drake_pickplace.execution.systems import build_metric_ik_diagram
-from drake_pickplace.ground_truth.task_space import TABLETOP_BOX, TaskBox
 from drake_pickplace.learning.value_functions import get_cost
-from drake_pickplace.sequencing.layout import random_layout
+from drake_pickplace.tasks import TABLETOP_BOX, TaskBox, random_layout
 
 #: A small layout well inside both arms' reach: the reactive executors can fail on hard legs
 #: (the benchmark counts those); here every executor must produce a valid plan.
@@ -245,16 +244,16 @@ def test_line_velocity_stays_on_the_line_inside_the_box():
     np.testing.assert_allclose(v, [0.7, -0.8, 0.2])
 
 
-#: Layouts where metric IK used to miss a target (issue 13): the README demo's depot return on
-#: the Panda, and benchmark layouts (seed box, 10 objects, seed 0) that crept along a joint limit
-#: or near a singular configuration until the step budget ran out.
-USED_TO_FAIL = [("panda", "demo", 20), ("panda", 7, 3), ("ur5e", 5, 19)]
+#: Layouts where metric IK without the stall recovery misses a target: the README demo's depot
+#: return on the Panda, and benchmark layouts (seed box, 10 objects, seed 0) that creep along a
+#: joint limit or near a singular configuration until the step budget runs out.
+NEED_THE_RECOVERY = [("panda", "demo", 20), ("panda", 7, 3), ("ur5e", 5, 19)]
 
 
-@pytest.mark.parametrize("robot_name,layout_index,target", USED_TO_FAIL)
-def test_metric_ik_arrives_where_it_used_to_fail(robot_name, layout_index, target, request):
-    from drake_pickplace.ground_truth.task_space import SEED_BOX
+@pytest.mark.parametrize("robot_name,layout_index,target", NEED_THE_RECOVERY)
+def test_metric_ik_arrives_where_the_recovery_is_needed(robot_name, layout_index, target, request):
     from drake_pickplace.reports.benchmark import benchmark_layout
+    from drake_pickplace.tasks import SEED_BOX
 
     robot = request.getfixturevalue(robot_name)
     if layout_index == "demo":
@@ -277,8 +276,7 @@ def test_ik_solutions_near_the_base_axis(panda):
     """A reachable point 3.6 cm from the Panda's base axis (in a 50-object benchmark layout):
     the first 24 starts of the executors' seeding find no solution there, the further rounds do;
     without them (``max_start_factor=1``) the target would count as unreachable."""
-    from drake_pickplace.execution.ik_based import ik_solutions_for
-    from drake_pickplace.ground_truth.ik_solutions import IkSolutions
+    from drake_pickplace.ik.solutions import IkSolutions, ik_solutions_for
 
     x = np.array([0.0175, -0.0318, 0.2628])
     solutions = ik_solutions_for(panda, x, ExecutorSettings())

@@ -8,12 +8,10 @@ import numpy as np
 import pytest
 
 from drake_base.paths import linear_path
-from drake_pickplace.ground_truth.arc_length import (
-    ArcLengthSolver,
-    nearest_equivalent,
-)
+from drake_pickplace.ground_truth.arc_length import ArcLengthSolver
 from drake_pickplace.ground_truth.dataset import DatasetConfig, DatasetWriter, load_dataset
-from drake_pickplace.ground_truth.task_space import SEED_BOX
+from drake_pickplace.ik.joint_space import nearest_equivalent
+from drake_pickplace.tasks import SEED_BOX
 
 
 @pytest.fixture(scope="module")
@@ -167,7 +165,7 @@ def test_dataset_unwritable_output():
 
 
 def test_periodic_equivalents_stay_in_limits_and_keep_fk(ur5e):
-    from drake_pickplace.ground_truth.arc_length import periodic_equivalents
+    from drake_pickplace.ik.joint_space import periodic_equivalents
 
     q = ur5e.random_configurations(2, np.random.default_rng(0))
     variants = periodic_equivalents(q, ur5e.position_lower, ur5e.position_upper)

@@ -8,8 +8,6 @@ import time
 import numpy as np
 import pytest
 
-from drake_pickplace.ground_truth.task_space import TABLETOP_BOX
-from drake_pickplace.sequencing.layout import load_layout, random_layout
 from drake_pickplace.sequencing.routing import (
     EXACT_MAX_OBJECTS,
     TERMINATIONS,
@@ -20,6 +18,7 @@ from drake_pickplace.sequencing.routing import (
     tour_cost,
     tour_nodes,
 )
+from drake_pickplace.tasks import TABLETOP_BOX, load_layout, random_layout
 
 
 def solve_brute_force(cost: np.ndarray) -> float:

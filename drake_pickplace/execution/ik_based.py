@@ -17,32 +17,8 @@ from drake_pickplace.execution.legs import (
     joint_line,
     path_arc_length,
 )
-from drake_pickplace.ground_truth.arc_length import nearest_solution, periodic_equivalents
-from drake_pickplace.ground_truth.ik_solutions import MAX_START_FACTOR, IkSolutions
-
-_IK_CACHE: dict = {}
-_IK_SOLVERS: dict = {}
-
-
-def ik_solutions_for(robot, x, settings) -> np.ndarray:
-    """IK solutions of one target, memoised: the random starts are seeded from the target and the
-    settings' seed, so the result is the same whatever the call order (executors and sequencers
-    that visit the same targets share the work); where the first ``ik_starts`` find none, rounds
-    of more starts follow (``MAX_START_FACTOR``) before the target counts as unreachable."""
-    x = np.asarray(x, float)
-    key = (robot.name, settings.ik_starts, settings.seed, tuple(np.round(x, 12)))
-    if key not in _IK_CACHE:
-        if len(_IK_CACHE) > 20000:
-            _IK_CACHE.clear()
-        digest = int(abs(hash(key[3])) % (2**31))
-        solver_key = (robot.name, settings.ik_starts)
-        if solver_key not in _IK_SOLVERS:  # one program per robot, re-targeted per point
-            _IK_SOLVERS[solver_key] = IkSolutions(robot, starts=settings.ik_starts,
-                                                  max_start_factor=MAX_START_FACTOR)
-        solver = _IK_SOLVERS[solver_key]
-        solver.reseed(settings.seed * 7919 + digest)
-        _IK_CACHE[key] = solver.solve(x)
-    return _IK_CACHE[key]
+from drake_pickplace.ik.joint_space import nearest_solution, periodic_equivalents
+from drake_pickplace.ik.solutions import ik_solutions_for
 
 
 def _solutions(robot, targets, settings) -> list[np.ndarray]:

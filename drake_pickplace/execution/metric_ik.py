@@ -44,7 +44,7 @@ import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
 from drake_base.robots import Robot
-from drake_pickplace.ground_truth.arc_length import nearest_solution
+from drake_pickplace.ik.joint_space import nearest_solution
 
 #: Steps without a 1% gain in distance after which a leg counts as stalled.
 STALL_STEPS = 40

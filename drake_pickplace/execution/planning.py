@@ -19,8 +19,8 @@ from drake_pickplace.execution.executors import make_executor
 from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, path_arc_length
 from drake_pickplace.execution.retiming import retime_leg
 from drake_pickplace.learning.value_functions import COSTS, get_cost
-from drake_pickplace.sequencing.layout import Layout
 from drake_pickplace.sequencing.sequence import sequence_layout
+from drake_pickplace.tasks import Layout
 
 #: Every sequencer: an edge cost of the routing, or ``value`` (the learned cost-to-go rolled
 #: along the chain, :mod:`~drake_pickplace.sequencing.value_order`).

@@ -18,9 +18,9 @@ from pydrake.multibody.inverse_kinematics import (
 
 from drake_base.paths import path_length
 from drake_base.robots import Robot
-from drake_pickplace.execution.ik_based import ik_solutions_for
 from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, Legs
 from drake_pickplace.execution.metric_ik import LegResult, MetricIkOptions, MetricIkStep, run_leg
+from drake_pickplace.ik.solutions import ik_solutions_for
 
 #: Differential IK's commanded flange speed is capped here (m/s).
 MAX_FLANGE_SPEED = 1.0

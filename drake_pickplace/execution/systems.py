@@ -92,9 +92,9 @@ class MetricIKController(LeafSystem):
     """
 
     def __init__(self, robot, options=None, *, settings=None, recovery: bool = True):
-        from drake_pickplace.execution.ik_based import ik_solutions_for
         from drake_pickplace.execution.legs import ExecutorSettings
         from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep
+        from drake_pickplace.ik.solutions import ik_solutions_for
 
         super().__init__()
         settings = settings or ExecutorSettings()

@@ -30,11 +30,13 @@ import time
 import numpy as np
 
 from drake_base.robots import Robot
-from drake_pickplace.execution.ik_based import ik_solutions_for
+from drake_pickplace.cache import CACHE
 from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, Legs
 from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep
-from drake_pickplace.ground_truth.arc_length import POSITION_TOLERANCE, nearest_solution
-from drake_pickplace.ground_truth.ik_seeds import project_to_point
+from drake_pickplace.ik.joint_space import nearest_solution
+from drake_pickplace.ik.seeds import project_to_point
+from drake_pickplace.ik.solutions import ik_solutions_for
+from drake_pickplace.ik.solvers import POSITION_TOLERANCE
 
 #: Targets looked ahead by default (0: the greedy nearest solution of each target).
 LOOKAHEAD = 1
@@ -54,10 +56,6 @@ STALL_STEPS = 10
 #: Joint distance (rad) below which the arm counts as on the corrected solution.
 ARRIVED = 1e-9
 
-_REFINERS: dict = {}
-_LOOKAHEADS: dict = {}
-
-
 def value_ik_velocity(step: MetricIkStep, cost_to_go, q: np.ndarray, qd_prev: np.ndarray,
                       x_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One step: the joint velocity toward the predicted q*(q, x_goal), and that prediction."""
@@ -72,11 +70,9 @@ def predicted_solution(robot: Robot, cost_to_go, q: np.ndarray, x: np.ndarray) -
 
 
 def _refiner(robot: Robot):
-    from drake_pickplace.ground_truth.cost_to_go import CostToGoSolver
+    from drake_pickplace.ik.refine import CostToGoSolver
 
-    if robot.name not in _REFINERS:
-        _REFINERS[robot.name] = CostToGoSolver(robot)
-    return _REFINERS[robot.name]
+    return CACHE.get("refiners", robot.name, lambda: CostToGoSolver(robot))
 
 
 def exact_solution(robot: Robot, q: np.ndarray, x_goal: np.ndarray, q_init: np.ndarray,
@@ -164,10 +160,9 @@ def lookahead_solution(robot: Robot, cost_to_go, q: np.ndarray, targets: np.ndar
     for x in targets[1:]:
         chain.append(corrected_value(robot, cost_to_go, chain[-1], x, settings)[1])
     chain = np.array(chain)
-    key = (robot.name, len(targets))
-    if key not in _LOOKAHEADS:
-        _LOOKAHEADS[key] = LookaheadProgram(robot, len(targets))
-    better, ok = _LOOKAHEADS[key].solve(q, targets, chain)
+    program = CACHE.get("lookaheads", (robot.name, len(targets)),
+                        lambda: LookaheadProgram(robot, len(targets)))
+    better, ok = program.solve(q, targets, chain)
     if ok and chain_length(q, better) < chain_length(q, chain) - 1e-9:
         return better[0], True
     return chain[0], False

@@ -19,20 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.multibody.inverse_kinematics import PositionConstraint
-from pydrake.solvers import (
-    IpoptSolver,
-    MathematicalProgram,
-    SnoptSolver,
-    SolverOptions,
-)
+from pydrake.solvers import MathematicalProgram
 
 from drake_base.paths import path_length
 from drake_base.robots import Robot
-from drake_pickplace.ground_truth.ik_seeds import distinct_solutions, project_to_point
-
-SOLVERS = ("snopt", "ipopt")
-#: A point counts as reached when FK is this close (m).
-POSITION_TOLERANCE = 1e-6
+from drake_pickplace.ik.joint_space import nearest_equivalent
+from drake_pickplace.ik.seeds import distinct_solutions, project_to_point
+from drake_pickplace.ik.solvers import POSITION_TOLERANCE, make_solver
 
 
 @dataclass
@@ -49,24 +42,6 @@ class PairResult:
         return not any(self.unreachable)
 
 
-def _make_solver(name: str):
-    if name == "snopt":
-        solver = SnoptSolver()
-        options = SolverOptions()
-        options.SetOption(solver.solver_id(), "Major feasibility tolerance", 1e-10)
-        options.SetOption(solver.solver_id(), "Major optimality tolerance", 1e-8)
-    elif name == "ipopt":
-        solver = IpoptSolver()
-        options = SolverOptions()
-        options.SetOption(solver.solver_id(), "tol", 1e-10)
-        options.SetOption(solver.solver_id(), "print_level", 0)
-    else:
-        raise ValueError(f"unknown solver {name!r}; choose one of {', '.join(SOLVERS)}")
-    if not solver.available() or not solver.enabled():
-        raise RuntimeError(f"solver {name!r} is not available in this Drake build")
-    return solver, options
-
-
 class ArcLengthSolver:
     """Reusable programs for the arc length of one robot (build once, solve many times)."""
 
@@ -80,7 +55,7 @@ class ArcLengthSolver:
         self.starts = starts
         self.ik_seeds = max(ik_seeds, int(np.ceil(np.sqrt(starts))))
         self.solver_name = solver
-        self._solver, self._options = _make_solver(solver)
+        self._solver, self._options = make_solver(solver)
         self._rng = np.random.default_rng(seed)
         plant = robot.plant
         n = robot.num_positions
@@ -232,42 +207,3 @@ class ArcLengthSolver:
                   and self._reaches(q_opt[0], np.asarray(x_i, float))
                   and self._reaches(q_opt[-1], np.asarray(x_j, float)))
         return q_opt, arc, ok
-
-
-def nearest_equivalent(q: np.ndarray, reference: np.ndarray, lower: np.ndarray,
-                       upper: np.ndarray) -> np.ndarray:
-    """``q`` with each joint shifted by a multiple of 2 pi towards ``reference`` while staying
-    within [lower, upper] (FK is unchanged: revolute joints are periodic). Broadcasts."""
-    two_pi = 2 * np.pi
-    shifted = q + two_pi * np.round((reference - q) / two_pi)
-    # If the nearest equivalent leaves the limits, step one period back towards q.
-    shifted = np.where(shifted > upper, shifted - two_pi, shifted)
-    shifted = np.where(shifted < lower, shifted + two_pi, shifted)
-    inside = (shifted >= lower) & (shifted <= upper)
-    return np.where(inside, shifted, np.broadcast_to(q, shifted.shape))
-
-
-def nearest_solution(solutions: np.ndarray, q: np.ndarray, lower: np.ndarray,
-                     upper: np.ndarray) -> np.ndarray:
-    """The row of ``solutions`` (K, n), shifted by 2 pi multiples within the limits, nearest to
-    ``q`` in joint distance."""
-    near = nearest_equivalent(np.atleast_2d(solutions), q, lower, upper)
-    return near[np.argmin(np.linalg.norm(near - q, axis=1))]
-
-
-def periodic_equivalents(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                         limit: int = 64) -> np.ndarray:
-    """Every configuration equal to a row of ``q`` (K, n) up to 2 pi shifts of its joints that
-    stays within [lower, upper] (same FK), at most ``limit`` per row (K', n)."""
-    out = []
-    two_pi = 2 * np.pi
-    for row in np.atleast_2d(q):
-        variants = [row]
-        for j in range(len(row)):
-            options = [row[j] + k * two_pi for k in (-2, -1, 1, 2)
-                       if lower[j] - 1e-12 <= row[j] + k * two_pi <= upper[j] + 1e-12]
-            if options:
-                variants = [np.r_[v[:j], value, v[j + 1:]] for v in variants
-                            for value in [v[j]] + options][:limit]
-        out.extend(variants)
-    return np.array(out)

@@ -34,8 +34,10 @@ from drake_base.parallel import (
 from drake_base.progress import progress_bar
 from drake_base.robots import get_robot, known_robots
 from drake_base.versions import package_versions
-from drake_pickplace.ground_truth.arc_length import SOLVERS, ArcLengthSolver
-from drake_pickplace.ground_truth.task_space import BOXES, get_box
+from drake_pickplace.cache import CACHE
+from drake_pickplace.ground_truth.arc_length import ArcLengthSolver
+from drake_pickplace.ik.solvers import SOLVERS
+from drake_pickplace.tasks import BOXES, get_box
 
 ARRAYS = ("x_start", "x_goal", "q_start", "q_goal", "arc_length", "success", "status")
 
@@ -71,15 +73,10 @@ class DatasetConfig:
         return min(self.chunk_size, self.pairs - chunk * self.chunk_size)
 
 
-_SOLVER_CACHE: dict[tuple, ArcLengthSolver] = {}
-
-
 def _solver_for(config: DatasetConfig, chunk: int) -> ArcLengthSolver:
     key = (config.robot, config.solver, config.starts, config.ik_seeds)
-    if key not in _SOLVER_CACHE:
-        _SOLVER_CACHE[key] = ArcLengthSolver(get_robot(config.robot), config.solver,
-                                             config.starts, config.ik_seeds)
-    solver = _SOLVER_CACHE[key]
+    solver = CACHE.get("arc_length_solvers", key, lambda: ArcLengthSolver(
+        get_robot(config.robot), config.solver, config.starts, config.ik_seeds))
     solver.reseed([config.seed, chunk, 1])  # IK seeds, per chunk
     return solver
 

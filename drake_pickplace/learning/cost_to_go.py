@@ -253,13 +253,10 @@ def load_cost_to_go(path: str | os.PathLike, robot: str | None = None) -> CostTo
     return CostToGo(model, load_state(model, payload, path))
 
 
-_LOADED: dict[tuple, CostToGo] = {}
-
-
 def get_cost_to_go(robot: str, checkpoint: str | os.PathLike | None = None) -> CostToGo:
     """The cost-to-go network of ``robot`` (the shipped one unless ``checkpoint``), cached."""
     path = shipped_cost_to_go(robot) if checkpoint is None else Path(checkpoint)
-    key = (robot, str(path))
-    if key not in _LOADED:
-        _LOADED[key] = load_cost_to_go(path, robot=robot)
-    return _LOADED[key]
+    from drake_pickplace.cache import CACHE
+
+    return CACHE.get("costs", ("cost_to_go", robot, str(path)),
+                     lambda: load_cost_to_go(path, robot=robot))

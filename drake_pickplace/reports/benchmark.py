@@ -32,7 +32,7 @@ from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.execution.executors import EXECUTORS, METRIC_EXECUTORS, make_executor
 from drake_pickplace.execution.legs import ExecutorSettings, path_arc_length
-from drake_pickplace.ground_truth.task_space import BOXES
+from drake_pickplace.tasks import BOXES
 
 #: The executors on the learned metric whose ratios to jac-ik and the oracle are the targets.
 #: The task-space boxes in a fixed order (a box's index seeds its layouts).
@@ -66,21 +66,17 @@ HOW_TO_RUN = ("workers", "engine", "scheduler")
 PARTS = "benchmark.parts"
 
 
-_CACHE: dict = {}
-
-
 def _costs(robot_name: str):
+    from drake_pickplace.cache import CACHE
     from drake_pickplace.learning.value_functions import get_cost
 
-    if robot_name not in _CACHE:
-        _CACHE[robot_name] = {"delan": get_cost(robot_name, "delan")}
-    return _CACHE[robot_name]
+    return CACHE.get("costs", ("benchmark", robot_name),
+                     lambda: {"delan": get_cost(robot_name, "delan")})
 
 
 def benchmark_layout(robot, box: str, size: int, index: int, seed: int):
     """Layout ``index`` of ``size`` objects in ``box``: the same for every benchmark and run."""
-    from drake_pickplace.ground_truth.task_space import get_box
-    from drake_pickplace.sequencing.layout import random_layout
+    from drake_pickplace.tasks import get_box, random_layout
 
     rng = np.random.default_rng([seed, size, index, BOX_NAMES.index(box)])
     return random_layout(robot, size, get_box(box), rng)
@@ -121,9 +117,9 @@ def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequ
 def pair_job(robot_name: str, box: str, index: int, seed: int, executors) -> list[dict]:
     """Figs. 4.5/4.6: every executor from one start (IK nearest the nominal pose) to one goal."""
     from drake_base.robots import get_robot
-    from drake_pickplace.ground_truth.ik_seeds import reachable
-    from drake_pickplace.ground_truth.ik_solutions import IkSolutions
-    from drake_pickplace.ground_truth.task_space import get_box
+    from drake_pickplace.ik.seeds import reachable
+    from drake_pickplace.ik.solutions import IkSolutions
+    from drake_pickplace.tasks import get_box
 
     robot = get_robot(robot_name)
     rng = np.random.default_rng([seed, 999, index, BOX_NAMES.index(box)])

@@ -17,7 +17,7 @@ from drake_base.progress import progress_bar
 from drake_base.robots import get_robot
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.ground_truth.arc_length import ArcLengthSolver
-from drake_pickplace.ground_truth.task_space import SEED_BOX
+from drake_pickplace.tasks import SEED_BOX
 
 DEFAULT_STARTS = 4
 

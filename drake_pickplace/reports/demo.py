@@ -13,11 +13,10 @@ from drake_base.tables import to_markdown, write_table
 from drake_pickplace.execution.executors import EXECUTORS
 from drake_pickplace.execution.legs import ExecutorSettings
 from drake_pickplace.execution.planning import plan_layout
-from drake_pickplace.ground_truth.task_space import SEED_BOX
 from drake_pickplace.learning.value_functions import get_cost
 from drake_pickplace.reports.replay import write_plan_html
-from drake_pickplace.sequencing.layout import random_layout
 from drake_pickplace.sequencing.sequence import sequence_layout
+from drake_pickplace.tasks import SEED_BOX, random_layout
 
 
 def run_demo(out_dir, objects: int = 10, seed: int = 0, robot_name: str = "panda") -> dict:

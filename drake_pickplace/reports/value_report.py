@@ -12,9 +12,9 @@ import torch
 from drake_base.packages import MODELS_DIR
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.ground_truth.dataset import load_dataset, load_datasets
-from drake_pickplace.ground_truth.task_space import SEED_BOX
 from drake_pickplace.learning.checkpoints import load_checkpoint, shipped_checkpoint
 from drake_pickplace.learning.training import errors, solved_pairs, split_indices
+from drake_pickplace.tasks import SEED_BOX
 
 #: Shipped checkpoint variants reported in Table 4.4 (None: the default model).
 VARIANTS = (None, "thesis")

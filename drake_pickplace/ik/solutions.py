@@ -1,6 +1,6 @@
 """Several inverse-kinematics solutions per target: Drake ``InverseKinematics``, multi-start.
 
-Starts come from the batched projection seeds of :mod:`drake_pickplace.ground_truth.ik_seeds`
+Starts come from the batched projection seeds of :mod:`drake_pickplace.ik.seeds`
 (random
 configurations moved onto the target); each is polished by one ``InverseKinematics`` program
 (position constraint, joint limits), built once and re-targeted in place.
@@ -13,7 +13,8 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver
 
 from drake_base.robots import Robot
-from drake_pickplace.ground_truth.ik_seeds import distinct_solutions, project_to_point
+from drake_pickplace.cache import CACHE
+from drake_pickplace.ik.seeds import distinct_solutions, project_to_point
 
 #: The executors' ``max_start_factor``: a target with no solution from ``starts`` starts gets
 #: rounds of ``starts`` more until this many times ``starts`` have been tried (near the base
@@ -70,3 +71,25 @@ class IkSolutions:
             if result.is_success() and np.linalg.norm(robot.fk(q) - x) <= tolerance:
                 out.append(q)
         return distinct_solutions(np.array(out).reshape(-1, robot.num_positions))
+
+
+def ik_solutions_for(robot: Robot, x, settings) -> np.ndarray:
+    """IK solutions of one target, memoised (``ik_solutions`` in
+    :data:`~drake_pickplace.cache.CACHE`): the random starts are seeded from the target and the
+    settings' seed (an :class:`~drake_pickplace.execution.legs.ExecutorSettings`), so the result
+    is the same whatever the call order (executors and sequencers that visit the same targets
+    share the work); where the first ``ik_starts`` find none, rounds of more starts follow
+    (``MAX_START_FACTOR``) before the target counts as unreachable."""
+    x = np.asarray(x, float)
+    key = (robot.name, settings.ik_starts, settings.seed, tuple(np.round(x, 12)))
+
+    def solve() -> np.ndarray:
+        digest = int(abs(hash(key[3])) % (2**31))
+        solver = CACHE.get(  # one program per robot, re-targeted per point
+            "ik_programs", (robot.name, settings.ik_starts),
+            lambda: IkSolutions(robot, starts=settings.ik_starts,
+                                max_start_factor=MAX_START_FACTOR))
+        solver.reseed(settings.seed * 7919 + digest)
+        return solver.solve(x)
+
+    return CACHE.get("ik_solutions", key, solve)

@@ -1,4 +1,5 @@
-"""Pick-and-place layouts: the objects file, its validation, and random layouts for benchmarks.
+"""The problems: the task-space boxes targets are drawn from and the pick-and-place layouts
+(the objects file, its validation, random layouts for benchmarks).
 
 The objects file (YAML)::
 
@@ -9,6 +10,7 @@ The objects file (YAML)::
 """
 
 import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +18,33 @@ import numpy as np
 from drake_base.atomic_io import save_text
 from drake_base.config import ConfigError, load_typed
 from drake_base.robots import Robot
-from drake_pickplace.ground_truth.ik_seeds import reachable
-from drake_pickplace.ground_truth.task_space import TaskBox
+from drake_pickplace.ik.seeds import reachable
+
+
+@dataclass(frozen=True)
+class TaskBox:
+    """An axis-aligned box of end-effector positions (world frame, metres)."""
+
+    name: str
+    lower: tuple[float, float, float]
+    upper: tuple[float, float, float]
+
+    def sample(self, count: int, rng: np.random.Generator) -> np.ndarray:
+        return rng.uniform(self.lower, self.upper, (count, 3))
+
+
+#: The method's box (thesis section 4.2.3): objects on both sides of the robot.
+SEED_BOX = TaskBox("seed", (-0.8, -0.3, 0.2), (0.8, 0.3, 0.8))
+#: A table top in front of the robot, within reach of both arms.
+TABLETOP_BOX = TaskBox("tabletop", (0.3, -0.3, 0.1), (0.65, 0.3, 0.4))
+
+BOXES = {box.name: box for box in (SEED_BOX, TABLETOP_BOX)}
+
+
+def get_box(name: str) -> TaskBox:
+    if name not in BOXES:
+        raise ValueError(f"unknown box {name!r}; known boxes: {', '.join(BOXES)}")
+    return BOXES[name]
 
 
 @dataclasses.dataclass

@@ -4,7 +4,7 @@
 
 the exact obstacle-free shortest joint arc length from ``q`` to any configuration that puts the
 flange at ``x`` (the straight joint line to q* stays in the limit box). Per target, the distinct
-IK solutions of :class:`~drake_pickplace.ground_truth.ik_solutions.IkSolutions` and their 2 pi
+IK solutions of :class:`~drake_pickplace.ik.solutions.IkSolutions` and their 2 pi
 equivalents are the candidates; each configuration paired with that target starts from its
 ``refine_starts`` nearest candidates (and from q itself moved onto x) one small Drake program
 (n variables, the quadratic cost ||q' - q||^2 updated in place, one re-targeted
@@ -28,102 +28,19 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.multibody.inverse_kinematics import PositionConstraint
-from pydrake.solvers import MathematicalProgram
 
 from drake_base.atomic_io import save_npz
 from drake_base.chunked_output import ChunkedOutput
 from drake_base.parallel import run_parallel
 from drake_base.robots import Robot, get_robot, known_robots
 from drake_base.versions import package_versions
-from drake_pickplace.ground_truth.arc_length import (
-    POSITION_TOLERANCE,
-    _make_solver,
-    nearest_equivalent,
-    periodic_equivalents,
-)
-from drake_pickplace.ground_truth.ik_seeds import project_to_point
-from drake_pickplace.ground_truth.ik_solutions import IkSolutions
-from drake_pickplace.ground_truth.task_space import BOXES, get_box
+from drake_pickplace.cache import CACHE
+from drake_pickplace.ik.refine import CostToGoSolver
+from drake_pickplace.tasks import BOXES, get_box
 
 ARRAYS = ("q", "x", "value", "q_star", "success", "near_ik")
 #: Standard deviation (rad) of the noise on the IK solutions used as "met" configurations.
 PERTURBATION = 0.1
-
-
-def rank_candidates(candidates: np.ndarray, q: np.ndarray, lower: np.ndarray,
-                    upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Candidates (K, n) moved to the 2 pi equivalent nearest ``q`` within the limits, sorted by
-    joint distance to ``q``: (candidates (K, n), distances (K,))."""
-    near = nearest_equivalent(np.atleast_2d(candidates), q, lower, upper)
-    distance = np.linalg.norm(near - q, axis=1)
-    order = np.argsort(distance, kind="stable")
-    return near[order], distance[order]
-
-
-class CostToGoSolver:
-    """The refine program min ||q' - q||^2 s.t. FK(q') = x and the bounds, built once."""
-
-    def __init__(self, robot: Robot, ik_starts: int = 24, refine_starts: int = 2, seed: int = 0):
-        if refine_starts < 1:
-            raise ValueError(f"refine_starts must be at least 1, got {refine_starts}")
-        self.robot = robot
-        self.refine_starts = refine_starts
-        self.ik = IkSolutions(robot, starts=ik_starts, seed=seed)
-        self._solver, self._options = _make_solver("snopt")
-        plant = robot.plant
-        n = robot.num_positions
-        prog = MathematicalProgram()
-        self._q = prog.NewContinuousVariables(n, "q")
-        self._cost = prog.AddQuadraticCost(2 * np.eye(n), np.zeros(n), self._q, is_convex=True)
-        self._context = plant.CreateDefaultContext()
-        self._position = PositionConstraint(plant, plant.world_frame(), np.zeros(3), np.zeros(3),
-                                            robot.end_effector_frame(), np.zeros(3),
-                                            self._context)
-        prog.AddConstraint(self._position, self._q)
-        prog.AddBoundingBoxConstraint(robot.position_lower, robot.position_upper, self._q)
-        self._prog = prog
-
-    def candidates(self, x: np.ndarray) -> np.ndarray:
-        """IK solutions of ``x`` and their 2 pi equivalents within the limits (K, n)."""
-        robot = self.robot
-        solutions = self.ik.solve(np.asarray(x, float))
-        if len(solutions) == 0:
-            return solutions
-        return periodic_equivalents(solutions, robot.position_lower, robot.position_upper)
-
-    def refine(self, q: np.ndarray, x: np.ndarray, q_init: np.ndarray
-               ) -> tuple[np.ndarray, bool]:
-        """The program from ``q_init``: (q', whether it is feasible to the position tolerance)."""
-        q = np.asarray(q, float)
-        self._cost.evaluator().UpdateCoefficients(2 * np.eye(len(q)), -2 * q, float(q @ q),
-                                                  is_convex=True)
-        self._position.set_bounds(np.asarray(x, float), np.asarray(x, float))
-        result = self._solver.Solve(self._prog, np.asarray(q_init, float), self._options)
-        q_opt = result.GetSolution(self._q)
-        robot = self.robot
-        ok = bool(np.all(np.isfinite(q_opt)) and robot.within_limits(q_opt)
-                  and np.linalg.norm(robot.fk(q_opt) - x) <= POSITION_TOLERANCE)
-        return q_opt, ok
-
-    def solve(self, q: np.ndarray, x: np.ndarray, candidates: np.ndarray
-              ) -> tuple[float, np.ndarray, bool]:
-        """V(q, x), q*(q, x) and success, from the ``refine_starts`` nearest ``candidates``."""
-        robot = self.robot
-        q = np.asarray(q, float)
-        if len(candidates) == 0:
-            return math.nan, np.full(len(q), np.nan), False
-        ranked, distance = rank_candidates(candidates, q, robot.position_lower,
-                                           robot.position_upper)
-        best_q, best = ranked[0], float(distance[0])
-        # q itself moved onto x (damped least squares) often lies in the best basin too.
-        projected, _ = project_to_point(robot, q[None], x)
-        for start in np.concatenate([projected, ranked[: self.refine_starts]]):
-            q_opt, ok = self.refine(q, x, start)
-            value = float(np.linalg.norm(q_opt - q)) if ok else math.inf
-            if value < best:
-                best_q, best = q_opt, value
-        return best, best_q, True
 
 
 @dataclass(frozen=True)
@@ -156,9 +73,6 @@ class CostToGoConfig:
         return min(self.chunk_size, self.samples - chunk * self.chunk_size)
 
 
-_SOLVERS: dict[tuple, CostToGoSolver] = {}
-
-
 def met_configurations(robot: Robot, count: int, others: list[np.ndarray],
                        rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """``count`` configurations: half uniform, half solutions from ``others`` (IK solution sets
@@ -174,10 +88,8 @@ def met_configurations(robot: Robot, count: int, others: list[np.ndarray],
 def generate_chunk(config: CostToGoConfig, chunk: int) -> dict[str, np.ndarray]:
     """Chunk ``chunk``: its (q, x) samples with V, q* and success; unreachable draws counted."""
     key = (config.robot, config.ik_starts, config.refine_starts)
-    if key not in _SOLVERS:
-        _SOLVERS[key] = CostToGoSolver(get_robot(config.robot), config.ik_starts,
-                                       config.refine_starts)
-    solver = _SOLVERS[key]
+    solver = CACHE.get("refiners", key, lambda: CostToGoSolver(
+        get_robot(config.robot), config.ik_starts, config.refine_starts))
     solver.ik.reseed([config.seed, chunk, 1])
     robot = solver.robot
     rng = np.random.default_rng([config.seed, chunk, 0])
