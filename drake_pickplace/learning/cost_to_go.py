@@ -22,8 +22,8 @@ from torch import nn
 
 from drake_base.atomic_io import atomic_path
 from drake_base.packages import MODELS_DIR
-from drake_base.progress import progress_bar
 from drake_pickplace.learning.checkpoints import load_state, read_payload
+from drake_pickplace.learning.fit import fit
 
 FORMAT = "drake-planning-cost-to-go/1"
 #: Weight of the q* - q regression beside that of V.
@@ -194,32 +194,14 @@ def train_cost_to_go(data: dict[str, np.ndarray], robot: str, config: CostToGoTr
             loss = loss + DELTA_WEIGHT * torch.mean(((step - d_) / d_scale) ** 2)
         return loss
 
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
-    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, config.max_epochs)
-    best_state, best_loss, best_epoch, epochs = None, np.inf, 0, 0
     start = time.perf_counter()
-    bar = progress_bar(range(config.max_epochs), desc="train cost-to-go", disable=not progress)
-    for epoch in bar:
-        model.train()
-        perm = torch.as_tensor(rng.permutation(len(v)))
-        for k in range(0, len(v), config.batch_size):
-            rows = perm[k:k + config.batch_size]
-            loss = loss_of(q[rows], x[rows], kin[rows], v[rows], d[rows])
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-        scheduler.step()
-        model.eval()
-        with torch.inference_mode():
-            val_loss = float(loss_of(vq, vx, vk, vv))
-        epochs = epoch + 1
-        if val_loss < best_loss:
-            best_loss, best_epoch = val_loss, epoch
-            best_state = {k: t.clone() for k, t in model.state_dict().items()}
-        bar.set_postfix(val_mse=f"{val_loss:.4g}", best=best_epoch, refresh=False)
-        if config.patience is not None and epoch - best_epoch >= config.patience:
-            break
-    model.load_state_dict(best_state)
+    history, best_epoch = fit(
+        model, lambda rows: loss_of(q[rows], x[rows], kin[rows], v[rows], d[rows]),
+        lambda: loss_of(vq, vx, vk, vv), len(v), learning_rate=config.learning_rate,
+        batch_size=config.batch_size, max_epochs=config.max_epochs, patience=config.patience,
+        rng=rng, lr_schedule="cosine", desc="train cost-to-go", postfix="val_mse",
+        progress=progress)
+    epochs = len(history)
     cost = CostToGo(model, {"robot": robot, "num_positions": n,
                             "model_kwargs": config.model_kwargs()})
     metrics = {name: errors(cost, {k: a[rows] for k, a in data.items() if k in _COLUMNS})

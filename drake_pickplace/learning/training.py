@@ -17,12 +17,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from drake_base.progress import progress_bar
+from drake_pickplace.learning.fit import LR_SCHEDULES, fit
 from drake_pickplace.learning.networks import make_model, point_features
 
 TEST_FRACTION = 0.15
 VALIDATION_FRACTION = 0.1
-LR_SCHEDULES = ("constant", "cosine")
 LOSSES = ("mse", "relative")
 
 
@@ -89,7 +88,7 @@ def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = Tru
     rng = np.random.default_rng(config.seed)
     x_i, x_j, arc = solved_pairs(data)
     split = split_indices(len(arc))
-    if config.lr_schedule not in LR_SCHEDULES:
+    if config.lr_schedule not in LR_SCHEDULES:  # before any work
         raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {config.lr_schedule!r}")
     if config.loss not in LOSSES:
         raise ValueError(f"loss must be one of {LOSSES}, got {config.loss!r}")
@@ -107,36 +106,13 @@ def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = Tru
     val = split["validation"]
     va, vb = (torch.as_tensor(x[val], dtype=torch.float32) for x in (x_i, x_j))
     vy = torch.as_tensor(arc[val], dtype=torch.float32)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
-    scheduler = (torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, config.max_epochs)
-                 if config.lr_schedule == "cosine" else None)
-    best_state, best_loss, best_epoch = None, np.inf, 0
-    history = []
     start = time.perf_counter()
-    bar = progress_bar(range(config.max_epochs), desc=f"train {config.model}", disable=not progress)
-    for epoch in bar:
-        model.train()
-        order = torch.as_tensor(rng.permutation(len(y)))
-        for k in range(0, len(y), config.batch_size):
-            rows = order[k:k + config.batch_size]
-            loss = _loss(model.arc_length(a[rows], b[rows]), y[rows], config.loss)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-        if scheduler is not None:
-            scheduler.step()
-        model.eval()
-        with torch.inference_mode():
-            val_loss = float(_loss(model.arc_length(va, vb), vy, config.loss))
-        history.append(val_loss)
-        if val_loss < best_loss:
-            best_loss, best_epoch = val_loss, epoch
-            best_state = {k: v.clone() for k, v in model.state_dict().items()}
-        bar.set_postfix(val_loss=f"{val_loss:.4g}", best=best_epoch, refresh=False)
-        if config.patience is not None and epoch - best_epoch >= config.patience:
-            break
-    model.load_state_dict(best_state)
-    model.eval()
+    history, best_epoch = fit(
+        model, lambda rows: _loss(model.arc_length(a[rows], b[rows]), y[rows], config.loss),
+        lambda: _loss(model.arc_length(va, vb), vy, config.loss), len(y),
+        learning_rate=config.learning_rate, batch_size=config.batch_size,
+        max_epochs=config.max_epochs, patience=config.patience, rng=rng,
+        lr_schedule=config.lr_schedule, desc=f"train {config.model}", progress=progress)
     metrics = {name: errors(model, x_i[rows], x_j[rows], arc[rows]) for name, rows in split.items()}
     metrics["epochs"] = len(history)
     metrics["best_epoch"] = best_epoch
