@@ -52,7 +52,8 @@ def _cmd_cost_to_go_dataset(args: argparse.Namespace) -> int:
                             configurations_per_target=args.configurations_per_target,
                             ik_starts=args.ik_starts, refine_starts=args.refine_starts,
                             chunk_size=args.chunk_size)
-    path = CostToGoWriter(config, args.out).run(workers=args.workers)  # validates first
+    writer = CostToGoWriter(config, args.out)  # validates everything before any work
+    path = writer.run(workers=args.workers, engine=args.engine, scheduler=args.scheduler)
     print(summarize(*load_cost_to_go_dataset(path)))
     print(f"wrote {path}")
     return 0
@@ -425,6 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="samples per resumable unit of work")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes (default: all cores)")
+    engine_options(p)
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the targets, configurations and IK starts")
     p.set_defaults(func=_cmd_cost_to_go_dataset)

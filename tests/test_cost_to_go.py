@@ -88,6 +88,24 @@ def test_dataset_resumes_refuses_other_settings_and_merges(tmp_path):
         CostToGoWriter(CostToGoConfig(robot="nope", samples=1), out)
 
 
+def test_cost_to_go_dataset_on_dask_matches_local(tmp_path):
+    """The dataset command's engines, through ``main``: the same rows on a dask cluster."""
+    pytest.importorskip("dask.distributed")
+    from drake_pickplace.cli import main
+
+    common = ["cost-to-go-dataset", "--robot", "ur5e", "--samples", "4",
+              "--configurations-per-target", "2", "--ik-starts", "6", "--chunk-size", "2"]
+    assert main([*common, "--out", str(tmp_path / "local.npz"), "--workers", "1"]) == 0
+    assert main([*common, "--out", str(tmp_path / "dask.npz"), "--workers", "2",
+                 "--engine", "dask"]) == 0
+    local, local_meta = load_cost_to_go_dataset(tmp_path / "local.npz")
+    dask, dask_meta = load_cost_to_go_dataset(tmp_path / "dask.npz")
+    for name in ("q", "x", "value", "q_star", "success"):
+        np.testing.assert_array_equal(dask[name], local[name])
+    assert dask_meta["sampled_targets"] == local_meta["sampled_targets"] >= 2
+    assert dask_meta["solved"] == 4
+
+
 def test_training_is_deterministic_and_numpy_matches_torch(tmp_path):
     rng = np.random.default_rng(0)
     q = rng.uniform(-2, 2, (200, 6))

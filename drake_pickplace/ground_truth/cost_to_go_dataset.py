@@ -15,25 +15,21 @@ Datasets: configurations "the executors actually meet", half uniform in the limi
 IK solutions of other box points perturbed by a little noise (where an arm stands after a leg).
 Work is split into chunks; chunk ``c`` draws from the generator seeded with ``(seed, c)``, is
 stored atomically in ``OUT.parts/``, skipped on a rerun and refused under other settings; the
-finished chunks are merged into ``OUT`` in one atomic write.
+finished chunks are merged into ``OUT`` in one atomic write (:class:`~drake_base.chunked_output.
+ChunkedOutput`, as for the arc-length datasets: the same engines, ``local`` or ``dask``).
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import shutil
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
 from drake_base.atomic_io import save_npz
-from drake_base.chunked_output import ChunkedOutput
-from drake_base.parallel import run_parallel
+from drake_base.chunked_output import ChunkedOutput, load_chunked
 from drake_base.robots import Robot, get_robot, known_robots
-from drake_base.versions import package_versions
 from drake_pickplace.cache import CACHE
 from drake_pickplace.ik.refine import CostToGoSolver
 from drake_pickplace.tasks import BOXES, get_box
@@ -129,50 +125,31 @@ class CostToGoWriter(ChunkedOutput):
     """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``."""
 
     config: CostToGoConfig
+    arrays = ARRAYS
+    counts = ("sampled_targets", "unreachable_targets")
+    unit = "sample"
 
-    def run(self, workers: int | None = None) -> Path:
-        self._prepare_parts()
-        jobs = [(_run_chunk, (self.config, c, str(self.chunk_path(c)))) for c in self.pending()]
-        run_parallel(jobs, workers, desc=f"{self.config.robot} cost-to-go chunks")
-        return self.merge()
+    @property
+    def desc(self) -> str:
+        return f"{self.config.robot} cost-to-go chunks"
 
-    def merge(self) -> Path:
-        missing = self.pending()
-        if missing:
-            raise RuntimeError(f"{len(missing)} chunks are missing in {self.parts}")
-        chunks = [dict(np.load(self.chunk_path(c))) for c in range(self.config.num_chunks)]
-        data = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in ARRAYS}
+    def chunk_job(self, chunk: int):
+        return _run_chunk, (self.config, chunk, str(self.chunk_path(chunk)))
+
+    def chunk_units(self, chunk: int) -> int:
+        return self.config.chunk_samples(chunk)
+
+    def describe(self, data: dict[str, np.ndarray], counts: dict[str, int]) -> dict:
         box = get_box(self.config.box)
-        meta = asdict(self.config)
-        meta.update(
-            formulation="V(q, x) = min ||q - q'|| s.t. FK(q') = x, joint limits",
-            frame=get_robot(self.config.robot).config.end_effector_frame,
-            box_bounds=[list(box.lower), list(box.upper)],
-            sampled_targets=int(sum(int(c["sampled_targets"]) for c in chunks)),
-            unreachable_targets=int(sum(int(c["unreachable_targets"]) for c in chunks)),
-            solved=int(data["success"].sum()),
-            versions=package_versions(),
-        )
-        save_npz(self.out, meta=np.array(json.dumps(meta)), **data)
-        shutil.rmtree(self.parts)
-        return self.out
+        return dict(formulation="V(q, x) = min ||q - q'|| s.t. FK(q') = x, joint limits",
+                    frame=get_robot(self.config.robot).config.end_effector_frame,
+                    box_bounds=[list(box.lower), list(box.upper)], **counts,
+                    solved=int(data["success"].sum()))
 
 
 def load_cost_to_go_dataset(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
     """Arrays and metadata of a dataset written by :class:`CostToGoWriter`."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"cost-to-go dataset {str(path)!r} does not exist")
-    try:
-        with np.load(path) as f:
-            data = {name: f[name] for name in f.files}
-    except Exception as e:  # noqa: BLE001 - any read failure means a bad file
-        raise ValueError(f"cost-to-go dataset {str(path)!r} is not a readable npz file: "
-                         f"{e}") from None
-    missing = [name for name in (*ARRAYS, "meta") if name not in data]
-    if missing:
-        raise ValueError(f"cost-to-go dataset {str(path)!r} lacks arrays {missing}")
-    return data, json.loads(str(data.pop("meta")))
+    return load_chunked(path, ARRAYS, "cost-to-go dataset")
 
 
 def summarize(data: dict[str, np.ndarray], meta: dict) -> str:

@@ -13,27 +13,19 @@ cluster).
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import shutil
 from collections.abc import Iterable
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
 from drake_base.atomic_io import save_npz
-from drake_base.chunked_output import ChunkedOutput
+from drake_base.chunked_output import ChunkedOutput, load_chunked
 from drake_base.parallel import (
     ENGINES,  # noqa: F401 - the engines, importable from here too
-    WorkersLost,
-    check_engine,
-    run_jobs,
-)
-from drake_base.progress import progress_bar
+    )
 from drake_base.robots import get_robot, known_robots
-from drake_base.versions import package_versions
 from drake_pickplace.cache import CACHE
 from drake_pickplace.ground_truth.arc_length import ArcLengthSolver
 from drake_pickplace.ik.solvers import SOLVERS
@@ -133,60 +125,31 @@ class DatasetWriter(ChunkedOutput):
     """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``."""
 
     config: DatasetConfig
+    arrays = ARRAYS
+    counts = ("sampled_points", "unreachable_points")
+    unit = "pair"
 
-    def run(self, workers: int | None = None, engine: str = "local",
-            scheduler: str | None = None, progress: bool = True) -> Path:
-        check_engine(engine)  # an unknown engine, or dask not installed: before any work
-        self._prepare_parts()
-        pending = self.pending()
-        done = self.config.pairs - sum(self.config.chunk_pairs(c) for c in pending)
-        bar = progress_bar(total=self.config.pairs, initial=done, unit="pair", disable=not progress,
-                   desc=f"{self.config.robot} arc lengths", smoothing=0.1)
-        jobs = [(_run_chunk, (self.config, c, str(self.chunk_path(c)))) for c in pending]
-        try:
-            run_jobs(jobs, workers, engine, scheduler, on_done=lambda _k, pairs: bar.update(pairs))
-        except WorkersLost as e:
-            raise WorkersLost(f"{e}; finished chunks are kept in {self.parts}, rerun to "
-                              f"continue") from None
-        finally:
-            bar.close()
-        return self.merge()
+    @property
+    def desc(self) -> str:
+        return f"{self.config.robot} arc lengths"
 
-    def merge(self) -> Path:
-        missing = self.pending()
-        if missing:
-            raise RuntimeError(f"{len(missing)} chunks are missing in {self.parts}")
-        chunks = [dict(np.load(self.chunk_path(c))) for c in range(self.config.num_chunks)]
-        data = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in ARRAYS}
-        meta = asdict(self.config)
-        meta.update(
-            formulation="pair program min ||q_a - q_b||^2 (equivalent to eq. 4.1)",
-            frame=get_robot(self.config.robot).config.end_effector_frame,
-            box_bounds=[list(get_box(self.config.box).lower), list(get_box(self.config.box).upper)],
-            sampled_points=int(sum(int(c["sampled_points"]) for c in chunks)),
-            unreachable_points=int(sum(int(c["unreachable_points"]) for c in chunks)),
-            solved_pairs=int(data["success"].sum()),
-            versions=package_versions(),
-        )
-        save_npz(self.out, meta=np.array(json.dumps(meta)), **data)
-        shutil.rmtree(self.parts)
-        return self.out
+    def chunk_job(self, chunk: int):
+        return _run_chunk, (self.config, chunk, str(self.chunk_path(chunk)))
+
+    def chunk_units(self, chunk: int) -> int:
+        return self.config.chunk_pairs(chunk)
+
+    def describe(self, data: dict[str, np.ndarray], counts: dict[str, int]) -> dict:
+        box = get_box(self.config.box)
+        return dict(formulation="pair program min ||q_a - q_b||^2 (equivalent to eq. 4.1)",
+                    frame=get_robot(self.config.robot).config.end_effector_frame,
+                    box_bounds=[list(box.lower), list(box.upper)], **counts,
+                    solved_pairs=int(data["success"].sum()))
 
 
 def load_dataset(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
     """Arrays and metadata of a dataset written by :class:`DatasetWriter`."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"dataset {str(path)!r} does not exist")
-    try:
-        with np.load(path) as f:
-            data = {name: f[name] for name in f.files}
-    except Exception as e:  # noqa: BLE001 - any read failure means a bad file
-        raise ValueError(f"dataset {str(path)!r} is not a readable npz file: {e}") from None
-    missing = [name for name in ("x_start", "x_goal", "arc_length", "meta") if name not in data]
-    if missing:
-        raise ValueError(f"dataset {str(path)!r} lacks arrays {missing}")
-    return data, json.loads(str(data.pop("meta")))
+    return load_chunked(path, ("x_start", "x_goal", "arc_length"), "dataset")
 
 
 def load_datasets(paths: Iterable[str | os.PathLike]) -> tuple[dict[str, np.ndarray], list[dict]]:
