@@ -1,4 +1,8 @@
-"""``drake-pickplace``: learned arc-length value functions for pick-and-place."""
+"""``drake-pickplace``: learned arc-length value functions for pick-and-place.
+
+The long-running commands' flags are generated from their settings' dataclasses and read back
+into them (:mod:`drake_base.cli_options`; ``--config FILE.yaml``, flags given override it).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,7 @@ import os
 import sys
 
 from drake_base.atomic_io import check_writable
+from drake_base.cli_options import add_config_option, add_options, from_args
 from drake_base.cli_support import add_subcommand, positive_float, positive_int, run_main
 from drake_base.reproduce import add_reproduce_arguments, results_folder, run_stages
 from drake_base.robots import get_robot
@@ -22,39 +27,10 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    from drake_pickplace.ground_truth.dataset import (
-        DatasetConfig,
-        DatasetWriter,
-        load_dataset,
-        summarize,
-    )
-
-    config = DatasetConfig(robot=args.robot, pairs=args.pairs, box=args.box, starts=args.starts,
-                           ik_seeds=args.ik_seeds, solver=args.solver, seed=args.seed,
-                           chunk_size=args.chunk_size)
-    writer = DatasetWriter(config, args.out)  # validates everything before any work
+    """``dataset`` and ``cost-to-go-dataset`` (``args.writer``: the ChunkedOutput class)."""
+    writer = args.writer(from_args(args.writer.config_type, args), args.out)  # validates
     path = writer.run(workers=args.workers, engine=args.engine, scheduler=args.scheduler)
-    for line in summarize(*load_dataset(path)):
-        print(line)
-    print(f"wrote {path}")
-    return 0
-
-
-def _cmd_cost_to_go_dataset(args: argparse.Namespace) -> int:
-    from drake_pickplace.ground_truth.cost_to_go_dataset import (
-        CostToGoConfig,
-        CostToGoWriter,
-        load_cost_to_go_dataset,
-        summarize,
-    )
-
-    config = CostToGoConfig(robot=args.robot, samples=args.samples, box=args.box, seed=args.seed,
-                            configurations_per_target=args.configurations_per_target,
-                            ik_starts=args.ik_starts, refine_starts=args.refine_starts,
-                            chunk_size=args.chunk_size)
-    writer = CostToGoWriter(config, args.out)  # validates everything before any work
-    path = writer.run(workers=args.workers, engine=args.engine, scheduler=args.scheduler)
-    print(summarize(*load_cost_to_go_dataset(path)))
+    print(*writer.summary(), sep="\n")
     print(f"wrote {path}")
     return 0
 
@@ -67,139 +43,53 @@ def _cmd_dataset_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report_training(metrics: dict, out, line) -> None:
+    for split in ("train", "validation", "test", "heldout"):
+        if split in metrics:
+            print(f"{split:>10}: {line(metrics[split])}")
+    print(f"wrote {out} ({metrics['epochs']} epochs, {metrics['train_seconds']:.0f} s)")
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
-    from drake_pickplace.ground_truth.dataset import load_datasets
-    from drake_pickplace.learning.checkpoints import save_checkpoint
-    from drake_pickplace.learning.training import TrainConfig, train
+    from drake_pickplace.learning.training import TrainConfig, train_to_checkpoint
 
-    get_robot(args.robot)
-    check_writable(args.out)
-    config = TrainConfig(model=args.model, max_epochs=args.epochs,
-                         patience=None if args.no_early_stopping else args.patience,
-                         seed=args.seed, diagonal=args.diagonal, hidden=args.hidden,
-                         features=args.features, symmetric=args.symmetric,
-                         learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
-                         batch_size=args.batch_size, loss=args.loss,
-                         displacement=args.displacement)
-    config.model_kwargs()  # a wrong option fails here, before the data is read
-    if args.threads is not None:
-        import torch
-
-        torch.set_num_threads(args.threads)
-    data, metas = load_datasets(args.data)
-    if metas[0].get("robot") != args.robot:
-        raise ValueError(f"dataset {args.data[0]!r} is for robot {metas[0].get('robot')!r}, "
-                         f"not {args.robot!r}")
-    model, kwargs, metrics, _ = train(data, config)
-    training = {"data": [str(path) for path in args.data], "dataset_meta": metas,
-                "command": args.command_line}
-    save_checkpoint(args.out, model, args.robot, kwargs, metrics, training)
-    for split in ("train", "validation", "test"):
-        m = metrics[split]
-        print(f"{split:>10}: mse {m['mse']:.5f} rad^2, median relative error "
-              f"{100 * m['median_relative']:.2f}%")
-    print(f"wrote {args.out} ({metrics['epochs']} epochs, {metrics['train_seconds']:.0f} s)")
+    config = from_args(TrainConfig, args)
+    if args.no_early_stopping:
+        config.patience = None
+    metrics = train_to_checkpoint(args.robot, args.data, config, args.out, args.command_line,
+                                  threads=args.threads)
+    _report_training(metrics, args.out, lambda m: f"mse {m['mse']:.5f} rad^2, median relative "
+                                                   f"error {100 * m['median_relative']:.2f}%")
     return 0
 
 
 def _cmd_train_cost_to_go(args: argparse.Namespace) -> int:
-    from drake_pickplace.ground_truth.cost_to_go_dataset import load_cost_to_go_dataset
-    from drake_pickplace.learning.cost_to_go import (
-        CostToGoTrainConfig,
-        save_cost_to_go,
-        train_cost_to_go,
-    )
+    from drake_pickplace.learning.cost_to_go import CostToGoTrainConfig, train_to_checkpoint
 
-    get_robot(args.robot)
-    check_writable(args.out)
-    data, meta = load_cost_to_go_dataset(args.data)
-    heldout, heldout_meta = (None, None) if args.heldout is None else \
-        load_cost_to_go_dataset(args.heldout)
-    for path, m in ((args.data, meta), (args.heldout, heldout_meta)):
-        if m is not None and m.get("robot") != args.robot:
-            raise ValueError(f"dataset {path!r} is for robot {m.get('robot')!r}, "
-                             f"not {args.robot!r}")
-    config = CostToGoTrainConfig(hidden=args.hidden, layers=args.layers,
-                                 learning_rate=args.learning_rate, batch_size=args.batch_size,
-                                 max_epochs=args.epochs, patience=args.patience, seed=args.seed,
-                                 threads=args.threads)
-    cost, metrics = train_cost_to_go(data, args.robot, config, heldout)
-    training = {"data": args.data, "heldout": args.heldout, "dataset_meta": meta,
-                "command": args.command_line}
-    save_cost_to_go(args.out, cost, training)
-    for split in ("train", "validation", "heldout"):
-        if split in metrics:
-            m = metrics[split]
-            print(f"{split:>10}: V median relative error {100 * m['median_relative']:.2f}% "
-                  f"(p90 {100 * m['p90_relative']:.2f}%), MAE {m['mae']:.4f} rad, q* median "
-                  f"error {m['q_star_median_error']:.4f} rad")
-    print(f"wrote {args.out} ({metrics['epochs']} epochs, {metrics['train_seconds']:.0f} s)")
+    metrics = train_to_checkpoint(args.robot, args.data, args.heldout,
+                                  from_args(CostToGoTrainConfig, args), args.out,
+                                  args.command_line)
+    _report_training(metrics, args.out, lambda m: (
+        f"V median relative error {100 * m['median_relative']:.2f}% (p90 "
+        f"{100 * m['p90_relative']:.2f}%), MAE {m['mae']:.4f} rad, q* median error "
+        f"{m['q_star_median_error']:.4f} rad"))
     return 0
 
 
 def _cmd_value(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from drake_base.atomic_io import save_npz
-    from drake_pickplace.learning.value_functions import get_cost
+    from drake_pickplace.learning.value_functions import evaluate_query
 
     get_robot(args.robot)
     check_writable(args.out)
-    try:
-        with np.load(args.query) as f:
-            query = {name: f[name] for name in f.files}
-    except FileNotFoundError:
-        raise ValueError(f"--query {args.query!r} does not exist") from None
-    except Exception as e:  # noqa: BLE001
-        raise ValueError(f"--query {args.query!r} is not a readable npz: {e}") from None
-    for key in ("x_start", "x_goal"):
-        if key not in query:
-            raise ValueError(f"--query {args.query!r} lacks the array {key!r}")
-        if query[key].ndim != 2 or query[key].shape[1] != 3:
-            raise ValueError(f"--query {args.query!r}: {key} must be (N, 3), "
-                             f"got {query[key].shape}")
-        if not np.all(np.isfinite(query[key])):
-            raise ValueError(f"--query {args.query!r}: {key} holds non-finite numbers")
-    if len(query["x_start"]) != len(query["x_goal"]):
-        raise ValueError(f"--query {args.query!r}: x_start and x_goal differ in length")
-    cost = get_cost(args.robot, args.model, args.checkpoint)
-    query["value"] = cost.arc_length(query["x_start"], query["x_goal"])
-    save_npz(args.out, **query)
-    print(f"wrote {len(query['value'])} values ({cost.units}) to {args.out}")
+    count, units = evaluate_query(args.robot, args.model, args.query, args.out, args.checkpoint)
+    print(f"wrote {count} values ({units}) to {args.out}")
     return 0
 
 
 def _cmd_value_benchmark(args: argparse.Namespace) -> int:
-    from pathlib import Path
+    from drake_pickplace.reports.value_report import value_benchmark
 
-    from drake_base.tables import write_table
-    from drake_pickplace.reports.value_report import (
-        gradient_flow_figure,
-        inference_benchmark,
-        table_4_4,
-    )
-
-    out = Path(args.out_dir)
-    table_4_4(args.robots, out)
-    rows = []
-    for robot in args.robots:
-        r = inference_benchmark(robot, objects=args.objects, threads=args.threads)
-        rows.append([robot, args.objects, r["points"], r["cost_matrix_ms"],
-                     r["cost_matrix_p90_ms"], r["cost_matrix_cpu_ms"], r["matmul_ms"],
-                     r["matmul_cpu_ms"], r["ratio"], r["cpu_ratio"], r["threads"],
-                     r["load_1min"]])
-        print(f"{robot}: {r['points']}x{r['points']} DeLaN cost matrix, median "
-              f"{r['cost_matrix_ms']:.3f} ms (p90 {r['cost_matrix_p90_ms']:.3f} ms, CPU "
-              f"{r['cost_matrix_cpu_ms']:.3f} ms); plain "
-              f"{r['points'] ** 2}x{r['hidden']}x{r['hidden']} matmul {r['matmul_ms']:.3f} ms "
-              f"(CPU {r['matmul_cpu_ms']:.3f} ms): ratio "
-              f"{r['ratio']:.2f} ({r['cpu_ratio']:.2f} in CPU time), {r['threads']} threads, "
-              f"load {r['load_1min']:.1f}")
-        print(f"wrote {gradient_flow_figure(robot, out / f'gradient_flow_{robot}.png')}")
-    write_table(out / "inference", ["robot", "objects", "points", "median_ms", "p90_ms",
-                                    "cpu_median_ms", "matmul_median_ms", "matmul_cpu_median_ms",
-                                    "ratio", "cpu_ratio", "threads", "load_1min"], rows,
-                "DeLaN cost-matrix inference (CPU) beside a plain matmul of the same size")
+    value_benchmark(args.robots, args.out_dir, objects=args.objects, threads=args.threads)
     return 0
 
 
@@ -225,21 +115,12 @@ def _cmd_sequence_benchmark(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.sequencing_time import table_4_3
 
     for robot in args.robots:
-        get_robot(robot)
         table_4_3(robot, args.sizes, args.out_dir, cost_name=args.cost, seed=args.seed)
     return 0
 
 
-def _executor_settings(args):
-    from drake_pickplace.execution.legs import ExecutorSettings
-
-    return ExecutorSettings(tolerance=args.tolerance, max_steps=args.max_steps,
-                            keep_pointing_down=args.keep_pointing_down,
-                            w_rel_sweep=tuple(args.w_rel_sweep),
-                            sweep_lookahead=args.sweep_lookahead, seed=args.seed)
-
-
 def _cmd_plan(args: argparse.Namespace) -> int:
+    from drake_pickplace.execution.legs import ExecutorSettings
     from drake_pickplace.execution.planning import plan_layout
     from drake_pickplace.tasks import load_layout
 
@@ -249,7 +130,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         check_writable(args.html, "--html")
     layout = load_layout(args.objects, robot)
     try:
-        plan = plan_layout(robot, layout, args.sequencer, args.executor, _executor_settings(args))
+        plan = plan_layout(robot, layout, args.sequencer, args.executor,
+                           from_args(ExecutorSettings, args))
     except RuntimeError as e:  # ExecutionError names the target; nothing is written
         print(f"drake-pickplace plan: failed: {e}", file=sys.stderr)
         return 1
@@ -277,25 +159,14 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.benchmark import BenchmarkConfig, run_benchmark
 
-    for robot in args.robots:
-        get_robot(robot)
-    config = BenchmarkConfig(robots=args.robots, pairs=args.pairs, layouts=args.layouts,
-                             sizes=args.sizes, sequencers=args.sequencers,
-                             executors=args.executors, boxes=args.boxes, seed=args.seed,
-                             exact_max_objects=args.exact_max_objects,
-                             sweep_lookahead=args.sweep_lookahead, workers=args.workers,
-                             engine=args.engine, scheduler=args.scheduler)
-    run_benchmark(config, args.out_dir)  # an engine that cannot run fails before any work
+    run_benchmark(from_args(BenchmarkConfig, args), args.out_dir)  # a bad engine fails first
     return 0
 
 
 def _cmd_arrival_benchmark(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.arrival_benchmark import ArrivalConfig, run_arrival_benchmark
 
-    config = ArrivalConfig(robots=args.robots, layouts=args.layouts, objects=args.objects,
-                           box=args.box, seed=args.seed, workers=args.workers,
-                           executor=args.executor)
-    summary = run_arrival_benchmark(config, args.out_dir)
+    summary = run_arrival_benchmark(from_args(ArrivalConfig, args), args.out_dir)
     return 1 if any(row[4] for row in summary) else 0  # column 4: the executor's failed plans
 
 
@@ -326,45 +197,33 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                       results_folder(args.out_dir, args.quick), args.quick)
 
 
-def _add_executor_options(p) -> None:
-    from drake_pickplace.execution.legs import ExecutorSettings
-
-    p.add_argument("--tolerance", type=positive_float, default=1e-3,
-                   help="distance to each target that counts as reached (m)")
-    p.add_argument("--max-steps", type=positive_int, default=3000,
-                   help="step budget per leg of the reactive executors")
-    p.add_argument("--keep-pointing-down", action="store_true",
-                   help="metric-ik: keep the flange z axis pointing down (a soft cost)")
-    p.add_argument("--w-rel-sweep", type=positive_float, nargs="+",
-                   default=list(ExecutorSettings.w_rel_sweep), metavar="W_REL",
-                   help="metric-ik-sweep: the gains w_rel rolled out on every leg (the best leg "
-                        "is kept, see --sweep-lookahead)")
-    _add_sweep_lookahead_option(p)
-    p.add_argument("--seed", type=int, default=0, help="seed of the IK starts")
-
-
-def _add_sweep_lookahead_option(p) -> None:
-    from drake_pickplace.execution.legs import ExecutorSettings
-
-    p.add_argument("--sweep-lookahead", action=argparse.BooleanOptionalAction,
-                   default=ExecutorSettings.sweep_lookahead,
-                   help="metric-ik-sweep: score each leg with the method's next leg from its end")
-
-
 def build_parser() -> argparse.ArgumentParser:
     from drake_base.parallel import ENGINES
     from drake_base.robots import known_robots
-    from drake_pickplace.execution.executors import EXECUTORS, METRIC_EXECUTORS
+    from drake_pickplace.execution.executors import EXECUTORS
+    from drake_pickplace.execution.legs import ExecutorSettings
     from drake_pickplace.execution.planning import SEQUENCERS
-    from drake_pickplace.ik.solvers import SOLVERS
-    from drake_pickplace.learning.networks import DISPLACEMENTS, FEATURES
-    from drake_pickplace.learning.training import LOSSES, LR_SCHEDULES
-    from drake_pickplace.learning.value_functions import COSTS, NETWORKS
+    from drake_pickplace.ground_truth.cost_to_go_dataset import CostToGoConfig, CostToGoWriter
+    from drake_pickplace.ground_truth.dataset import DatasetConfig, DatasetWriter
+    from drake_pickplace.learning.cost_to_go import CostToGoTrainConfig
+    from drake_pickplace.learning.training import TrainConfig
+    from drake_pickplace.learning.value_functions import COSTS
+    from drake_pickplace.reports.arrival_benchmark import ArrivalConfig
+    from drake_pickplace.reports.benchmark import BenchmarkConfig
     from drake_pickplace.tasks import BOXES
 
     robots, boxes = known_robots(), list(BOXES)
-    parser = argparse.ArgumentParser(prog="drake-pickplace", description=__doc__)
+    parser = argparse.ArgumentParser(prog="drake-pickplace", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(title="subcommands", metavar="COMMAND")
+
+    def command(name: str, help: str, func, config=None, **options) -> argparse.ArgumentParser:
+        """A subcommand; with ``config`` its dataclass's flags and ``--config``."""
+        p = add_subcommand(sub, name, help)
+        p.set_defaults(func=func)
+        if config is not None:
+            add_options(p, config, **options)
+            add_config_option(p, config)
+        return p
 
     def robot_option(p, many: bool = False) -> None:
         if many:
@@ -374,8 +233,15 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--robot", required=True, choices=robots,
                            help="a robot from models/robots.yaml")
 
+    def out_option(p, help: str = "the .npz file to write") -> None:
+        p.add_argument("--out", required=True, help=help)
+
     def out_dir_option(p, default: str) -> None:
         p.add_argument("--out-dir", default=default, help="folder for the tables and figures")
+
+    def workers_option(p) -> None:
+        p.add_argument("--workers", type=positive_int, default=None,
+                       help="worker processes (default: all cores)")
 
     def engine_options(p) -> None:
         """``--engine`` and ``--scheduler``: where the jobs run (drake_base.parallel.run_jobs)."""
@@ -385,54 +251,27 @@ def build_parser() -> argparse.ArgumentParser:
                        help="dask scheduler address (default: $DASK_SCHEDULER_ADDRESS or a local "
                             "cluster)")
 
-    p = add_subcommand(sub, "robots", "print each robot's joints and limits")
+    p = command("robots", "print each robot's joints and limits", _cmd_robots)
     p.add_argument("--robot", choices=robots, help="only this robot (default: all)")
-    p.set_defaults(func=_cmd_robots)
 
-    p = add_subcommand(sub, "dataset", "ground-truth arc lengths between end-effector positions")
-    robot_option(p)
-    p.add_argument("--pairs", type=positive_int, required=True,
-                   help="number of start-goal pairs to solve")
-    p.add_argument("--out", required=True, help="the .npz file to write")
-    p.add_argument("--box", default="seed", choices=boxes,
-                   help="task-space box the end points are drawn from")
-    p.add_argument("--starts", type=positive_int, default=4, help="solver starts per pair")
-    p.add_argument("--ik-seeds", type=positive_int, default=128,
-                   help="random IK seeds per end point that the starts are drawn from")
-    p.add_argument("--solver", default="snopt", choices=SOLVERS, help="nonlinear solver")
-    p.add_argument("--workers", type=positive_int, default=None,
-                   help="worker processes (default: all cores)")
+    p = command("dataset", "ground-truth arc lengths between end-effector positions",
+                _cmd_dataset, DatasetConfig)
+    p.set_defaults(writer=DatasetWriter)
+    out_option(p)
+    workers_option(p)
     engine_options(p)
-    p.add_argument("--seed", type=int, default=0, help="seed of the sampled points and starts")
-    p.add_argument("--chunk-size", type=positive_int, default=50,
-                   help="pairs per resumable unit of work")
-    p.set_defaults(func=_cmd_dataset)
 
-    p = add_subcommand(sub, "cost-to-go-dataset",
-                       "ground-truth V(q, x) = min ||q - q'|| s.t. FK(q') = x, and q*")
-    robot_option(p)
-    p.add_argument("--samples", type=positive_int, required=True,
-                   help="number of (configuration, target) samples")
-    p.add_argument("--out", required=True, help="the .npz file to write")
-    p.add_argument("--box", default="seed", choices=boxes,
-                   help="task-space box the targets are drawn from")
-    p.add_argument("--configurations-per-target", type=positive_int, default=16,
-                   help="configurations paired with each target")
-    p.add_argument("--ik-starts", type=positive_int, default=24,
-                   help="IK starts per target whose solutions are the candidates")
-    p.add_argument("--refine-starts", type=positive_int, default=2,
-                   help="nearest candidates each sample's program starts from")
-    p.add_argument("--chunk-size", type=positive_int, default=256,
-                   help="samples per resumable unit of work")
-    p.add_argument("--workers", type=positive_int, default=None,
-                   help="worker processes (default: all cores)")
+    p = command("cost-to-go-dataset",
+                "ground-truth V(q, x) = min ||q - q'|| s.t. FK(q') = x, and q*",
+                _cmd_dataset, CostToGoConfig)
+    p.set_defaults(writer=CostToGoWriter)
+    out_option(p)
+    workers_option(p)
     engine_options(p)
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the targets, configurations and IK starts")
-    p.set_defaults(func=_cmd_cost_to_go_dataset)
 
-    p = add_subcommand(sub, "dataset-benchmark",
-                       "throughput, success rate, starts-vs-value and eq. 4.1 agreement")
+    p = command("dataset-benchmark",
+                "throughput, success rate, starts-vs-value and eq. 4.1 agreement",
+                _cmd_dataset_benchmark)
     robot_option(p, many=True)
     p.add_argument("--pairs", type=positive_int, default=200, help="pairs per robot")
     p.add_argument("--starts", type=positive_int, nargs="+", default=[1, 4, 16, 64],
@@ -441,88 +280,47 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pairs also solved with the full trajectory optimisation (eq. 4.1)")
     p.add_argument("--seed", type=int, default=1, help="seed of the sampled pairs")
     out_dir_option(p, "out/dataset_benchmark")
-    p.set_defaults(func=_cmd_dataset_benchmark)
 
-    p = add_subcommand(sub, "train", "train a value network on a ground-truth dataset")
+    p = command("train", "train a value network on a ground-truth dataset", _cmd_train,
+                TrainConfig)
     robot_option(p)
     p.add_argument("--data", required=True, nargs="+",
                    help="dataset .npz file(s) from `dataset` (several are concatenated)")
-    p.add_argument("--model", choices=NETWORKS, required=True, help="network kind")
-    p.add_argument("--out", required=True, help="checkpoint (.pt) to write")
-    p.add_argument("--epochs", type=positive_int, default=5000, help="at most this many epochs")
-    p.add_argument("--patience", type=positive_int, default=150,
-                   help="stop after this many epochs without validation improvement")
+    out_option(p, "checkpoint (.pt) to write")
     p.add_argument("--no-early-stopping", action="store_true",
                    help="train all --epochs (the method's 5000)")
-    p.add_argument("--diagonal", choices=["softplus", "relu"], default="softplus",
-                   help="DeLaN diagonal activation (relu as in the method)")
-    p.add_argument("--features", choices=list(FEATURES), default="xyz",
-                   help="per-point inputs: xyz (the method) or polar (xyz plus the distance "
-                        "from and cos/sin of the angle around the base) (default: xyz)")
-    p.add_argument("--symmetric", action="store_true",
-                   help="build v(a, b) = v(b, a) into the network (default: off, as the method)")
-    p.add_argument("--displacement", choices=list(DISPLACEMENTS), default="xyz",
-                   help="DeLaN: the displacement its quadratic form acts on: xyz, x_i - x_j (the "
-                        "method), or cylindrical, (angle around the base, distance from it, "
-                        "height) differences (default: xyz)")
-    p.add_argument("--hidden", type=positive_int, default=64,
-                   help="width of both hidden layers (default: 64, as the method)")
-    p.add_argument("--learning-rate", type=positive_float, default=1e-4,
-                   help="Adam learning rate (default: 1e-4, as the method)")
-    p.add_argument("--lr-schedule", choices=list(LR_SCHEDULES), default="constant",
-                   help="constant, or cosine annealing to zero over --epochs (default: constant)")
-    p.add_argument("--loss", choices=list(LOSSES), default="mse",
-                   help="mse: squared error in rad^2 (the method); relative: squared relative "
-                        "error (default: mse)")
-    p.add_argument("--batch-size", type=positive_int, default=256,
-                   help="pairs per Adam step (default: 256, as the method)")
     p.add_argument("--threads", type=positive_int, default=None,
                    help="torch CPU threads (default: torch's, one per core); use 1 when other "
                         "jobs share the cores: two trainings of torch's default on two cores "
                         "ran 30 times slower here than with one thread each")
-    p.add_argument("--seed", type=int, default=0, help="seed of the weights and batches")
-    p.set_defaults(func=_cmd_train)
 
-    p = add_subcommand(sub, "train-cost-to-go",
-                       "train the V(q, x) and q*(q, x) network on a cost-to-go dataset")
+    p = command("train-cost-to-go", "train the V(q, x) and q*(q, x) network on a cost-to-go "
+                "dataset", _cmd_train_cost_to_go, CostToGoTrainConfig)
     robot_option(p)
     p.add_argument("--data", required=True, help="dataset .npz from `cost-to-go-dataset`")
     p.add_argument("--heldout", default=None,
                    help="independent dataset .npz to report errors on (default: none)")
-    p.add_argument("--out", required=True, help="checkpoint (.pt) to write")
-    p.add_argument("--epochs", type=positive_int, default=300, help="at most this many epochs")
-    p.add_argument("--patience", type=positive_int, default=100,
-                   help="stop after this many epochs without validation improvement")
-    p.add_argument("--hidden", type=positive_int, default=128, help="width of the hidden layers")
-    p.add_argument("--layers", type=positive_int, default=3, help="number of hidden layers")
-    p.add_argument("--learning-rate", type=positive_float, default=1e-3,
-                   help="Adam learning rate, cosine-annealed to zero over --epochs")
-    p.add_argument("--batch-size", type=positive_int, default=512, help="samples per Adam step")
-    p.add_argument("--threads", type=positive_int, default=1,
-                   help="torch threads (one is fastest for this small network on a busy machine)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the weights and batches")
-    p.set_defaults(func=_cmd_train_cost_to_go)
+    out_option(p, "checkpoint (.pt) to write")
 
-    p = add_subcommand(sub, "value", "evaluate an arc-length cost on query pairs")
+    p = command("value", "evaluate an arc-length cost on query pairs", _cmd_value)
     robot_option(p)
     p.add_argument("--model", choices=COSTS, required=True, help="edge cost kind")
     p.add_argument("--query", required=True, help=".npz with x_start (N,3), x_goal (N,3) in m")
-    p.add_argument("--out", required=True, help=".npz to write (the query plus value, rad)")
+    out_option(p, ".npz to write (the query plus value, rad)")
     p.add_argument("--checkpoint", default=None,
                    help="network checkpoint (default: the model shipped in models/)")
-    p.set_defaults(func=_cmd_value)
 
-    p = add_subcommand(sub, "value-benchmark",
-                       "Table 4.4, cost-matrix inference time and the gradient-flow figure")
+    p = command("value-benchmark",
+                "Table 4.4, cost-matrix inference time and the gradient-flow figure",
+                _cmd_value_benchmark)
     robot_option(p, many=True)
     p.add_argument("--objects", type=positive_int, default=50,
                    help="objects of the timed cost matrix (2 x objects + 1 points)")
     p.add_argument("--threads", type=positive_int, default=1,
                    help="torch CPU threads while timing (default: 1)")
     out_dir_option(p, "out/value_benchmark")
-    p.set_defaults(func=_cmd_value_benchmark)
 
-    p = add_subcommand(sub, "sequence", "pick-and-place order by capacity-1 vehicle routing")
+    p = command("sequence", "pick-and-place order by capacity-1 vehicle routing", _cmd_sequence)
     robot_option(p)
     p.add_argument("--objects", required=True, help="objects YAML file")
     p.add_argument("--cost", choices=COSTS, default="delan", help="edge cost")
@@ -530,10 +328,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="backstop on the OR-Tools search above 12 objects (s; default: "
                         "max(2, 0.1 x objects)); the search ends at its solution limit first, "
                         "the JSON's 'termination' says what ended it")
-    p.add_argument("--out", required=True, help="JSON file to write")
-    p.set_defaults(func=_cmd_sequence)
+    out_option(p, "JSON file to write")
 
-    p = add_subcommand(sub, "sequence-benchmark", "Table 4.3: cost-matrix and routing time")
+    p = command("sequence-benchmark", "Table 4.3: cost-matrix and routing time",
+                _cmd_sequence_benchmark)
     robot_option(p, many=True)
     p.add_argument("--sizes", type=positive_int, nargs="+", default=[4, 6, 10, 20, 50],
                    help="numbers of objects")
@@ -541,9 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="edge cost")
     p.add_argument("--seed", type=int, default=0, help="seed of the layouts")
     out_dir_option(p, "out/sequence_benchmark")
-    p.set_defaults(func=_cmd_sequence_benchmark)
 
-    p = add_subcommand(sub, "plan", "sequence and execute a layout; a retimed joint trajectory")
+    p = command("plan", "sequence and execute a layout; a retimed joint trajectory", _cmd_plan,
+                ExecutorSettings)
     robot_option(p)
     p.add_argument("--objects", required=True, help="objects YAML file")
     p.add_argument("--sequencer", choices=SEQUENCERS, default="delan",
@@ -551,18 +349,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "chain)")
     p.add_argument("--executor", choices=EXECUTORS, default="metric-ik",
                    help="how each leg is executed")
-    p.add_argument("--out", required=True, help="PLAN.npz to write")
+    out_option(p, "PLAN.npz to write")
     p.add_argument("--html", default=None, help="also write a Meshcat replay (StaticHtml)")
-    _add_executor_options(p)
-    p.set_defaults(func=_cmd_plan)
 
-    p = add_subcommand(sub, "demo", "10-object Panda task: tables and a replay (the main demo)")
+    p = command("demo", "10-object Panda task: tables and a replay (the main demo)", _cmd_demo)
     p.add_argument("--objects", type=positive_int, default=10, help="objects in the layout")
     p.add_argument("--seed", type=int, default=0, help="seed of the layout")
     out_dir_option(p, "out/demo")
-    p.set_defaults(func=_cmd_demo)
 
-    p = add_subcommand(sub, "figures", "Figs. 4.4 and 4.8 (and 4.7 from benchmark runs)")
+    p = command("figures", "Figs. 4.4 and 4.8 (and 4.7 from benchmark runs)", _cmd_figures)
     robot_option(p)
     p.add_argument("--runs", nargs="*", default=[],
                    help="runs_*.csv files of `benchmark` for Fig. 4.7 (default: none)")
@@ -570,10 +365,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="objects of the Fig. 4.8 layout")
     p.add_argument("--seed", type=int, default=0, help="seed of the pair and the layout")
     out_dir_option(p, "out/figures")
-    p.set_defaults(func=_cmd_figures)
 
-    p = add_subcommand(sub, "value-ik-figure",
-                       "one task executed by metric-ik and by value-ik: joint paths side by side")
+    p = command("value-ik-figure",
+                "one task executed by metric-ik and by value-ik: joint paths side by side",
+                _cmd_value_ik_figure)
     robot_option(p)
     p.add_argument("--objects", type=positive_int, default=6, help="objects in the layout")
     p.add_argument("--box", choices=boxes, default="seed", help="task-space box of the layout")
@@ -581,64 +376,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the order both executors follow")
     p.add_argument("--seed", type=int, default=0, help="seed of the layout, as in `benchmark`")
     out_dir_option(p, "out/figures")
-    p.set_defaults(func=_cmd_value_ik_figure)
 
-    p = add_subcommand(sub, "reproduce",
-                       "every pick-and-place table and figure, stage by stage (resumes)")
+    p = command("reproduce", "every pick-and-place table and figure, stage by stage (resumes)",
+                _cmd_reproduce)
     robot_option(p, many=True)
     add_reproduce_arguments(p, "small sizes for a first look in minutes")
-    p.set_defaults(func=_cmd_reproduce)
 
-    p = add_subcommand(sub, "benchmark", "Tables 4.1, 4.2 and Figs. 4.5/4.6 for every robot")
-    p.description += (
-        ". Resumes: each finished job (one layout's rows: robot, box, size, layout index; or one "
-        "start-goal pair's) is kept in OUT_DIR/benchmark.parts/ with the run's settings, and a "
-        "rerun with the same settings (--workers, --engine and --scheduler may differ) skips the "
-        "finished jobs and writes the same tables. A rerun into the same --out-dir with other "
-        "settings is refused with an error naming the folder and the settings that differ: "
-        "delete the folder or choose another --out-dir. The folder is removed once every table "
-        "is written.")
-    robot_option(p, many=True)
-    p.add_argument("--pairs", type=int, default=1000,
-                   help="start-goal pairs for Figs. 4.5/4.6 (0: none)")
-    p.add_argument("--layouts", type=positive_int, default=10, help="layouts per size and box")
-    p.add_argument("--sizes", type=positive_int, nargs="+", default=[4, 6, 10, 20, 50],
-                   help="numbers of objects")
-    p.add_argument("--sequencers", nargs="+", choices=SEQUENCERS, default=list(COSTS),
-                   help="edge costs of the routing, or value (the cost-to-go rolled along the "
-                        "chain)")
-    p.add_argument("--executors", nargs="+", choices=EXECUTORS, default=list(EXECUTORS),
-                   help="executors to compare")
-    p.add_argument("--boxes", nargs="+", choices=boxes, default=boxes,
-                   help="task-space boxes of the layouts")
-    p.add_argument("--exact-max-objects", type=positive_int, default=10,
-                   help="the exact sequencer only up to this many objects (it is slow)")
-    _add_sweep_lookahead_option(p)
-    p.add_argument("--workers", type=positive_int, default=None,
-                   help="worker processes (default: all cores)")
-    engine_options(p)
-    p.add_argument("--seed", type=int, default=0, help="seed of the layouts and pairs")
+    p = command("benchmark", "Tables 4.1, 4.2 and Figs. 4.5/4.6 for every robot", _cmd_benchmark,
+                BenchmarkConfig)
+    p.description += ". " + BenchmarkConfig.RESUMES
     out_dir_option(p, "out/benchmark")
-    p.set_defaults(func=_cmd_benchmark)
 
-    p = add_subcommand(sub, "arrival-benchmark",
-                       "metric IK's failed legs, stall recoveries and arc length vs the oracle "
-                       "over random layouts (exit 1 if a plan fails)")
-    robot_option(p, many=True)
-    p.add_argument("--layouts", type=positive_int, default=100,
-                   help="random layouts per robot")
-    p.add_argument("--objects", type=positive_int, default=10,
-                   help="objects per layout")
-    p.add_argument("--box", choices=boxes, default="seed",
-                   help="task-space box of the layouts")
-    p.add_argument("--workers", type=positive_int, default=None,
-                   help="worker processes (default: all cores)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the layouts, as in `benchmark`")
-    p.add_argument("--executor", choices=METRIC_EXECUTORS, default="metric-ik",
-                   help="the executor measured (the method, or metric-ik-sweep)")
+    p = command("arrival-benchmark",
+                "metric IK's failed legs, stall recoveries and arc length vs the oracle over "
+                "random layouts (exit 1 if a plan fails)", _cmd_arrival_benchmark, ArrivalConfig)
     out_dir_option(p, "out/arrival_benchmark")
-    p.set_defaults(func=_cmd_arrival_benchmark)
     return parser
 
 

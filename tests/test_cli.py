@@ -85,3 +85,66 @@ def test_train_threads_sets_torch_threads_and_writes_a_checkpoint(tmp_path):
     assert meta["metrics"]["epochs"] == 1
     # the command recorded is the one given to main(), not the caller's (pytest's) command line
     assert meta["training"]["command"].startswith("drake-pickplace train --robot ur5e")
+
+
+def _parse(argv):
+    from drake_pickplace.cli import build_parser
+
+    return build_parser().parse_args(argv)
+
+
+@pytest.mark.parametrize("argv,config_type", [
+    (["dataset", "--robot", "panda", "--pairs", "3", "--out", "x.npz"],
+     "drake_pickplace.ground_truth.dataset:DatasetConfig"),
+    (["train", "--robot", "panda", "--data", "d.npz", "--model", "delan", "--out", "m.pt"],
+     "drake_pickplace.learning.training:TrainConfig"),
+    (["train-cost-to-go", "--robot", "panda", "--data", "d.npz", "--out", "m.pt"],
+     "drake_pickplace.learning.cost_to_go:CostToGoTrainConfig"),
+    (["plan", "--robot", "panda", "--objects", "o.yaml", "--out", "p.npz"],
+     "drake_pickplace.execution.legs:ExecutorSettings"),
+    (["benchmark"], "drake_pickplace.reports.benchmark:BenchmarkConfig"),
+    (["arrival-benchmark"], "drake_pickplace.reports.arrival_benchmark:ArrivalConfig"),
+])
+def test_flags_default_to_the_dataclass(argv, config_type):
+    """Each setting is defined once: a command line without the optional flags gives the
+    dataclass's own defaults, and every option field is a flag."""
+    import dataclasses
+    import importlib
+
+    from drake_base.cli_options import cli_fields, from_args
+
+    module, name = config_type.split(":")
+    cls = getattr(importlib.import_module(module), name)
+    required = {"robot": "panda", "pairs": 3}
+    expected = cls(**{f.name: required[f.name] for f in dataclasses.fields(cls)
+                      if f.default is dataclasses.MISSING
+                      and f.default_factory is dataclasses.MISSING})
+    assert from_args(cls, _parse(argv)) == expected
+    parser = dict(_subcommands(importlib.import_module("drake_pickplace.cli").build_parser()))
+    flags = parser[argv[0]]._option_string_actions
+    assert all((f.metadata.get("flag") or "--" + f.name.replace("_", "-")) in flags
+               for f, _ in cli_fields(cls))
+
+
+def test_config_file_with_flags_as_overrides(tmp_path):
+    from drake_base.cli_options import from_args
+    from drake_pickplace.execution.legs import ExecutorSettings
+    from drake_pickplace.ground_truth.dataset import DatasetConfig
+
+    path = tmp_path / "dataset.yaml"
+    path.write_text("starts: 8\nseed: 3\nbox: tabletop\n")
+    args = _parse(["dataset", "--robot", "ur5e", "--pairs", "2", "--out", "x.npz", "--config",
+                   str(path), "--seed", "5"])
+    assert from_args(DatasetConfig, args) == DatasetConfig("ur5e", 2, box="tabletop", starts=8,
+                                                           seed=5)
+    base = ["plan", "--robot", "panda", "--objects", "o.yaml", "--out", "p.npz"]
+    settings = from_args(ExecutorSettings, _parse([*base, "--w-rel-sweep", "1", "2",
+                                                   "--no-sweep-lookahead"]))
+    assert settings.w_rel_sweep == (1.0, 2.0) and settings.sweep_lookahead is False
+    for text, message in (("stars: 8\n", "unknown key 'stars'"),
+                          ("starts: eight\n", "starts: expected int"),
+                          ("box: attic\n", "not one of"), ("- 1\n", "mapping")):
+        path.write_text(text)
+        with pytest.raises(ValueError, match=message):
+            from_args(DatasetConfig, _parse(["dataset", "--robot", "ur5e", "--pairs", "2",
+                                             "--out", "x.npz", "--config", str(path)]))

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_base.cli_options import option
+from drake_base.cli_support import positive_float, positive_int
 from drake_base.paths import linear_path, path_length
 
 #: Straight joint-space legs are discretised at this spacing (rad).
@@ -35,17 +37,28 @@ class Legs(list):
 
 @dataclass
 class ExecutorSettings:
-    tolerance: float = 1e-3
-    max_steps: int = 3000
-    dt: float = 0.02
-    w_rel: float = 3.0
+    """The settings every executor is held to (the ``plan`` command's executor flags); the
+    metric-IK step's options are derived from them
+    (:meth:`~drake_pickplace.execution.metric_ik.MetricIkOptions.from_settings`)."""
+
+    tolerance: float = option(1e-3, help="distance to each target that counts as reached (m)",
+                              type=positive_float)
+    max_steps: int = option(3000, help="step budget per leg of the reactive executors",
+                            type=positive_int)
+    dt: float = 0.02  # s, the control period of the reactive executors
+    w_rel: float = 3.0  # metric IK's relative gain (the module docstring of metric_ik)
     #: metric-ik-sweep's gains w_rel, one rollout each per leg (the best leg is kept)
-    w_rel_sweep: tuple[float, ...] = (1.0, 3.0, 10.0, 30.0)
+    w_rel_sweep: tuple[float, ...] = option(
+        (1.0, 3.0, 10.0, 30.0), help="metric-ik-sweep: the gains w_rel rolled out on every leg "
+                                     "(the best leg is kept, see --sweep-lookahead)",
+        type=positive_float, metavar="W_REL")
     #: metric-ik-sweep scores a leg with the method's next leg from its end
-    sweep_lookahead: bool = True
-    keep_pointing_down: bool = False
-    ik_starts: int = 24
-    seed: int = 0
+    sweep_lookahead: bool = option(
+        True, help="metric-ik-sweep: score each leg with the method's next leg from its end")
+    keep_pointing_down: bool = option(
+        False, help="metric-ik: keep the flange z axis pointing down (a soft cost)")
+    ik_starts: int = 24  # IK starts per target (the IK-based executors and the recovery)
+    seed: int = option(0, help="seed of the IK starts")
 
 
 def joint_line(q_a: np.ndarray, q_b: np.ndarray, step: float = LINE_STEP) -> np.ndarray:

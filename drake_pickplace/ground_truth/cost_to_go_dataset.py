@@ -23,12 +23,15 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
 from drake_base.atomic_io import save_npz
 from drake_base.chunked_output import ChunkedOutput, load_chunked
+from drake_base.cli_options import option
+from drake_base.cli_support import positive_int
 from drake_base.robots import Robot, get_robot, known_robots
 from drake_pickplace.cache import CACHE
 from drake_pickplace.ik.refine import CostToGoSolver
@@ -41,14 +44,20 @@ PERTURBATION = 0.1
 
 @dataclass(frozen=True)
 class CostToGoConfig:
-    robot: str
-    samples: int
-    box: str = "seed"
-    seed: int = 0
-    configurations_per_target: int = 16
-    ik_starts: int = 24
-    refine_starts: int = 2
-    chunk_size: int = 256
+    """The settings of a cost-to-go dataset (the ``cost-to-go-dataset`` command's flags)."""
+
+    robot: str = option(help="a robot from models/robots.yaml", choices=known_robots)
+    samples: int = option(help="number of (configuration, target) samples", type=positive_int)
+    box: str = option("seed", help="task-space box the targets are drawn from",
+                      choices=lambda: list(BOXES))
+    seed: int = option(0, help="seed of the targets, configurations and IK starts")
+    configurations_per_target: int = option(16, help="configurations paired with each target",
+                                            type=positive_int)
+    ik_starts: int = option(24, help="IK starts per target whose solutions are the candidates",
+                            type=positive_int)
+    refine_starts: int = option(2, help="nearest candidates each sample's program starts from",
+                                type=positive_int)
+    chunk_size: int = option(256, help="samples per resumable unit of work", type=positive_int)
 
     def validate(self) -> None:
         if self.robot not in known_robots():
@@ -125,6 +134,8 @@ class CostToGoWriter(ChunkedOutput):
     """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``."""
 
     config: CostToGoConfig
+    #: the settings' dataclass (the command line builds it from its flags)
+    config_type = CostToGoConfig
     arrays = ARRAYS
     counts = ("sampled_targets", "unreachable_targets")
     unit = "sample"
@@ -132,6 +143,10 @@ class CostToGoWriter(ChunkedOutput):
     @property
     def desc(self) -> str:
         return f"{self.config.robot} cost-to-go chunks"
+
+    def summary(self) -> list[str]:
+        """Lines describing the written dataset."""
+        return list(summarize(*load_cost_to_go_dataset(self.out)))
 
     def chunk_job(self, chunk: int):
         return _run_chunk, (self.config, chunk, str(self.chunk_path(chunk)))
@@ -152,8 +167,9 @@ def load_cost_to_go_dataset(path: str | os.PathLike) -> tuple[dict[str, np.ndarr
     return load_chunked(path, ARRAYS, "cost-to-go dataset")
 
 
-def summarize(data: dict[str, np.ndarray], meta: dict) -> str:
+def summarize(data: dict[str, np.ndarray], meta: dict) -> Iterable[str]:
     ok = data["success"].astype(bool)
-    return (f"{meta['robot']}: {len(ok)} samples, {ok.sum()} solved, mean V "
+    yield (f"{meta['robot']}: {len(ok)} samples, {ok.sum()} solved, mean V "
             f"{np.mean(data['value'][ok]):.4f} rad; {meta['unreachable_targets']} of "
             f"{meta['sampled_targets']} sampled targets unreachable")
+

@@ -22,9 +22,11 @@ import numpy as np
 
 from drake_base.atomic_io import save_npz
 from drake_base.chunked_output import ChunkedOutput, load_chunked
+from drake_base.cli_options import option
+from drake_base.cli_support import positive_int
 from drake_base.parallel import (
     ENGINES,  # noqa: F401 - the engines, importable from here too
-    )
+)
 from drake_base.robots import get_robot, known_robots
 from drake_pickplace.cache import CACHE
 from drake_pickplace.ground_truth.arc_length import ArcLengthSolver
@@ -36,14 +38,18 @@ ARRAYS = ("x_start", "x_goal", "q_start", "q_goal", "arc_length", "success", "st
 
 @dataclass(frozen=True)
 class DatasetConfig:
-    robot: str
-    pairs: int
-    box: str = "seed"
-    starts: int = 4
-    ik_seeds: int = 128
-    solver: str = "snopt"
-    seed: int = 0
-    chunk_size: int = 50
+    """The settings of an arc-length dataset (the ``dataset`` command's flags)."""
+
+    robot: str = option(help="a robot from models/robots.yaml", choices=known_robots)
+    pairs: int = option(help="number of start-goal pairs to solve", type=positive_int)
+    box: str = option("seed", help="task-space box the end points are drawn from",
+                      choices=lambda: list(BOXES))
+    starts: int = option(4, help="solver starts per pair", type=positive_int)
+    ik_seeds: int = option(128, help="random IK seeds per end point that the starts are drawn "
+                                     "from", type=positive_int)
+    solver: str = option("snopt", help="nonlinear solver", choices=SOLVERS)
+    seed: int = option(0, help="seed of the sampled points and starts")
+    chunk_size: int = option(50, help="pairs per resumable unit of work", type=positive_int)
 
     def validate(self) -> None:
         if self.robot not in known_robots():
@@ -125,6 +131,8 @@ class DatasetWriter(ChunkedOutput):
     """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``."""
 
     config: DatasetConfig
+    #: the settings' dataclass (the command line builds it from its flags)
+    config_type = DatasetConfig
     arrays = ARRAYS
     counts = ("sampled_points", "unreachable_points")
     unit = "pair"
@@ -132,6 +140,10 @@ class DatasetWriter(ChunkedOutput):
     @property
     def desc(self) -> str:
         return f"{self.config.robot} arc lengths"
+
+    def summary(self) -> list[str]:
+        """Lines describing the written dataset."""
+        return list(summarize(*load_dataset(self.out)))
 
     def chunk_job(self, chunk: int):
         return _run_chunk, (self.config, chunk, str(self.chunk_path(chunk)))
@@ -170,3 +182,4 @@ def summarize(data: dict[str, np.ndarray], meta: dict) -> Iterable[str]:
     yield (f"{meta['robot']}: {len(ok)} pairs, {ok.sum()} solved ({100 * ok.mean():.2f}%), "
            f"mean arc length {np.nanmean(data['arc_length'][ok]):.4f} rad; "
            f"{meta['unreachable_points']} of {meta['sampled_points']} sampled points unreachable")
+

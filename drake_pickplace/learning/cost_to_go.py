@@ -21,6 +21,8 @@ import torch
 from torch import nn
 
 from drake_base.atomic_io import atomic_path
+from drake_base.cli_options import option
+from drake_base.cli_support import positive_float, positive_int
 from drake_base.packages import MODELS_DIR
 from drake_pickplace.learning.checkpoints import load_state, read_payload
 from drake_pickplace.learning.fit import fit
@@ -125,14 +127,21 @@ class CostToGo:
 
 @dataclass
 class CostToGoTrainConfig:
-    hidden: int = 128
-    layers: int = 3
-    learning_rate: float = 1e-3
-    batch_size: int = 512
-    max_epochs: int = 300
-    patience: int | None = 100
-    seed: int = 0
-    threads: int = 1  # torch threads: one trains this small network fastest on a busy machine
+    """How the cost-to-go network is trained (the ``train-cost-to-go`` command's flags)."""
+
+    hidden: int = option(128, help="width of the hidden layers", type=positive_int)
+    layers: int = option(3, help="number of hidden layers", type=positive_int)
+    learning_rate: float = option(1e-3, help="Adam learning rate, cosine-annealed to zero over "
+                                             "--epochs", type=positive_float)
+    batch_size: int = option(512, help="samples per Adam step", type=positive_int)
+    max_epochs: int = option(300, help="at most this many epochs", flag="--epochs",
+                             type=positive_int)
+    patience: int | None = option(
+        100, help="stop after this many epochs without validation improvement",
+        type=positive_int)
+    seed: int = option(0, help="seed of the weights and batches")
+    threads: int = option(1, help="torch threads (one is fastest for this small network on a "
+                                  "busy machine)", type=positive_int)
 
     def model_kwargs(self) -> dict:
         return {"hidden": self.hidden, "layers": self.layers}
@@ -242,3 +251,28 @@ def get_cost_to_go(robot: str, checkpoint: str | os.PathLike | None = None) -> C
 
     return CACHE.get("costs", ("cost_to_go", robot, str(path)),
                      lambda: load_cost_to_go(path, robot=robot))
+
+
+def train_to_checkpoint(robot: str, data_path, heldout_path, config: CostToGoTrainConfig, out,
+                        command_line: str) -> dict:
+    """The ``train-cost-to-go`` command: trains on the dataset ``data_path`` (errors also on
+    ``heldout_path`` when given; both of ``robot``) and writes the checkpoint ``out``; the
+    metrics."""
+    from drake_base.atomic_io import check_writable
+    from drake_base.robots import get_robot
+    from drake_pickplace.ground_truth.cost_to_go_dataset import load_cost_to_go_dataset
+
+    get_robot(robot)
+    check_writable(out)
+    data, meta = load_cost_to_go_dataset(data_path)
+    heldout, heldout_meta = ((None, None) if heldout_path is None
+                             else load_cost_to_go_dataset(heldout_path))
+    for path, m in ((data_path, meta), (heldout_path, heldout_meta)):
+        if m is not None and m.get("robot") != robot:
+            raise ValueError(f"dataset {path!r} is for robot {m.get('robot')!r}, "
+                             f"not {robot!r}")
+    cost, metrics = train_cost_to_go(data, robot, config, heldout)
+    training = {"data": data_path, "heldout": heldout_path, "dataset_meta": meta,
+                "command": command_line}
+    save_cost_to_go(out, cost, training)
+    return metrics

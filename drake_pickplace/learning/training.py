@@ -17,29 +17,57 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from drake_base.cli_options import option
+from drake_base.cli_support import positive_float, positive_int
 from drake_pickplace.learning.fit import LR_SCHEDULES, fit
-from drake_pickplace.learning.networks import make_model, point_features
+from drake_pickplace.learning.networks import DISPLACEMENTS, FEATURES, make_model, point_features
 
 TEST_FRACTION = 0.15
 VALIDATION_FRACTION = 0.1
 LOSSES = ("mse", "relative")
 
 
+def _networks():
+    from drake_pickplace.learning.value_functions import NETWORKS
+
+    return NETWORKS
+
+
 @dataclass
 class TrainConfig:
-    model: str = "delan"
-    learning_rate: float = 1e-4
-    batch_size: int = 256
-    max_epochs: int = 5000
-    patience: int | None = 150
-    seed: int = 0
-    diagonal: str = "softplus"
-    hidden: int = 64
-    features: str = "xyz"
-    symmetric: bool = False
-    lr_schedule: str = "constant"
-    loss: str = "mse"
-    displacement: str = "xyz"
+    """How a value network is trained (the ``train`` command's flags)."""
+
+    model: str = option("delan", help="network kind", choices=_networks, cli_required=True)
+    learning_rate: float = option(1e-4, help="Adam learning rate (default: 1e-4, as the method)",
+                                  type=positive_float)
+    batch_size: int = option(256, help="pairs per Adam step (default: 256, as the method)",
+                             type=positive_int)
+    max_epochs: int = option(5000, help="at most this many epochs", flag="--epochs",
+                             type=positive_int)
+    #: None: all ``max_epochs`` (the method's fixed 5000; the flag is ``--no-early-stopping``)
+    patience: int | None = option(
+        150, help="stop after this many epochs without validation improvement",
+        type=positive_int)
+    seed: int = option(0, help="seed of the weights and batches")
+    diagonal: str = option("softplus", help="DeLaN diagonal activation (relu as in the method)",
+                           choices=("softplus", "relu"))
+    hidden: int = option(64, help="width of both hidden layers (default: 64, as the method)",
+                         type=positive_int)
+    features: str = option(
+        "xyz", help="per-point inputs: xyz (the method) or polar (xyz plus the distance from and "
+                    "cos/sin of the angle around the base) (default: xyz)",
+        choices=lambda: list(FEATURES))
+    symmetric: bool = option(False, help="build v(a, b) = v(b, a) into the network (default: "
+                                         "off, as the method)")
+    lr_schedule: str = option(
+        "constant", help="constant, or cosine annealing to zero over --epochs (default: "
+                         "constant)", choices=LR_SCHEDULES)
+    loss: str = option("mse", help="mse: squared error in rad^2 (the method); relative: squared "
+                                   "relative error (default: mse)", choices=LOSSES)
+    displacement: str = option(
+        "xyz", help="DeLaN: the displacement its quadratic form acts on: xyz, x_i - x_j (the "
+                    "method), or cylindrical, (angle around the base, distance from it, height) "
+                    "differences (default: xyz)", choices=lambda: list(DISPLACEMENTS))
 
     def model_kwargs(self) -> dict:
         kwargs = {"hidden": self.hidden, "features": self.features, "symmetric": self.symmetric}
@@ -119,3 +147,29 @@ def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = Tru
     metrics["train_seconds"] = time.perf_counter() - start
     metrics["config"] = asdict(config)
     return model, kwargs, metrics, history
+
+
+def train_to_checkpoint(robot: str, data_paths, config: TrainConfig, out, command_line: str,
+                        threads: int | None = None) -> dict:
+    """The ``train`` command: trains on the datasets ``data_paths`` (concatenated; all of
+    ``robot``) and writes the checkpoint ``out``; the metrics. A wrong option, robot or file
+    fails before the data is read or the training starts."""
+    from drake_base.atomic_io import check_writable
+    from drake_base.robots import get_robot
+    from drake_pickplace.ground_truth.dataset import load_datasets
+    from drake_pickplace.learning.checkpoints import save_checkpoint
+
+    get_robot(robot)
+    check_writable(out)
+    config.model_kwargs()  # a wrong option fails here, before the data is read
+    if threads is not None:
+        torch.set_num_threads(threads)
+    data, metas = load_datasets(data_paths)
+    if metas[0].get("robot") != robot:
+        raise ValueError(f"dataset {data_paths[0]!r} is for robot {metas[0].get('robot')!r}, "
+                         f"not {robot!r}")
+    model, kwargs, metrics, _ = train(data, config)
+    training = {"data": [str(path) for path in data_paths], "dataset_meta": metas,
+                "command": command_line}
+    save_checkpoint(out, model, robot, kwargs, metrics, training)
+    return metrics

@@ -130,3 +130,32 @@ def get_cost(robot: str, kind: str, checkpoint=None):
     if kind == "exact":
         return ExactCost(get_robot(robot))
     return NetworkCost.load(robot, kind, checkpoint)
+
+
+def evaluate_query(robot: str, kind: str, query_path, out, checkpoint=None) -> tuple[int, str]:
+    """The ``value`` command: ``kind``'s arc length of the pairs of the .npz ``query_path``
+    (``x_start``, ``x_goal``: (N, 3), m) written with them to ``out`` as ``value``; (N, units).
+    Errors name the file and the array."""
+    from drake_base.atomic_io import save_npz
+
+    try:
+        with np.load(query_path) as f:
+            query = {name: f[name] for name in f.files}
+    except FileNotFoundError:
+        raise ValueError(f"--query {query_path!r} does not exist") from None
+    except Exception as e:  # noqa: BLE001
+        raise ValueError(f"--query {query_path!r} is not a readable npz: {e}") from None
+    for key in ("x_start", "x_goal"):
+        if key not in query:
+            raise ValueError(f"--query {query_path!r} lacks the array {key!r}")
+        if query[key].ndim != 2 or query[key].shape[1] != 3:
+            raise ValueError(f"--query {query_path!r}: {key} must be (N, 3), "
+                             f"got {query[key].shape}")
+        if not np.all(np.isfinite(query[key])):
+            raise ValueError(f"--query {query_path!r}: {key} holds non-finite numbers")
+    if len(query["x_start"]) != len(query["x_goal"]):
+        raise ValueError(f"--query {query_path!r}: x_start and x_goal differ in length")
+    cost = get_cost(robot, kind, checkpoint)
+    query["value"] = cost.arc_length(query["x_start"], query["x_goal"])
+    save_npz(out, **query)
+    return len(query["value"]), cost.units

@@ -9,14 +9,18 @@ and Jacobian IK's on the same order.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from drake_base.cli_options import option
+from drake_base.cli_support import positive_int
 from drake_base.parallel import run_parallel
+from drake_base.robots import known_robots
 from drake_base.tables import finite_mean, to_markdown, write_table
 from drake_pickplace.execution.executors import METRIC_EXECUTORS
+from drake_pickplace.tasks import BOXES
 
 #: The references run on every layout beside the measured executor.
 REFERENCE_EXECUTORS = ("oracle", "jac-ik")
@@ -24,13 +28,18 @@ REFERENCE_EXECUTORS = ("oracle", "jac-ik")
 
 @dataclass
 class ArrivalConfig:
-    robots: list[str] = field(default_factory=lambda: ["panda", "ur5e"])
-    layouts: int = 100
-    objects: int = 10
-    box: str = "seed"
-    seed: int = 0
-    workers: int | None = None
-    executor: str = "metric-ik"
+    """The settings of an arrival benchmark (the ``arrival-benchmark`` command's flags)."""
+
+    robots: list[str] = option(help="robots from models/robots.yaml", choices=known_robots,
+                               default_factory=known_robots)
+    layouts: int = option(100, help="random layouts per robot", type=positive_int)
+    objects: int = option(10, help="objects per layout", type=positive_int)
+    box: str = option("seed", help="task-space box of the layouts", choices=lambda: list(BOXES))
+    seed: int = option(0, help="seed of the layouts, as in `benchmark`")
+    workers: int | None = option(None, help="worker processes (default: all cores)",
+                                 type=positive_int)
+    executor: str = option("metric-ik", help="the executor measured (the method, or "
+                                             "metric-ik-sweep)", choices=METRIC_EXECUTORS)
 
 
 def arrival_job(robot_name: str, box: str, objects: int, index: int, seed: int,

@@ -18,15 +18,18 @@ from __future__ import annotations
 
 import json
 import shutil
+import typing
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from drake_base.atomic_io import save_json
 from drake_base.chunked_output import claim_parts
-from drake_base.parallel import check_engine, run_resumable
+from drake_base.cli_options import option
+from drake_base.cli_support import positive_int
+from drake_base.parallel import ENGINES, check_engine, run_resumable
 from drake_base.robots import known_robots
 from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
@@ -39,21 +42,52 @@ from drake_pickplace.tasks import BOXES
 BOX_NAMES = tuple(BOXES)
 
 
+def _sequencers():
+    from drake_pickplace.execution.planning import SEQUENCERS
+
+    return SEQUENCERS
+
+
 @dataclass
 class BenchmarkConfig:
-    robots: list[str] = field(default_factory=known_robots)
-    pairs: int = 1000
-    layouts: int = 10
-    sizes: list[int] = field(default_factory=lambda: [4, 6, 10, 20, 50])
-    sequencers: list[str] = field(default_factory=lambda: ["euclidean", "mlp", "delan", "exact"])
-    executors: list[str] = field(default_factory=lambda: list(EXECUTORS))
-    boxes: list[str] = field(default_factory=lambda: list(BOX_NAMES))
-    seed: int = 0
-    exact_max_objects: int = 10
-    sweep_lookahead: bool = ExecutorSettings.sweep_lookahead  # metric-ik-sweep's lookahead
-    workers: int | None = None
-    engine: str = "local"
-    scheduler: str | None = None
+    """The settings of a benchmark run (the ``benchmark`` command's flags)."""
+
+    #: How a run resumes (the command's description).
+    RESUMES: typing.ClassVar[str] = (
+        "Resumes: each finished job (one layout's rows: robot, box, size, layout index; or one "
+        "start-goal pair's) is kept in OUT_DIR/benchmark.parts/ with the run's settings, and a "
+        "rerun with the same settings (--workers, --engine and --scheduler may differ) skips the "
+        "finished jobs and writes the same tables. A rerun into the same --out-dir with other "
+        "settings is refused with an error naming the folder and the settings that differ: "
+        "delete the folder or choose another --out-dir. The folder is removed once every table "
+        "is written.")
+
+    robots: list[str] = option(help="robots from models/robots.yaml", choices=known_robots,
+                               default_factory=known_robots)
+    pairs: int = option(1000, help="start-goal pairs for Figs. 4.5/4.6 (0: none)", type=int)
+    layouts: int = option(10, help="layouts per size and box", type=positive_int)
+    sizes: list[int] = option(help="numbers of objects", type=positive_int,
+                              default_factory=lambda: [4, 6, 10, 20, 50])
+    sequencers: list[str] = option(
+        help="edge costs of the routing, or value (the cost-to-go rolled along the chain)",
+        choices=_sequencers, default_factory=lambda: ["euclidean", "mlp", "delan", "exact"])
+    executors: list[str] = option(help="executors to compare", choices=EXECUTORS,
+                                  default_factory=lambda: list(EXECUTORS))
+    boxes: list[str] = option(help="task-space boxes of the layouts", choices=BOX_NAMES,
+                              default_factory=lambda: list(BOX_NAMES))
+    seed: int = option(0, help="seed of the layouts and pairs")
+    exact_max_objects: int = option(10, help="the exact sequencer only up to this many objects "
+                                             "(it is slow)", type=positive_int)
+    #: metric-ik-sweep's lookahead
+    sweep_lookahead: bool = option(
+        ExecutorSettings.sweep_lookahead,
+        help="metric-ik-sweep: score each leg with the method's next leg from its end")
+    workers: int | None = option(None, help="worker processes (default: all cores)",
+                                 type=positive_int)
+    engine: str = option("local", help="local process pool or a dask.distributed cluster",
+                         choices=ENGINES)
+    scheduler: str | None = option(None, help="dask scheduler address (default: "
+                                              "$DASK_SCHEDULER_ADDRESS or a local cluster)")
 
     def settings(self) -> dict:
         """The settings an interrupted run must be resumed with: all but :data:`HOW_TO_RUN`."""

@@ -185,3 +185,29 @@ def gradient_flow_figure(robot: str, out: str | Path, goal=(0.4, 0.0, 0.5)) -> P
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
+
+
+def value_benchmark(robots, out_dir, objects: int = 50, threads: int = 1) -> None:
+    """The ``value-benchmark`` command: Table 4.4, the cost-matrix inference time beside a plain
+    matmul of the same size, and each robot's gradient-flow figure, into ``out_dir``."""
+    out = Path(out_dir)
+    table_4_4(robots, out)
+    rows = []
+    for robot in robots:
+        r = inference_benchmark(robot, objects=objects, threads=threads)
+        rows.append([robot, objects, r["points"], r["cost_matrix_ms"],
+                     r["cost_matrix_p90_ms"], r["cost_matrix_cpu_ms"], r["matmul_ms"],
+                     r["matmul_cpu_ms"], r["ratio"], r["cpu_ratio"], r["threads"],
+                     r["load_1min"]])
+        print(f"{robot}: {r['points']}x{r['points']} DeLaN cost matrix, median "
+              f"{r['cost_matrix_ms']:.3f} ms (p90 {r['cost_matrix_p90_ms']:.3f} ms, CPU "
+              f"{r['cost_matrix_cpu_ms']:.3f} ms); plain "
+              f"{r['points'] ** 2}x{r['hidden']}x{r['hidden']} matmul {r['matmul_ms']:.3f} ms "
+              f"(CPU {r['matmul_cpu_ms']:.3f} ms): ratio "
+              f"{r['ratio']:.2f} ({r['cpu_ratio']:.2f} in CPU time), {r['threads']} threads, "
+              f"load {r['load_1min']:.1f}")
+        print(f"wrote {gradient_flow_figure(robot, out / f'gradient_flow_{robot}.png')}")
+    write_table(out / "inference", ["robot", "objects", "points", "median_ms", "p90_ms",
+                                    "cpu_median_ms", "matmul_median_ms", "matmul_cpu_median_ms",
+                                    "ratio", "cpu_ratio", "threads", "load_1min"], rows,
+                "DeLaN cost-matrix inference (CPU) beside a plain matmul of the same size")
