@@ -1,5 +1,5 @@
-import subprocess
-import sys
+import base64
+import re
 
 import numpy as np
 import pytest
@@ -155,40 +155,40 @@ def test_a_leg_is_abandoned_only_when_certainly_longer(panda, small_layouts):
     assert path_length(short.q) > 0.5 * length and len(short.q) < len(full.q)
 
 
-def test_plan_cli_and_replay(tmp_path, panda):
+def test_plan_cli_and_replay(tmp_path, panda, capsys):
     layout = random_layout(panda, 2, TABLETOP_BOX, np.random.default_rng(1))
     objects = tmp_path / "objects.yaml"
     layout.save(objects)
     out, html = tmp_path / "plan.npz", tmp_path / "replay.html"
-    subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
-                    "--objects", str(objects), "--sequencer", "delan", "--executor", "multi-ik",
-                    "--out", str(out), "--html", str(html)], check=True, capture_output=True)
+    assert _main(["plan", "--robot", "panda", "--objects", objects, "--sequencer", "delan",
+                  "--executor", "multi-ik", "--out", out, "--html", html], capsys)[0] == 0
     with np.load(out) as f:
         assert f["q"].shape[1] == 7 and f["targets"].shape == (5, 3)
         assert len(f["t"]) == len(f["q"]) and len(f["target_index"]) == 5
     text = html.read_text()
-    assert "<html" in text.lower() and len(text) > 10_000
+    assert "<html" in text.lower()
+    # the recorded scene (base64 msgpack): every target (picks, places, the depot last), the
+    # flange path and the collision layer
+    scene = b"".join(base64.b64decode(blob)
+                     for blob in re.findall(r"base64,([A-Za-z0-9+/=]+)", text))
+    for name in ("000_pick", "001_place", "002_pick", "003_place", "004_depot", "/path",
+                 "collision"):
+        assert name.encode() in scene, name
 
 
-def test_plan_cli_failures_write_nothing(tmp_path):
+def test_plan_cli_failures_write_nothing(tmp_path, capsys):
     objects = tmp_path / "objects.yaml"
     objects.write_text("objects:\n  - {pick: [0.5, 0.1, 0.3], place: [0.4, 0.2, 0.4]}\n"
                        "  - {pick: [1.9, 0.1, 0.3], place: [0.4, 0.2, 0.4]}\n")
     out = tmp_path / "plan.npz"
-    bad = subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
-                          "--objects", str(objects), "--executor", "jac-ik", "--out", str(out)],
-                         capture_output=True, text=True)
-    assert bad.returncode == 2 and "object 1 pick" in bad.stderr and not out.exists()
+    plan = ["plan", "--robot", "panda", "--objects", objects, "--out", out]
+    code, err = _main([*plan, "--executor", "jac-ik"], capsys)
+    assert code == 2 and "object 1 pick" in err and not out.exists()
     objects.write_text("objects:\n  - {pick: [0.5, 0.1, 0.3], place: [0.4, 0.2, 0.4]}\n")
-    budget = subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
-                             "--objects", str(objects), "--executor", "metric-ik",
-                             "--max-steps", "2", "--out", str(out)], capture_output=True, text=True)
-    assert budget.returncode == 1 and "target 0" in budget.stderr and not out.exists()
-    gains = subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
-                            "--objects", str(objects), "--executor", "metric-ik-sweep",
-                            "--w-rel-sweep", "3", "0", "--out", str(out)],
-                           capture_output=True, text=True)
-    assert gains.returncode == 2 and "--w-rel-sweep" in gains.stderr and not out.exists()
+    code, err = _main([*plan, "--executor", "metric-ik", "--max-steps", "2"], capsys)
+    assert code == 1 and "target 0" in err and not out.exists()
+    code, err = _main([*plan, "--executor", "metric-ik-sweep", "--w-rel-sweep", "3", "0"], capsys)
+    assert code == 2 and "--w-rel-sweep" in err and not out.exists()
 
 
 def test_shortest_layered_path_matches_brute_force():
@@ -303,3 +303,14 @@ def test_arrival_benchmark_measures_the_chosen_executor(tmp_path):
         float(row["metric-ik-sweep_arc_rad"]) / float(row["oracle_arc_rad"]))
     with pytest.raises(ValueError, match="executor"):
         run_arrival_benchmark(ArrivalConfig(robots=["panda"], executor="jac-ik"), tmp_path)
+
+
+def _main(argv, capsys) -> tuple[int, str]:
+    """``drake-pickplace ARGV`` in process: (exit code, stderr)."""
+    from drake_pickplace.cli import main
+
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as e:
+        code = e.code
+    return code, capsys.readouterr().err

@@ -148,20 +148,26 @@ def test_interrupted_run_with_other_settings_is_refused(tmp_path):
     (["--robot", "panda", "--pairs", "3", "--engine", "spark"],
      "--engine: invalid choice: 'spark'"),
 ])
-def test_dataset_bad_input(tmp_path, args, message):
+def _dataset_error(argv, capsys) -> str:
+    """``drake-pickplace dataset ARGV`` in process: it must exit 2; its stderr."""
+    from drake_pickplace.cli import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["dataset", *argv])
+    assert stop.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_dataset_bad_input(tmp_path, args, message, capsys):
     out = tmp_path / "bad.npz"
     start = time.time()
-    proc = subprocess.run([sys.executable, "-m", "drake_pickplace", "dataset", *args, "--out",
-                           str(out)], capture_output=True, text=True)
-    assert proc.returncode == 2 and message in proc.stderr
+    assert message in _dataset_error([*args, "--out", str(out)], capsys)
     assert not out.exists() and time.time() - start < 30
 
 
-def test_dataset_unwritable_output():
-    proc = subprocess.run([sys.executable, "-m", "drake_pickplace", "dataset", "--robot", "panda",
-                           "--pairs", "3", "--out", "/proc/nope/x.npz"], capture_output=True,
-                          text=True)
-    assert proc.returncode == 2 and "--out" in proc.stderr
+def test_dataset_unwritable_output(capsys):
+    assert "--out" in _dataset_error(["--robot", "panda", "--pairs", "3", "--out",
+                                      "/proc/nope/x.npz"], capsys)
 
 
 def test_periodic_equivalents_stay_in_limits_and_keep_fk(ur5e):

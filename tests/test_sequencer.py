@@ -156,19 +156,21 @@ def test_layout_bad_input(tmp_path, panda, text, message):
         load_layout(_write(tmp_path, text), panda)
 
 
-def test_sequence_cli_euclidean(tmp_path, panda):
+def test_sequence_cli_euclidean(tmp_path, panda, capsys):
+    from drake_pickplace.cli import main
+
     layout = random_layout(panda, 5, TABLETOP_BOX, np.random.default_rng(2))
     objects = tmp_path / "layout.yaml"
     layout.save(objects)
     out = tmp_path / "seq.json"
-    subprocess.run([sys.executable, "-m", "drake_pickplace", "sequence", "--robot", "panda",
-                    "--objects", str(objects), "--cost", "euclidean", "--out", str(out)],
-                   check=True, capture_output=True)
+    assert main(["sequence", "--robot", "panda", "--objects", str(objects), "--cost",
+                 "euclidean", "--out", str(out)]) == 0
     result = json.loads(out.read_text())
     assert sorted(result["order"]) == list(range(5))
     assert {"cost", "solve_time_s", "cost_time_s", "termination"} <= set(result)
     assert result["termination"] == "exact"
-    bad = subprocess.run([sys.executable, "-m", "drake_pickplace", "sequence", "--robot", "panda",
-                          "--objects", str(tmp_path / "missing.yaml"), "--cost", "euclidean",
-                          "--out", str(out)], capture_output=True, text=True)
-    assert bad.returncode == 2 and "missing.yaml" in bad.stderr
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        main(["sequence", "--robot", "panda", "--objects", str(tmp_path / "missing.yaml"),
+              "--cost", "euclidean", "--out", str(out)])
+    assert stop.value.code == 2 and "missing.yaml" in capsys.readouterr().err
