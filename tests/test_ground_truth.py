@@ -140,14 +140,6 @@ def test_interrupted_run_with_other_settings_is_refused(tmp_path):
         DatasetWriter(DatasetConfig("ur5e", 4, chunk_size=2, seed=5), out).run(workers=1)
 
 
-@pytest.mark.parametrize("args,message", [
-    (["--robot", "kuka", "--pairs", "3"], "--robot: invalid choice: 'kuka'"),
-    (["--robot", "panda", "--pairs", "0"], "must be at least 1"),
-    (["--robot", "panda", "--pairs", "nan"], "not an integer"),
-    (["--robot", "panda", "--pairs", "3", "--box", "moon"], "--box: invalid choice: 'moon'"),
-    (["--robot", "panda", "--pairs", "3", "--engine", "spark"],
-     "--engine: invalid choice: 'spark'"),
-])
 def _dataset_error(argv, capsys) -> str:
     """``drake-pickplace dataset ARGV`` in process: it must exit 2; its stderr."""
     from drake_pickplace.cli import main
@@ -158,6 +150,14 @@ def _dataset_error(argv, capsys) -> str:
     return capsys.readouterr().err
 
 
+@pytest.mark.parametrize("args,message", [
+    (["--robot", "kuka", "--pairs", "3"], "--robot: invalid choice: 'kuka'"),
+    (["--robot", "panda", "--pairs", "0"], "must be at least 1"),
+    (["--robot", "panda", "--pairs", "nan"], "not an integer"),
+    (["--robot", "panda", "--pairs", "3", "--box", "moon"], "--box: invalid choice: 'moon'"),
+    (["--robot", "panda", "--pairs", "3", "--engine", "spark"],
+     "--engine: invalid choice: 'spark'"),
+])
 def test_dataset_bad_input(tmp_path, args, message, capsys):
     out = tmp_path / "bad.npz"
     start = time.time()
