@@ -88,6 +88,7 @@ def test_dataset_resumes_refuses_other_settings_and_merges(tmp_path):
         CostToGoWriter(CostToGoConfig(robot="nope", samples=1), out)
 
 
+@pytest.mark.slow
 def test_cost_to_go_dataset_on_dask_matches_local(tmp_path):
     """The dataset command's engines, through ``main``: the same rows on a dask cluster."""
     pytest.importorskip("dask.distributed")

@@ -1,21 +1,29 @@
-"""The README's main demo runs end to end: every row succeeds, tables and the replay are written."""
+"""The main demo runs end to end: every row succeeds, tables and the replay are written."""
 
+import base64
 import csv
-import subprocess
-import sys
+import re
+
+import pytest
 
 from drake_pickplace.execution.executors import EXECUTORS
 
 
+@pytest.mark.slow
 def test_demo_writes_tables_and_replay_and_every_row_is_ok(tmp_path):
+    from drake_pickplace.cli import main
+
     out = tmp_path / "demo"
-    run = subprocess.run([sys.executable, "-m", "drake_pickplace", "demo", "--out-dir", str(out)],
-                         capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert main(["demo", "--out-dir", str(out)]) == 0
     for name in ("demo_table.csv", "demo_table.md", "layout.yaml", "plan_delan_metric_ik.npz"):
         assert (out / name).is_file(), name
     html = (out / "replay_delan_metric_ik.html").read_text()
-    assert "<html" in html.lower() and len(html) > 10_000
+    assert "<html" in html.lower()
+    # the recorded scene (base64 msgpack) holds all 21 targets, the depot last, and the path
+    scene = b"".join(base64.b64decode(blob)
+                     for blob in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))
+    for name in ("000_pick", "019_place", "020_depot", "/path"):
+        assert name.encode() in scene, name
     with open(out / "demo_table.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 * len(EXECUTORS)  # 2 sequencers x every executor

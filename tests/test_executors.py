@@ -250,6 +250,7 @@ def test_line_velocity_stays_on_the_line_inside_the_box():
 NEED_THE_RECOVERY = [("panda", "demo", 20), ("panda", 7, 3), ("ur5e", 5, 19)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robot_name,layout_index,target", NEED_THE_RECOVERY)
 def test_metric_ik_arrives_where_the_recovery_is_needed(robot_name, layout_index, target, request):
     from drake_pickplace.reports.benchmark import benchmark_layout

@@ -210,6 +210,7 @@ def test_every_controller_runs_eye_in_hand(controller):
     assert run.meta["within_joint_limits"] and set(run.meta["arm_events"]) == set(ARM_EVENTS)
 
 
+@pytest.mark.slow
 def test_servo_cli_eye_in_hand(tmp_path):
     out = tmp_path / "run.npz"
     proc = subprocess.run([sys.executable, "-m", "drake_rtvs", "servo", "--scene",
@@ -222,6 +223,7 @@ def test_servo_cli_eye_in_hand(tmp_path):
         assert K == 4 and f["q"].shape == (K + 1, 6) and f["X_WC"].shape == (K + 1, 4, 4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_rtvs_converges_eye_in_hand(seed):
     """The default loop with the camera on the Panda, starting 0.05 rad from joint 7's limit,

@@ -93,6 +93,7 @@ def test_dataset_small_run(tmp_path, ur5e):
     assert not (tmp_path / "ur5e.npz.parts").exists()
 
 
+@pytest.mark.slow
 def test_dataset_resumes_after_kill(tmp_path, panda):
     out = tmp_path / "gt.npz"
     cmd = [sys.executable, "-m", "drake_pickplace", "dataset", "--robot", "panda", "--pairs",
@@ -121,6 +122,7 @@ def test_dataset_resumes_after_kill(tmp_path, panda):
     np.testing.assert_allclose(resumed["arc_length"], load_dataset(clean)[0]["arc_length"])
 
 
+@pytest.mark.slow
 def test_dataset_on_dask_local_cluster(tmp_path, ur5e):
     pytest.importorskip("dask.distributed")
     out = tmp_path / "dask.npz"

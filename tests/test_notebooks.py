@@ -44,6 +44,7 @@ def test_the_committed_notebook_is_current_and_shows_its_figures(name):
     assert (NOTEBOOKS / name).stat().st_size < 1_000_000  # small images
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_notebook_runs(name, tmp_path, monkeypatch):
     monkeypatch.setenv("DRAKE_PLANNING_QUICK", "1")

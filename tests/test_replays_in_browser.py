@@ -47,6 +47,7 @@ def saturated_fraction(image: np.ndarray) -> float:
     return float(np.mean((hsv[..., 1] > 90) & (hsv[..., 2] > 50)))
 
 
+@pytest.mark.slow
 def test_pick_and_place_replay_shows_the_arm(tmp_path, panda):
     from drake_pickplace import get_box, plan_layout, random_layout, write_plan_html
 
@@ -58,6 +59,7 @@ def test_pick_and_place_replay_shows_the_arm(tmp_path, panda):
     assert content_fraction(image) > 0.03
 
 
+@pytest.mark.slow
 def test_servo_replay_shows_the_scene(tmp_path):
     from drake_rtvs import load_scene, write_run_html
     from drake_rtvs.se3 import apply_twist
@@ -73,6 +75,7 @@ def test_servo_replay_shows_the_scene(tmp_path):
     assert saturated_fraction(image) > 0.03  # the walls' photographs, not plain white boxes
 
 
+@pytest.mark.slow
 def test_eye_in_hand_replay_shows_the_arm(tmp_path):
     from drake_rtvs import load_scene, write_run_html
     from drake_rtvs.eye_in_hand import camera_kinematics

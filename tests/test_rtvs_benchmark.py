@@ -3,6 +3,7 @@
 import pytest
 
 
+@pytest.mark.slow
 def test_benchmark_writes_every_table(tmp_path):
     """A free-camera and an eye-in-hand scene, a 3-step budget: the tables, the figures and the
     eye-in-hand events table are written, the finished-run parts removed."""
@@ -25,6 +26,7 @@ def test_benchmark_writes_every_table(tmp_path):
         assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 4
 
 
+@pytest.mark.slow
 def test_noisy_rows_of_table_3_4_per_controller(tmp_path):
     """Any row can also run with actuation noise: Table 3.4 has one line per (row, sigma); a
     noisy row without its noise-free row is refused before any run."""
@@ -51,6 +53,7 @@ def test_noisy_rows_of_table_3_4_per_controller(tmp_path):
                                ("dfvs-two-view", 0.05, "0/1", "0/1")]
 
 
+@pytest.mark.slow
 def test_benchmark_resumes_from_finished_runs(tmp_path):
     from drake_rtvs.reports.benchmark import _resumable_runs
 

@@ -88,6 +88,7 @@ def _servo_gallery(seed: int):
     return run_servo(load_scene("gallery_easy"), ServoOptions(seed=seed, max_steps=1000))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_rtvs_converges_on_easy_scene(seed):
     """The default loop on three seeds, with a budget over twice the slowest measured (329, 392
@@ -105,6 +106,7 @@ def test_rtvs_converges_on_easy_scene(seed):
             np.testing.assert_array_equal(getattr(again, name), getattr(run, name))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_rtvs_converges_under_actuation_noise(seed):
     """The default loop (whitened DCEM, multi-view depth, a 0.02 s period) with sigma = 0.05
@@ -117,6 +119,7 @@ def test_rtvs_converges_under_actuation_noise(seed):
     assert np.all(np.abs(run.velocity[:, :3]) <= 0.5 + 1e-9)
 
 
+@pytest.mark.slow
 def test_servo_cli_with_replay_and_video(tmp_path):
     """DFVS through the CLI on gallery_easy (265 steps measured at seed 0: a budget of 600)."""
     import cv2
@@ -171,6 +174,7 @@ def test_controller_holds_its_twist_between_ticks():
     assert record[0] == 2  # ticks at t = 0 and 0.1
 
 
+@pytest.mark.slow
 def test_benchmark_on_two_scenes(tmp_path):
     from drake_rtvs.reports.benchmark import VARIANTS, run_benchmark
 

@@ -17,6 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CODE_PACKAGES = ("drake_base", "drake_pickplace", "drake_rtvs")
 DATA_PACKAGE, DATA_FOLDER = "drake_planning_models", "models"
+pytestmark = pytest.mark.slow  # builds a wheel and a virtual environment
 MAX_WHEEL_BYTES = 32_000_000  # models + datasets ~23 MB; with drake_models (17 MB) it would not fit
 
 
