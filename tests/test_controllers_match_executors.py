@@ -159,3 +159,28 @@ def test_value_ik_controller_steps_the_benchmark_leg(panda, case):
         assert counts["steps"] == 2 * settings.max_steps
     else:
         assert np.linalg.norm(panda.fk(path[-1]) - goals[0]) <= settings.tolerance
+
+
+def test_each_context_holds_its_own_leg(panda, delan):
+    """A cloned Context carries on from the same leg state; stepping one leaves the other."""
+    system = MetricIKController(panda)
+    goal = np.array([0.4, -0.2, 0.4])
+    fix = _metric_inputs(system, delan, goal)
+    context = system.CreateDefaultContext()
+    q = panda.nominal_q
+    for _ in range(3):
+        system.GetInputPort("measured_position").FixValue(context, q)
+        fix(context, q)
+        context.get_mutable_discrete_state().SetFrom(
+            system.EvalUniquePeriodicDiscreteUpdate(context))
+        q = q + system.GetOutputPort("commanded_velocity").Eval(context) * 0.02
+    clone = context.Clone()
+    assert system.leg(clone) is not system.leg(context)
+    assert system.leg(clone).step is system.leg(context).step  # the program is shared
+    for c in (context, clone):
+        system.GetInputPort("measured_position").FixValue(c, q)
+        fix(c, q)
+    first = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    assert system.leg(context).k == 4 and system.leg(clone).k == 3
+    second = system.EvalUniquePeriodicDiscreteUpdate(clone).get_vector().CopyToVector()
+    np.testing.assert_array_equal(first, second)
