@@ -79,6 +79,7 @@ def test_metric_ik_controller_under_simulator(panda):
     assert np.all(q >= panda.position_lower) and np.all(q <= panda.position_upper)
 
 
+@pytest.mark.slow
 def test_metric_ik_sweep_keeps_the_best_arriving_leg(ur5e, small_layouts):
     from drake_base.paths import path_length
     from drake_pickplace.execution.planning import ordered_targets

@@ -282,7 +282,7 @@ class MetricIkLeg:
             if len(solutions):
                 path = self.path
                 self.q_target = nearest_solution(solutions, q, lower, upper)
-                # the exact sum (the running one may differ in the last bits), as before
+                # the exact sum (the running one may differ in the last bits)
                 self._travelled = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
                 if self.rewind:
                     from_start = nearest_solution(solutions, path[0], lower, upper)
