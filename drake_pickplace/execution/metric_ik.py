@@ -44,6 +44,7 @@ import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
 from drake_base.robots import Robot
+from drake_pickplace.execution.legs import ExecutorSettings
 from drake_pickplace.ik.joint_space import nearest_solution
 
 #: Steps without a 1% gain in distance after which a leg counts as stalled.
@@ -55,11 +56,14 @@ CREEP_STEPS = 200
 
 @dataclass
 class MetricIkOptions:
-    dt: float = 0.02
-    w_rel: float = 3.0
-    tolerance: float = 1e-3  # m
-    max_steps: int = 3000
-    keep_pointing_down: bool = False
+    """One step's options; the defaults are the executors' (:class:`ExecutorSettings`, see
+    :meth:`from_settings`)."""
+
+    dt: float = ExecutorSettings.dt  # s
+    w_rel: float = ExecutorSettings.w_rel
+    tolerance: float = ExecutorSettings.tolerance  # m
+    max_steps: int = ExecutorSettings.max_steps
+    keep_pointing_down: bool = ExecutorSettings.keep_pointing_down
     orientation_weight: float = 1.0
 
     @classmethod
