@@ -9,6 +9,7 @@ Public API (stable; each name loads its module on first use)::
         plan_layout, Plan, EXECUTORS, ExecutorSettings, ExecutionError,
         ValueFunction, MetricIKController, build_metric_ik_diagram,   # Drake systems
         get_cost_to_go, CostToGoSolver, ValueIkController,   # V(q, x): beyond the thesis
+        build_value_ik_diagram,
         write_plan_html,     # Meshcat replay of a plan
     )
 """
@@ -31,6 +32,7 @@ _API = {
     "ValueFunction": "drake_pickplace.execution.systems",
     "MetricIKController": "drake_pickplace.execution.systems",
     "build_metric_ik_diagram": "drake_pickplace.execution.systems",
+    "build_value_ik_diagram": "drake_pickplace.execution.systems",
     "write_plan_html": "drake_pickplace.reports.replay",
     "get_cost_to_go": "drake_pickplace.learning.cost_to_go",
     "CostToGoSolver": "drake_pickplace.ik.refine",

@@ -184,3 +184,31 @@ def test_each_context_holds_its_own_leg(panda, delan):
     assert system.leg(context).k == 4 and system.leg(clone).k == 3
     second = system.EvalUniquePeriodicDiscreteUpdate(clone).get_vector().CopyToVector()
     np.testing.assert_array_equal(first, second)
+
+
+def test_value_ik_diagram_arrives_where_the_benchmark_leg_ends(panda):
+    """The public Diagram under the Simulator ends on the benchmark leg's end configuration
+    (the same leg object; the continuous integrator differs from the benchmark's sum only in
+    rounding), the lookahead included."""
+    from pydrake.systems.analysis import Simulator
+
+    from drake_pickplace.execution.systems import build_value_ik_diagram
+    from drake_pickplace.execution.value_ik import HANDOVER, run_value_leg
+    from drake_pickplace.learning.cost_to_go import get_cost_to_go
+    from drake_pickplace.tasks import TaskBox
+
+    goals = TaskBox("near", (0.35, -0.2, 0.3), (0.55, 0.2, 0.5)).sample(2, np.random.default_rng(5))
+    settings = ExecutorSettings()
+    step = MetricIkStep(panda, MetricIkOptions.from_settings(settings))
+    path, counts = run_value_leg(step, get_cost_to_go("panda"), panda.nominal_q, goals[0],
+                                 settings, HANDOVER, goals[1:])
+    diagram = build_value_ik_diagram(panda, goals[0], next_goal=goals[1])
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(settings.dt * (len(path) + 5))
+    context = simulator.get_context()
+    controller = diagram.GetSubsystemByName("controller")
+    leg = controller.leg(controller.GetMyContextFromRoot(context))
+    assert leg.done and counts["lookahead"] and leg.lookahead
+    q = diagram.GetOutputPort("q").Eval(context)
+    np.testing.assert_allclose(q, path[-1], atol=1e-6)
+    assert np.linalg.norm(panda.fk(q) - goals[0]) <= settings.tolerance

@@ -221,6 +221,40 @@ class ValueIkController(LeafSystem):
             np.zeros_like(q) if qd is None else qd)
 
 
+def _arm_loop(builder, robot, controller, goal, q0):
+    """The velocity-controlled arm (``joint_integrator``, from ``q0`` or the nominal
+    configuration) and the constant ``goal`` around ``controller``; exports ``q``."""
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator
+
+    integrator = builder.AddNamedSystem("joint_integrator", Integrator(robot.num_positions))
+    integrator.set_default_integral_value(robot.nominal_q if q0 is None
+                                          else np.asarray(q0, float))
+    goal_source = builder.AddNamedSystem("goal", ConstantVectorSource(np.asarray(goal, float)))
+    builder.Connect(controller.GetOutputPort("commanded_velocity"), integrator.get_input_port())
+    builder.Connect(integrator.get_output_port(), controller.GetInputPort("measured_position"))
+    builder.Connect(goal_source.get_output_port(), controller.GetInputPort("goal"))
+    builder.ExportOutput(integrator.get_output_port(), "q")
+    return integrator, goal_source
+
+
+def _add_visualizer(builder, robot, integrator, meshcat) -> None:
+    from pydrake.geometry import MeshcatVisualizer, SceneGraph
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    plant = MultibodyPlant(0.0)
+    plant.set_name("plant")
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    robot.add_to_plant(plant, scene_graph)
+    plant.Finalize()
+    to_pose = builder.AddNamedSystem("arm_pose", MultibodyPositionToGeometryPose(plant))
+    builder.Connect(integrator.get_output_port(), to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(),
+                    scene_graph.get_source_pose_port(plant.get_source_id()))
+    MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+
+
 def build_metric_ik_diagram(robot, cost, goal: np.ndarray, *, q0: np.ndarray | None = None,
                             options=None, meshcat=None, settings=None):
     """The metric-IK loop as a Diagram: ``controller`` (:class:`MetricIKController`), ``value``
@@ -230,40 +264,41 @@ def build_metric_ik_diagram(robot, cost, goal: np.ndarray, *, q0: np.ndarray | N
     :class:`MetricIKController` (the benchmark's executor settings by default, stall recovery
     included). Exported outputs: ``q`` (joint positions)
     and ``flange_position``; reach parts with ``GetSubsystemByName``."""
-    from pydrake.multibody.plant import MultibodyPlant
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
     builder = DiagramBuilder()
     controller = builder.AddNamedSystem("controller", MetricIKController(robot, options,
                                                                       settings=settings))
     value = builder.AddNamedSystem("value", ValueFunction(cost))
-    integrator = builder.AddNamedSystem("joint_integrator", Integrator(robot.num_positions))
-    integrator.set_default_integral_value(robot.nominal_q if q0 is None
-                                          else np.asarray(q0, float))
-    goal_source = builder.AddNamedSystem("goal", ConstantVectorSource(np.asarray(goal, float)))
-    builder.Connect(controller.GetOutputPort("commanded_velocity"), integrator.get_input_port())
-    builder.Connect(integrator.get_output_port(), controller.GetInputPort("measured_position"))
-    builder.Connect(goal_source.get_output_port(), controller.GetInputPort("goal"))
+    integrator, goal_source = _arm_loop(builder, robot, controller, goal, q0)
     builder.Connect(goal_source.get_output_port(), value.GetInputPort("goal"))
     builder.Connect(controller.GetOutputPort("flange_position"), value.GetInputPort("position"))
     builder.Connect(value.GetOutputPort("metric"), controller.GetInputPort("metric"))
     builder.Connect(value.GetOutputPort("error"), controller.GetInputPort("error"))
-    builder.ExportOutput(integrator.get_output_port(), "q")
     builder.ExportOutput(controller.GetOutputPort("flange_position"), "flange_position")
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, SceneGraph
-        from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+        _add_visualizer(builder, robot, integrator, meshcat)
+    return builder.Build()
 
-        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-        plant = MultibodyPlant(0.0)
-        plant.set_name("plant")
-        plant.RegisterAsSourceForSceneGraph(scene_graph)
-        robot.add_to_plant(plant, scene_graph)
-        plant.Finalize()
-        to_pose = builder.AddNamedSystem("arm_pose", MultibodyPositionToGeometryPose(plant))
-        builder.Connect(integrator.get_output_port(), to_pose.get_input_port())
-        builder.Connect(to_pose.get_output_port(),
-                        scene_graph.get_source_pose_port(plant.get_source_id()))
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+
+def build_value_ik_diagram(robot, goal: np.ndarray, *, next_goal: np.ndarray | None = None,
+                           q0: np.ndarray | None = None, cost_to_go=None, settings=None,
+                           handover: float | None = None, meshcat=None):
+    """The value-ik loop as a Diagram: ``controller`` (:class:`ValueIkController`, the shipped
+    cost-to-go network of ``robot`` by default), ``joint_integrator`` (a velocity-controlled
+    arm from ``q0``, the nominal configuration by default), ``goal`` and, with ``next_goal``,
+    ``next_goal`` (the lookahead); with ``meshcat`` also a visualiser. Exported output: ``q``."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    builder = DiagramBuilder()
+    controller = builder.AddNamedSystem(
+        "controller", ValueIkController(robot, cost_to_go, settings, handover=handover))
+    integrator, _ = _arm_loop(builder, robot, controller, goal, q0)
+    if next_goal is not None:
+        ahead = builder.AddNamedSystem("next_goal",
+                                       ConstantVectorSource(np.asarray(next_goal, float)))
+        builder.Connect(ahead.get_output_port(), controller.GetInputPort("next_goal"))
+    if meshcat is not None:
+        _add_visualizer(builder, robot, integrator, meshcat)
     return builder.Build()
