@@ -7,14 +7,13 @@ import pytest
 import torch
 
 from drake_pickplace.execution.legs import ExecutorSettings
-from drake_pickplace.ground_truth.cost_to_go import (
+from drake_pickplace.ground_truth.cost_to_go_dataset import (
     CostToGoConfig,
-    CostToGoSolver,
     CostToGoWriter,
     load_cost_to_go_dataset,
-    rank_candidates,
 )
-from drake_pickplace.ground_truth.task_space import TaskBox
+from drake_pickplace.ik.joint_space import rank_candidates
+from drake_pickplace.ik.refine import CostToGoSolver
 from drake_pickplace.learning.cost_to_go import (
     CostToGoTrainConfig,
     get_cost_to_go,
@@ -28,6 +27,7 @@ from drake_pickplace.sequencing.value_order import (
     neighbours,
     order_score,
 )
+from drake_pickplace.tasks import TaskBox
 
 NEAR_BOX = TaskBox("near", (0.35, -0.2, 0.3), (0.55, 0.2, 0.5))
 
@@ -70,7 +70,7 @@ def test_dataset_resumes_refuses_other_settings_and_merges(tmp_path):
     out = tmp_path / "ctg.npz"
     writer = CostToGoWriter(config, out)
     writer._prepare_parts()
-    from drake_pickplace.ground_truth.cost_to_go import _run_chunk
+    from drake_pickplace.ground_truth.cost_to_go_dataset import _run_chunk
 
     _run_chunk(config, 0, str(writer.chunk_path(0)))
     first = dict(np.load(writer.chunk_path(0)))
@@ -86,6 +86,25 @@ def test_dataset_resumes_refuses_other_settings_and_merges(tmp_path):
         CostToGoWriter(config, tmp_path / "x.txt")
     with pytest.raises(ValueError, match="unknown robot"):
         CostToGoWriter(CostToGoConfig(robot="nope", samples=1), out)
+
+
+@pytest.mark.slow
+def test_cost_to_go_dataset_on_dask_matches_local(tmp_path):
+    """The dataset command's engines, through ``main``: the same rows on a dask cluster."""
+    pytest.importorskip("dask.distributed")
+    from drake_pickplace.cli import main
+
+    common = ["cost-to-go-dataset", "--robot", "ur5e", "--samples", "4",
+              "--configurations-per-target", "2", "--ik-starts", "6", "--chunk-size", "2"]
+    assert main([*common, "--out", str(tmp_path / "local.npz"), "--workers", "1"]) == 0
+    assert main([*common, "--out", str(tmp_path / "dask.npz"), "--workers", "2",
+                 "--engine", "dask"]) == 0
+    local, local_meta = load_cost_to_go_dataset(tmp_path / "local.npz")
+    dask, dask_meta = load_cost_to_go_dataset(tmp_path / "dask.npz")
+    for name in ("q", "x", "value", "q_star", "success"):
+        np.testing.assert_array_equal(dask[name], local[name])
+    assert dask_meta["sampled_targets"] == local_meta["sampled_targets"] >= 2
+    assert dask_meta["solved"] == 4
 
 
 def test_training_is_deterministic_and_numpy_matches_torch(tmp_path):
@@ -132,7 +151,7 @@ def test_shipped_network_reproduces_its_heldout_metrics(robot_name):
     value, _ = cost.predict(data["q"], data["x"])
     rel = np.abs(value - data["value"]) / data["value"]
     assert np.median(rel) == pytest.approx(heldout["median_relative"], rel=1e-3)
-    assert np.median(rel) < 0.15  # a regression bound; the issue's target is 3% (see README)
+    assert np.median(rel) < 0.15  # a regression bound (the corrected V below meets 0.03)
 
 
 @pytest.mark.parametrize("robot_name", ["panda", "ur5e"])
@@ -163,19 +182,22 @@ def test_value_ik_controller_step(panda):
     system.GetInputPort("measured_position").FixValue(context, q)
     system.GetInputPort("goal").FixValue(context, goal)
     np.testing.assert_array_equal(system.GetOutputPort("commanded_velocity").Eval(context), 0.0)
-    update = system.EvalUniquePeriodicDiscreteUpdate(context)
-    qd = update.get_vector(0).CopyToVector()
-    held = update.get_vector(1).CopyToVector()
-    n = panda.num_positions
-    assert held[-1] == 1.0 and np.linalg.norm(panda.fk(held[:n]) - goal) < 1e-6  # corrected
-    np.testing.assert_array_equal(held[n:n + 3], goal)
+    assert system.leg(context) is None
+    qd = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector()
+    leg = system.leg(context)
+    held = leg.q_target
+    assert not leg.fallback and np.linalg.norm(panda.fk(held) - goal) < 1e-6  # corrected
+    np.testing.assert_array_equal(leg.x_goal, goal)
     assert np.all(np.abs(qd) <= panda.acceleration_limit * 0.02 + 1e-9)  # from rest
-    direction = (held[:n] - q) / np.linalg.norm(held[:n] - q)
+    direction = (held - q) / np.linalg.norm(held - q)
     # Along the straight line to the solution, even when the acceleration bounds bind.
     assert np.dot(qd / np.linalg.norm(qd), direction) > 1 - 1e-9
-    system.GetInputPort("goal").FixValue(context, panda.fk(q))  # at the goal: hold still
-    qd = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
+    still = system.CreateDefaultContext()
+    system.GetInputPort("measured_position").FixValue(still, q)
+    system.GetInputPort("goal").FixValue(still, panda.fk(q))  # at the goal: hold still
+    qd = system.EvalUniquePeriodicDiscreteUpdate(still).get_vector().CopyToVector()
     np.testing.assert_array_equal(qd, 0.0)
+    assert system.leg(still) is None
 
 
 class _PointCost:
@@ -187,7 +209,7 @@ class _PointCost:
 
 
 def test_value_order_search_is_deterministic_and_never_worse():
-    from drake_pickplace.sequencing.layout import Layout
+    from drake_pickplace.tasks import Layout
 
     rng = np.random.default_rng(2)
     layout = Layout(np.zeros(3), np.zeros(3), rng.uniform(-1, 1, (6, 3)),
@@ -209,7 +231,7 @@ def test_value_order_search_is_deterministic_and_never_worse():
 
 def test_value_sequencer_plan(tmp_path, ur5e):
     from drake_pickplace.execution.planning import plan_layout
-    from drake_pickplace.sequencing.layout import random_layout
+    from drake_pickplace.tasks import random_layout
 
     layout = random_layout(ur5e, 3, NEAR_BOX, np.random.default_rng(4))
     plan = plan_layout(ur5e, layout, "value", "value-ik")
@@ -269,25 +291,30 @@ def test_value_ik_controller_looks_ahead_with_next_goal(panda):
     from drake_pickplace.execution.value_ik import lookahead_solution
 
     system = ValueIkController(panda)
-    context = system.CreateDefaultContext()
     q = panda.nominal_q
     goals = NEAR_BOX.sample(2, np.random.default_rng(5))
-    system.GetInputPort("measured_position").FixValue(context, q)
-    system.GetInputPort("goal").FixValue(context, goals[0])
-    alone = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(1).CopyToVector()
-    system.GetInputPort("next_goal").FixValue(context, goals[1])
-    ahead = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector(1).CopyToVector()
-    n = panda.num_positions
-    expected, _ = lookahead_solution(panda, get_cost_to_go("panda"), q, goals, alone[:n],
+
+    def held(next_goal=None):
+        context = system.CreateDefaultContext()
+        system.GetInputPort("measured_position").FixValue(context, q)
+        system.GetInputPort("goal").FixValue(context, goals[0])
+        if next_goal is not None:
+            system.GetInputPort("next_goal").FixValue(context, next_goal)
+        system.EvalUniquePeriodicDiscreteUpdate(context)
+        return system.leg(context)
+
+    alone, ahead = held(), held(goals[1])
+    expected, _ = lookahead_solution(panda, get_cost_to_go("panda"), q, goals, alone.q_target,
                                      ExecutorSettings())
-    np.testing.assert_allclose(ahead[:n], expected, atol=1e-9)
-    assert np.linalg.norm(ahead[:n] - alone[:n]) > 1e-3  # the next goal moved this leg's end
-    assert np.linalg.norm(panda.fk(ahead[:n]) - goals[0]) < 1e-6
+    np.testing.assert_allclose(ahead.q_target, expected, atol=1e-9)
+    assert ahead.lookahead and not alone.lookahead
+    assert np.linalg.norm(ahead.q_target - alone.q_target) > 1e-3  # the next goal moved its end
+    assert np.linalg.norm(panda.fk(ahead.q_target) - goals[0]) < 1e-6
 
 
 @pytest.mark.parametrize("robot_name", ["panda", "ur5e"])
 def test_corrected_value_on_heldout_samples(robot_name, request):
-    """value-ik's V (network q* + exact correction) on 40 held-out rows: the issue's 3% median
+    """value-ik's V (network q* + exact correction) on 40 held-out rows: a median below 0.03
     (measured on 1,000 rows: 0.00% for both robots, ``benchmarks/cost_to_go_heldout.py``)."""
     from drake_base.packages import MODELS_DIR
     from drake_pickplace.execution.value_ik import corrected_value

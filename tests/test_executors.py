@@ -1,5 +1,5 @@
-import subprocess
-import sys
+import base64
+import re
 
 import numpy as np
 import pytest
@@ -10,9 +10,8 @@ from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings
 from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep, run_leg
 from drake_pickplace.execution.planning import plan_layout
 from drake_pickplace.execution.systems import build_metric_ik_diagram
-from drake_pickplace.ground_truth.task_space import TABLETOP_BOX, TaskBox
 from drake_pickplace.learning.value_functions import get_cost
-from drake_pickplace.sequencing.layout import random_layout
+from drake_pickplace.tasks import TABLETOP_BOX, TaskBox, random_layout
 
 #: A small layout well inside both arms' reach: the reactive executors can fail on hard legs
 #: (the benchmark counts those); here every executor must produce a valid plan.
@@ -80,6 +79,7 @@ def test_metric_ik_controller_under_simulator(panda):
     assert np.all(q >= panda.position_lower) and np.all(q <= panda.position_upper)
 
 
+@pytest.mark.slow
 def test_metric_ik_sweep_keeps_the_best_arriving_leg(ur5e, small_layouts):
     from drake_base.paths import path_length
     from drake_pickplace.execution.planning import ordered_targets
@@ -156,40 +156,40 @@ def test_a_leg_is_abandoned_only_when_certainly_longer(panda, small_layouts):
     assert path_length(short.q) > 0.5 * length and len(short.q) < len(full.q)
 
 
-def test_plan_cli_and_replay(tmp_path, panda):
+def test_plan_cli_and_replay(tmp_path, panda, capsys):
     layout = random_layout(panda, 2, TABLETOP_BOX, np.random.default_rng(1))
     objects = tmp_path / "objects.yaml"
     layout.save(objects)
     out, html = tmp_path / "plan.npz", tmp_path / "replay.html"
-    subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
-                    "--objects", str(objects), "--sequencer", "delan", "--executor", "multi-ik",
-                    "--out", str(out), "--html", str(html)], check=True, capture_output=True)
+    assert _main(["plan", "--robot", "panda", "--objects", objects, "--sequencer", "delan",
+                  "--executor", "multi-ik", "--out", out, "--html", html], capsys)[0] == 0
     with np.load(out) as f:
         assert f["q"].shape[1] == 7 and f["targets"].shape == (5, 3)
         assert len(f["t"]) == len(f["q"]) and len(f["target_index"]) == 5
     text = html.read_text()
-    assert "<html" in text.lower() and len(text) > 10_000
+    assert "<html" in text.lower()
+    # the recorded scene (base64 msgpack): every target (picks, places, the depot last), the
+    # flange path and the collision layer
+    scene = b"".join(base64.b64decode(blob)
+                     for blob in re.findall(r"base64,([A-Za-z0-9+/=]+)", text))
+    for name in ("000_pick", "001_place", "002_pick", "003_place", "004_depot", "/path",
+                 "collision"):
+        assert name.encode() in scene, name
 
 
-def test_plan_cli_failures_write_nothing(tmp_path):
+def test_plan_cli_failures_write_nothing(tmp_path, capsys):
     objects = tmp_path / "objects.yaml"
     objects.write_text("objects:\n  - {pick: [0.5, 0.1, 0.3], place: [0.4, 0.2, 0.4]}\n"
                        "  - {pick: [1.9, 0.1, 0.3], place: [0.4, 0.2, 0.4]}\n")
     out = tmp_path / "plan.npz"
-    bad = subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
-                          "--objects", str(objects), "--executor", "jac-ik", "--out", str(out)],
-                         capture_output=True, text=True)
-    assert bad.returncode == 2 and "object 1 pick" in bad.stderr and not out.exists()
+    plan = ["plan", "--robot", "panda", "--objects", objects, "--out", out]
+    code, err = _main([*plan, "--executor", "jac-ik"], capsys)
+    assert code == 2 and "object 1 pick" in err and not out.exists()
     objects.write_text("objects:\n  - {pick: [0.5, 0.1, 0.3], place: [0.4, 0.2, 0.4]}\n")
-    budget = subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
-                             "--objects", str(objects), "--executor", "metric-ik",
-                             "--max-steps", "2", "--out", str(out)], capture_output=True, text=True)
-    assert budget.returncode == 1 and "target 0" in budget.stderr and not out.exists()
-    gains = subprocess.run([sys.executable, "-m", "drake_pickplace", "plan", "--robot", "panda",
-                            "--objects", str(objects), "--executor", "metric-ik-sweep",
-                            "--w-rel-sweep", "3", "0", "--out", str(out)],
-                           capture_output=True, text=True)
-    assert gains.returncode == 2 and "--w-rel-sweep" in gains.stderr and not out.exists()
+    code, err = _main([*plan, "--executor", "metric-ik", "--max-steps", "2"], capsys)
+    assert code == 1 and "target 0" in err and not out.exists()
+    code, err = _main([*plan, "--executor", "metric-ik-sweep", "--w-rel-sweep", "3", "0"], capsys)
+    assert code == 2 and "--w-rel-sweep" in err and not out.exists()
 
 
 def test_shortest_layered_path_matches_brute_force():
@@ -245,16 +245,17 @@ def test_line_velocity_stays_on_the_line_inside_the_box():
     np.testing.assert_allclose(v, [0.7, -0.8, 0.2])
 
 
-#: Layouts where metric IK used to miss a target (issue 13): the README demo's depot return on
-#: the Panda, and benchmark layouts (seed box, 10 objects, seed 0) that crept along a joint limit
-#: or near a singular configuration until the step budget ran out.
-USED_TO_FAIL = [("panda", "demo", 20), ("panda", 7, 3), ("ur5e", 5, 19)]
+#: Layouts where metric IK without the stall recovery misses a target: the README demo's depot
+#: return on the Panda, and benchmark layouts (seed box, 10 objects, seed 0) that creep along a
+#: joint limit or near a singular configuration until the step budget runs out.
+NEED_THE_RECOVERY = [("panda", "demo", 20), ("panda", 7, 3), ("ur5e", 5, 19)]
 
 
-@pytest.mark.parametrize("robot_name,layout_index,target", USED_TO_FAIL)
-def test_metric_ik_arrives_where_it_used_to_fail(robot_name, layout_index, target, request):
-    from drake_pickplace.ground_truth.task_space import SEED_BOX
+@pytest.mark.slow
+@pytest.mark.parametrize("robot_name,layout_index,target", NEED_THE_RECOVERY)
+def test_metric_ik_arrives_where_the_recovery_is_needed(robot_name, layout_index, target, request):
     from drake_pickplace.reports.benchmark import benchmark_layout
+    from drake_pickplace.tasks import SEED_BOX
 
     robot = request.getfixturevalue(robot_name)
     if layout_index == "demo":
@@ -277,8 +278,7 @@ def test_ik_solutions_near_the_base_axis(panda):
     """A reachable point 3.6 cm from the Panda's base axis (in a 50-object benchmark layout):
     the first 24 starts of the executors' seeding find no solution there, the further rounds do;
     without them (``max_start_factor=1``) the target would count as unreachable."""
-    from drake_pickplace.execution.ik_based import ik_solutions_for
-    from drake_pickplace.ground_truth.ik_solutions import IkSolutions
+    from drake_pickplace.ik.solutions import IkSolutions, ik_solutions_for
 
     x = np.array([0.0175, -0.0318, 0.2628])
     solutions = ik_solutions_for(panda, x, ExecutorSettings())
@@ -305,3 +305,14 @@ def test_arrival_benchmark_measures_the_chosen_executor(tmp_path):
         float(row["metric-ik-sweep_arc_rad"]) / float(row["oracle_arc_rad"]))
     with pytest.raises(ValueError, match="executor"):
         run_arrival_benchmark(ArrivalConfig(robots=["panda"], executor="jac-ik"), tmp_path)
+
+
+def _main(argv, capsys) -> tuple[int, str]:
+    """``drake-pickplace ARGV`` in process: (exit code, stderr)."""
+    from drake_pickplace.cli import main
+
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as e:
+        code = e.code
+    return code, capsys.readouterr().err

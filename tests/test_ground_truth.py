@@ -8,12 +8,10 @@ import numpy as np
 import pytest
 
 from drake_base.paths import linear_path
-from drake_pickplace.ground_truth.arc_length import (
-    ArcLengthSolver,
-    nearest_equivalent,
-)
+from drake_pickplace.ground_truth.arc_length import ArcLengthSolver
 from drake_pickplace.ground_truth.dataset import DatasetConfig, DatasetWriter, load_dataset
-from drake_pickplace.ground_truth.task_space import SEED_BOX
+from drake_pickplace.ik.joint_space import nearest_equivalent
+from drake_pickplace.tasks import SEED_BOX
 
 
 @pytest.fixture(scope="module")
@@ -95,6 +93,7 @@ def test_dataset_small_run(tmp_path, ur5e):
     assert not (tmp_path / "ur5e.npz.parts").exists()
 
 
+@pytest.mark.slow
 def test_dataset_resumes_after_kill(tmp_path, panda):
     out = tmp_path / "gt.npz"
     cmd = [sys.executable, "-m", "drake_pickplace", "dataset", "--robot", "panda", "--pairs",
@@ -123,6 +122,7 @@ def test_dataset_resumes_after_kill(tmp_path, panda):
     np.testing.assert_allclose(resumed["arc_length"], load_dataset(clean)[0]["arc_length"])
 
 
+@pytest.mark.slow
 def test_dataset_on_dask_local_cluster(tmp_path, ur5e):
     pytest.importorskip("dask.distributed")
     out = tmp_path / "dask.npz"
@@ -142,6 +142,16 @@ def test_interrupted_run_with_other_settings_is_refused(tmp_path):
         DatasetWriter(DatasetConfig("ur5e", 4, chunk_size=2, seed=5), out).run(workers=1)
 
 
+def _dataset_error(argv, capsys) -> str:
+    """``drake-pickplace dataset ARGV`` in process: it must exit 2; its stderr."""
+    from drake_pickplace.cli import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["dataset", *argv])
+    assert stop.value.code == 2
+    return capsys.readouterr().err
+
+
 @pytest.mark.parametrize("args,message", [
     (["--robot", "kuka", "--pairs", "3"], "--robot: invalid choice: 'kuka'"),
     (["--robot", "panda", "--pairs", "0"], "must be at least 1"),
@@ -150,24 +160,20 @@ def test_interrupted_run_with_other_settings_is_refused(tmp_path):
     (["--robot", "panda", "--pairs", "3", "--engine", "spark"],
      "--engine: invalid choice: 'spark'"),
 ])
-def test_dataset_bad_input(tmp_path, args, message):
+def test_dataset_bad_input(tmp_path, args, message, capsys):
     out = tmp_path / "bad.npz"
     start = time.time()
-    proc = subprocess.run([sys.executable, "-m", "drake_pickplace", "dataset", *args, "--out",
-                           str(out)], capture_output=True, text=True)
-    assert proc.returncode == 2 and message in proc.stderr
+    assert message in _dataset_error([*args, "--out", str(out)], capsys)
     assert not out.exists() and time.time() - start < 30
 
 
-def test_dataset_unwritable_output():
-    proc = subprocess.run([sys.executable, "-m", "drake_pickplace", "dataset", "--robot", "panda",
-                           "--pairs", "3", "--out", "/proc/nope/x.npz"], capture_output=True,
-                          text=True)
-    assert proc.returncode == 2 and "--out" in proc.stderr
+def test_dataset_unwritable_output(capsys):
+    assert "--out" in _dataset_error(["--robot", "panda", "--pairs", "3", "--out",
+                                      "/proc/nope/x.npz"], capsys)
 
 
 def test_periodic_equivalents_stay_in_limits_and_keep_fk(ur5e):
-    from drake_pickplace.ground_truth.arc_length import periodic_equivalents
+    from drake_pickplace.ik.joint_space import periodic_equivalents
 
     q = ur5e.random_configurations(2, np.random.default_rng(0))
     variants = periodic_equivalents(q, ur5e.position_lower, ur5e.position_upper)

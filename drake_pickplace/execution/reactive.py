@@ -18,9 +18,9 @@ from pydrake.multibody.inverse_kinematics import (
 
 from drake_base.paths import path_length
 from drake_base.robots import Robot
-from drake_pickplace.execution.ik_based import ik_solutions_for
 from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, Legs
 from drake_pickplace.execution.metric_ik import LegResult, MetricIkOptions, MetricIkStep, run_leg
+from drake_pickplace.ik.solutions import ik_solutions_for
 
 #: Differential IK's commanded flange speed is capped here (m/s).
 MAX_FLANGE_SPEED = 1.0
@@ -58,12 +58,8 @@ def metric_ik_sweep(robot: Robot, q0, targets, settings: ExecutorSettings, metri
     if settings.w_rel <= 0:
         raise ValueError(f"w_rel: must be positive, got {settings.w_rel}")
 
-    def options(w: float) -> MetricIkOptions:
-        return MetricIkOptions(dt=settings.dt, w_rel=w, tolerance=settings.tolerance,
-                               max_steps=settings.max_steps,
-                               keep_pointing_down=settings.keep_pointing_down)
-
-    steps = {w: MetricIkStep(robot, options(w)) for w in {*gains, settings.w_rel}}
+    steps = {w: MetricIkStep(robot, MetricIkOptions.from_settings(settings, w))
+             for w in {*gains, settings.w_rel}}
     rollouts: dict[tuple, tuple[float, LegResult, float]] = {}
 
     def solutions(goal: np.ndarray) -> np.ndarray:

@@ -13,43 +13,43 @@ cluster).
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import shutil
 from collections.abc import Iterable
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
 from drake_base.atomic_io import save_npz
-from drake_base.chunked_output import ChunkedOutput
+from drake_base.chunked_output import ChunkedOutput, load_chunked
+from drake_base.cli_options import option
+from drake_base.cli_support import positive_int
 from drake_base.parallel import (
     ENGINES,  # noqa: F401 - the engines, importable from here too
-    WorkersLost,
-    check_engine,
-    run_jobs,
 )
-from drake_base.progress import progress_bar
 from drake_base.robots import get_robot, known_robots
-from drake_base.versions import package_versions
-from drake_pickplace.ground_truth.arc_length import SOLVERS, ArcLengthSolver
-from drake_pickplace.ground_truth.task_space import BOXES, get_box
+from drake_pickplace.cache import CACHE
+from drake_pickplace.ground_truth.arc_length import ArcLengthSolver
+from drake_pickplace.ik.solvers import SOLVERS
+from drake_pickplace.tasks import BOXES, get_box
 
 ARRAYS = ("x_start", "x_goal", "q_start", "q_goal", "arc_length", "success", "status")
 
 
 @dataclass(frozen=True)
 class DatasetConfig:
-    robot: str
-    pairs: int
-    box: str = "seed"
-    starts: int = 4
-    ik_seeds: int = 128
-    solver: str = "snopt"
-    seed: int = 0
-    chunk_size: int = 50
+    """The settings of an arc-length dataset (the ``dataset`` command's flags)."""
+
+    robot: str = option(help="a robot from models/robots.yaml", choices=known_robots)
+    pairs: int = option(help="number of start-goal pairs to solve", type=positive_int)
+    box: str = option("seed", help="task-space box the end points are drawn from",
+                      choices=lambda: list(BOXES))
+    starts: int = option(4, help="solver starts per pair", type=positive_int)
+    ik_seeds: int = option(128, help="random IK seeds per end point that the starts are drawn "
+                                     "from", type=positive_int)
+    solver: str = option("snopt", help="nonlinear solver", choices=SOLVERS)
+    seed: int = option(0, help="seed of the sampled points and starts")
+    chunk_size: int = option(50, help="pairs per resumable unit of work", type=positive_int)
 
     def validate(self) -> None:
         if self.robot not in known_robots():
@@ -71,15 +71,10 @@ class DatasetConfig:
         return min(self.chunk_size, self.pairs - chunk * self.chunk_size)
 
 
-_SOLVER_CACHE: dict[tuple, ArcLengthSolver] = {}
-
-
 def _solver_for(config: DatasetConfig, chunk: int) -> ArcLengthSolver:
     key = (config.robot, config.solver, config.starts, config.ik_seeds)
-    if key not in _SOLVER_CACHE:
-        _SOLVER_CACHE[key] = ArcLengthSolver(get_robot(config.robot), config.solver,
-                                             config.starts, config.ik_seeds)
-    solver = _SOLVER_CACHE[key]
+    solver = CACHE.get("arc_length_solvers", key, lambda: ArcLengthSolver(
+        get_robot(config.robot), config.solver, config.starts, config.ik_seeds))
     solver.reseed([config.seed, chunk, 1])  # IK seeds, per chunk
     return solver
 
@@ -136,60 +131,37 @@ class DatasetWriter(ChunkedOutput):
     """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``."""
 
     config: DatasetConfig
+    #: the settings' dataclass (the command line builds it from its flags)
+    config_type = DatasetConfig
+    arrays = ARRAYS
+    counts = ("sampled_points", "unreachable_points")
+    unit = "pair"
 
-    def run(self, workers: int | None = None, engine: str = "local",
-            scheduler: str | None = None, progress: bool = True) -> Path:
-        check_engine(engine)  # an unknown engine, or dask not installed: before any work
-        self._prepare_parts()
-        pending = self.pending()
-        done = self.config.pairs - sum(self.config.chunk_pairs(c) for c in pending)
-        bar = progress_bar(total=self.config.pairs, initial=done, unit="pair", disable=not progress,
-                   desc=f"{self.config.robot} arc lengths", smoothing=0.1)
-        jobs = [(_run_chunk, (self.config, c, str(self.chunk_path(c)))) for c in pending]
-        try:
-            run_jobs(jobs, workers, engine, scheduler, on_done=lambda _k, pairs: bar.update(pairs))
-        except WorkersLost as e:
-            raise WorkersLost(f"{e}; finished chunks are kept in {self.parts}, rerun to "
-                              f"continue") from None
-        finally:
-            bar.close()
-        return self.merge()
+    @property
+    def desc(self) -> str:
+        return f"{self.config.robot} arc lengths"
 
-    def merge(self) -> Path:
-        missing = self.pending()
-        if missing:
-            raise RuntimeError(f"{len(missing)} chunks are missing in {self.parts}")
-        chunks = [dict(np.load(self.chunk_path(c))) for c in range(self.config.num_chunks)]
-        data = {name: np.concatenate([chunk[name] for chunk in chunks]) for name in ARRAYS}
-        meta = asdict(self.config)
-        meta.update(
-            formulation="pair program min ||q_a - q_b||^2 (equivalent to eq. 4.1)",
-            frame=get_robot(self.config.robot).config.end_effector_frame,
-            box_bounds=[list(get_box(self.config.box).lower), list(get_box(self.config.box).upper)],
-            sampled_points=int(sum(int(c["sampled_points"]) for c in chunks)),
-            unreachable_points=int(sum(int(c["unreachable_points"]) for c in chunks)),
-            solved_pairs=int(data["success"].sum()),
-            versions=package_versions(),
-        )
-        save_npz(self.out, meta=np.array(json.dumps(meta)), **data)
-        shutil.rmtree(self.parts)
-        return self.out
+    def summary(self) -> list[str]:
+        """Lines describing the written dataset."""
+        return list(summarize(*load_dataset(self.out)))
+
+    def chunk_job(self, chunk: int):
+        return _run_chunk, (self.config, chunk, str(self.chunk_path(chunk)))
+
+    def chunk_units(self, chunk: int) -> int:
+        return self.config.chunk_pairs(chunk)
+
+    def describe(self, data: dict[str, np.ndarray], counts: dict[str, int]) -> dict:
+        box = get_box(self.config.box)
+        return dict(formulation="pair program min ||q_a - q_b||^2 (equivalent to eq. 4.1)",
+                    frame=get_robot(self.config.robot).config.end_effector_frame,
+                    box_bounds=[list(box.lower), list(box.upper)], **counts,
+                    solved_pairs=int(data["success"].sum()))
 
 
 def load_dataset(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
     """Arrays and metadata of a dataset written by :class:`DatasetWriter`."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"dataset {str(path)!r} does not exist")
-    try:
-        with np.load(path) as f:
-            data = {name: f[name] for name in f.files}
-    except Exception as e:  # noqa: BLE001 - any read failure means a bad file
-        raise ValueError(f"dataset {str(path)!r} is not a readable npz file: {e}") from None
-    missing = [name for name in ("x_start", "x_goal", "arc_length", "meta") if name not in data]
-    if missing:
-        raise ValueError(f"dataset {str(path)!r} lacks arrays {missing}")
-    return data, json.loads(str(data.pop("meta")))
+    return load_chunked(path, ("x_start", "x_goal", "arc_length"), "dataset")
 
 
 def load_datasets(paths: Iterable[str | os.PathLike]) -> tuple[dict[str, np.ndarray], list[dict]]:
@@ -210,3 +182,4 @@ def summarize(data: dict[str, np.ndarray], meta: dict) -> Iterable[str]:
     yield (f"{meta['robot']}: {len(ok)} pairs, {ok.sum()} solved ({100 * ok.mean():.2f}%), "
            f"mean arc length {np.nanmean(data['arc_length'][ok]):.4f} rad; "
            f"{meta['unreachable_points']} of {meta['sampled_points']} sampled points unreachable")
+

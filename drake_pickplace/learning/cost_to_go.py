@@ -21,9 +21,11 @@ import torch
 from torch import nn
 
 from drake_base.atomic_io import atomic_path
+from drake_base.cli_options import option
+from drake_base.cli_support import positive_float, positive_int
 from drake_base.packages import MODELS_DIR
-from drake_base.progress import progress_bar
 from drake_pickplace.learning.checkpoints import load_state, read_payload
+from drake_pickplace.learning.fit import fit
 
 FORMAT = "drake-planning-cost-to-go/1"
 #: Weight of the q* - q regression beside that of V.
@@ -125,14 +127,21 @@ class CostToGo:
 
 @dataclass
 class CostToGoTrainConfig:
-    hidden: int = 128
-    layers: int = 3
-    learning_rate: float = 1e-3
-    batch_size: int = 512
-    max_epochs: int = 300
-    patience: int | None = 100
-    seed: int = 0
-    threads: int = 1  # torch threads: one trains this small network fastest on a busy machine
+    """How the cost-to-go network is trained (the ``train-cost-to-go`` command's flags)."""
+
+    hidden: int = option(128, help="width of the hidden layers", type=positive_int)
+    layers: int = option(3, help="number of hidden layers", type=positive_int)
+    learning_rate: float = option(1e-3, help="Adam learning rate, cosine-annealed to zero over "
+                                             "--epochs", type=positive_float)
+    batch_size: int = option(512, help="samples per Adam step", type=positive_int)
+    max_epochs: int = option(300, help="at most this many epochs", flag="--epochs",
+                             type=positive_int)
+    patience: int | None = option(
+        100, help="stop after this many epochs without validation improvement",
+        type=positive_int)
+    seed: int = option(0, help="seed of the weights and batches")
+    threads: int = option(1, help="torch threads (one is fastest for this small network on a "
+                                  "busy machine)", type=positive_int)
 
     def model_kwargs(self) -> dict:
         return {"hidden": self.hidden, "layers": self.layers}
@@ -194,32 +203,14 @@ def train_cost_to_go(data: dict[str, np.ndarray], robot: str, config: CostToGoTr
             loss = loss + DELTA_WEIGHT * torch.mean(((step - d_) / d_scale) ** 2)
         return loss
 
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
-    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, config.max_epochs)
-    best_state, best_loss, best_epoch, epochs = None, np.inf, 0, 0
     start = time.perf_counter()
-    bar = progress_bar(range(config.max_epochs), desc="train cost-to-go", disable=not progress)
-    for epoch in bar:
-        model.train()
-        perm = torch.as_tensor(rng.permutation(len(v)))
-        for k in range(0, len(v), config.batch_size):
-            rows = perm[k:k + config.batch_size]
-            loss = loss_of(q[rows], x[rows], kin[rows], v[rows], d[rows])
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-        scheduler.step()
-        model.eval()
-        with torch.inference_mode():
-            val_loss = float(loss_of(vq, vx, vk, vv))
-        epochs = epoch + 1
-        if val_loss < best_loss:
-            best_loss, best_epoch = val_loss, epoch
-            best_state = {k: t.clone() for k, t in model.state_dict().items()}
-        bar.set_postfix(val_mse=f"{val_loss:.4g}", best=best_epoch, refresh=False)
-        if config.patience is not None and epoch - best_epoch >= config.patience:
-            break
-    model.load_state_dict(best_state)
+    history, best_epoch = fit(
+        model, lambda rows: loss_of(q[rows], x[rows], kin[rows], v[rows], d[rows]),
+        lambda: loss_of(vq, vx, vk, vv), len(v), learning_rate=config.learning_rate,
+        batch_size=config.batch_size, max_epochs=config.max_epochs, patience=config.patience,
+        rng=rng, lr_schedule="cosine", desc="train cost-to-go", postfix="val_mse",
+        progress=progress)
+    epochs = len(history)
     cost = CostToGo(model, {"robot": robot, "num_positions": n,
                             "model_kwargs": config.model_kwargs()})
     metrics = {name: errors(cost, {k: a[rows] for k, a in data.items() if k in _COLUMNS})
@@ -253,13 +244,35 @@ def load_cost_to_go(path: str | os.PathLike, robot: str | None = None) -> CostTo
     return CostToGo(model, load_state(model, payload, path))
 
 
-_LOADED: dict[tuple, CostToGo] = {}
-
-
 def get_cost_to_go(robot: str, checkpoint: str | os.PathLike | None = None) -> CostToGo:
     """The cost-to-go network of ``robot`` (the shipped one unless ``checkpoint``), cached."""
     path = shipped_cost_to_go(robot) if checkpoint is None else Path(checkpoint)
-    key = (robot, str(path))
-    if key not in _LOADED:
-        _LOADED[key] = load_cost_to_go(path, robot=robot)
-    return _LOADED[key]
+    from drake_pickplace.cache import CACHE
+
+    return CACHE.get("costs", ("cost_to_go", robot, str(path)),
+                     lambda: load_cost_to_go(path, robot=robot))
+
+
+def train_to_checkpoint(robot: str, data_path, heldout_path, config: CostToGoTrainConfig, out,
+                        command_line: str) -> dict:
+    """The ``train-cost-to-go`` command: trains on the dataset ``data_path`` (errors also on
+    ``heldout_path`` when given; both of ``robot``) and writes the checkpoint ``out``; the
+    metrics."""
+    from drake_base.atomic_io import check_writable
+    from drake_base.robots import get_robot
+    from drake_pickplace.ground_truth.cost_to_go_dataset import load_cost_to_go_dataset
+
+    get_robot(robot)
+    check_writable(out)
+    data, meta = load_cost_to_go_dataset(data_path)
+    heldout, heldout_meta = ((None, None) if heldout_path is None
+                             else load_cost_to_go_dataset(heldout_path))
+    for path, m in ((data_path, meta), (heldout_path, heldout_meta)):
+        if m is not None and m.get("robot") != robot:
+            raise ValueError(f"dataset {path!r} is for robot {m.get('robot')!r}, "
+                             f"not {robot!r}")
+    cost, metrics = train_cost_to_go(data, robot, config, heldout)
+    training = {"data": data_path, "heldout": heldout_path, "dataset_meta": meta,
+                "command": command_line}
+    save_cost_to_go(out, cost, training)
+    return metrics
