@@ -31,6 +31,9 @@ def test_normalised_images_barely_change_with_gain_contrast_and_shading(goal_ima
                                    - normalised_grey(goal_image)).mean()
         assert grey_change > 5.0  # grey levels
         assert normalised_change < 0.25 * grey_change
+    # a flat image is flat (mid-grey), not a rounding's noise amplified
+    flat = normalised_grey(np.full_like(goal_image, 90))
+    assert flat.min() == flat.max() == 128
 
 
 def test_flow_on_normalised_images_finds_a_shift_across_a_brightness_change(goal_image):

@@ -48,8 +48,9 @@ def normalised_grey(image: np.ndarray, smoothing: float = SMOOTHING_SIGMA,
     that varies slowly across the image."""
     g = cv2.GaussianBlur(grey(image).astype(np.float32), (0, 0), smoothing)
     centred = g - cv2.blur(g, (window, window))
-    spread = np.sqrt(cv2.blur(centred * centred, (window, window)))
-    z = centred / np.maximum(spread, flat)
+    # (the box filter's running sums can leave a flat region's variance a rounding below 0)
+    spread = np.sqrt(np.maximum(cv2.blur(centred * centred, (window, window)), flat * flat))
+    z = centred / spread
     return np.clip(128.0 + 40.0 * z, 0, 255).astype(np.uint8)
 
 
