@@ -254,20 +254,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("robots", "print each robot's joints and limits", _cmd_robots)
     p.add_argument("--robot", choices=robots, help="only this robot (default: all)")
 
-    p = command("dataset", "ground-truth arc lengths between end-effector positions",
-                _cmd_dataset, DatasetConfig)
-    p.set_defaults(writer=DatasetWriter)
-    out_option(p)
-    workers_option(p)
-    engine_options(p)
-
-    p = command("cost-to-go-dataset",
-                "ground-truth V(q, x) = min ||q - q'|| s.t. FK(q') = x, and q*",
-                _cmd_dataset, CostToGoConfig)
-    p.set_defaults(writer=CostToGoWriter)
-    out_option(p)
-    workers_option(p)
-    engine_options(p)
+    for name, description, config, writer in (
+            ("dataset", "ground-truth arc lengths between end-effector positions",
+             DatasetConfig, DatasetWriter),
+            ("cost-to-go-dataset", "ground-truth V(q, x) = min ||q - q'|| s.t. FK(q') = x, and q*",
+             CostToGoConfig, CostToGoWriter)):
+        p = command(name, description, _cmd_dataset, config)
+        p.set_defaults(writer=writer)
+        out_option(p)
+        workers_option(p)
+        engine_options(p)
 
     p = command("dataset-benchmark",
                 "throughput, success rate, starts-vs-value and eq. 4.1 agreement",
