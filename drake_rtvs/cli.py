@@ -168,7 +168,8 @@ def _cmd_protocol(args) -> int:
                           seed=args.seed, distance_m=args.distance, angle_deg=args.angle,
                           min_overlap=args.min_overlap, max_steps=args.max_steps,
                           workers=args.workers, engine=args.engine, scheduler=args.scheduler,
-                          perturbation=perturbation_options(args))
+                          perturbation=perturbation_options(args),
+                          kind="eye-in-hand" if args.eye_in_hand else "free")
     print((Path(args.out_dir) / "summary.md").read_text())
     print(f"{len(result['runs'])} runs; tables and convergence.png in {args.out_dir}")
     return 0
@@ -301,13 +302,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_benchmark)
 
     from drake_base.parallel import ENGINES
-    from drake_rtvs.reports.protocol import ANGLE_DEG, CONTROLLERS, DISTANCE_M, MIN_OVERLAP
+    from drake_rtvs.reports.protocol import (
+        ANGLE_DEG,
+        ARM_ANGLE_DEG,
+        ARM_DISTANCE_M,
+        ARM_TOLERANCE,
+        CONTROLLERS,
+        DISTANCE_M,
+        MIN_OVERLAP,
+    )
 
     p = add_subcommand(sub, "protocol", "convergence over seeded random starts around each "
                        "scene's goal, with Wilson intervals, by distance x angle; resumes from "
                        "OUT_DIR/protocol.parts/ (other settings are refused)")
     p.add_argument("--scenes", nargs="+", default=None,
-                   help="free-camera scene names or YAML paths (default: every shipped one)")
+                   help="scene names or YAML paths, all free-camera or all eye-in-hand "
+                        "(default: every shipped one of the kind)")
+    p.add_argument("--eye-in-hand", action="store_true",
+                   help="the shipped eye-in-hand scenes by default: starts are arm "
+                        f"configurations, {ARM_DISTANCE_M[0]:g}-{ARM_DISTANCE_M[1]:g} m and "
+                        f"{ARM_ANGLE_DEG[0]:g}-{ARM_ANGLE_DEG[1]:g} deg, converged within "
+                        f"{100 * ARM_TOLERANCE[0]:g} cm / {ARM_TOLERANCE[1]:g} deg")
     p.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=list(VARIANTS),
                    help="benchmark rows to run from every start")
     p.add_argument("--starts", type=positive_int, default=25, help="random starts per scene")

@@ -85,6 +85,16 @@ class ServoOptions:
     #: Eye-in-hand: the camera mount X_FC the arm's differential IK uses is off by this
     #: translation (m) and rotation (degrees); the camera itself stays where the scene says.
     hand_eye_error: tuple[float, float] = (0.0, 0.0)
+    #: Eye-in-hand: the arm's limits in the step (``eye_in_hand.ArmOptions``; each 0 / False
+    #: in the shipped loop): joint centring in the null space at this rate (1/s), velocity
+    #: dampers within this distance (rad) of a limit, every twist steered to the nearest
+    #: feasible camera velocity.
+    arm_centring: float = 0.0
+    arm_dampers: float = 0.0
+    arm_steering: bool = False
+    #: Eye-in-hand: diverged once the arm has been held at a limit (a joint at its position
+    #: limit or a near-singular Jacobian) this long (s) while the error grows (0: never).
+    limit_stop_seconds: float = 0.5
 
     def __post_init__(self):
         from drake_rtvs.perception.perturbations import parse_perturbations
@@ -94,6 +104,16 @@ class ServoOptions:
         if len(self.hand_eye_error) != 2 or min(self.hand_eye_error) < 0:
             raise ValueError(f"hand_eye_error must be (metres, degrees) >= 0, got "
                              f"{self.hand_eye_error}")
+        if not self.limit_stop_seconds >= 0:
+            raise ValueError(f"limit_stop_seconds must be >= 0, got {self.limit_stop_seconds}")
+        self.arm_options()  # (checks the arm's options)
+
+    def arm_options(self):
+        """The eye-in-hand differential IK's options for these loop options."""
+        from drake_rtvs.eye_in_hand import ArmOptions
+
+        return ArmOptions(centring_gain=self.arm_centring, damper_distance=self.arm_dampers,
+                          steering=self.arm_steering)
 
     @property
     def step_scale(self) -> np.ndarray:
@@ -188,7 +208,7 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
         X_FC = hand_eye_error(scene.arm.X_FC, *options.hand_eye_error, options.perturb_seed)
         kinematics = builder.AddNamedSystem("camera_kinematics", ArmKinematics(
             camera=camera_kinematics(scene.arm.robot, X_FC), q0=scene.arm.q_initial,
-            dt=options.dt, noise_sigma=options.noise))
+            dt=options.dt, noise_sigma=options.noise, options=options.arm_options()))
     if options.noise > 0:
         noise = builder.AddNamedSystem("noise", RandomSource(RandomDistribution.kGaussian, 6,
                                                               options.dt))
@@ -214,8 +234,11 @@ def build_servo_diagram(scene: Scene, options: ServoOptions, goal_image: np.ndar
         max_steps=options.max_steps, width=c.width, height=c.height,
         settle_steps=options.settle_steps, perturbation=perturbation,
         flow_converged_px=options.flow_converged_px,
-        stall_steps=int(round(options.stall_seconds / options.dt))))
+        stall_steps=int(round(options.stall_seconds / options.dt)),
+        limit_stop_steps=int(round(options.limit_stop_seconds / options.dt))))
     builder.Connect(sensor.color_image_output_port(), controller.GetInputPort("color_image"))
+    if scene.arm is not None:
+        builder.Connect(kinematics.GetOutputPort("margins"), controller.GetInputPort("arm_margins"))
     builder.Connect(sensor.depth_image_32F_output_port(), controller.GetInputPort("depth_image"))
     builder.Connect(controller.GetOutputPort("twist"), kinematics.GetInputPort("twist"))
     logs = [("pose_log", kinematics.GetOutputPort("X_WC")),

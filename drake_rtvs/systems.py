@@ -17,10 +17,19 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
-from drake_rtvs.eye_in_hand import ARM_EVENTS, CameraOnArm
+from drake_rtvs.eye_in_hand import (
+    ARM_EVENTS,
+    LIMIT_MARGIN,
+    SINGULAR_TOLERANCE,
+    ArmOptions,
+    CameraOnArm,
+    limit_margin,
+)
 from drake_rtvs.perception.photometric import (
     ServoStatus,
     divergence_reason,
+    grew_at_limit,
+    limit_update,
     photometric_error,
     progress_update,
     run_status,
@@ -33,7 +42,8 @@ from drake_rtvs.se3 import apply_twist
 RECORD_FIELDS = ("step", "photometric_error", "initial_error", "t_control", "t_flow", "loss",
                  "status", "motion_px", "initial_motion_px", "lost_steps", "reference_error",
                  "stall_steps", "reference_motion_px", "motion_stall_steps", "best_error",
-                 "best_motion_px", "steps_since_progress", "stop_reason")
+                 "best_motion_px", "steps_since_progress", "stop_reason", "limit_steps",
+                 "limit_error", "limit_motion_px")
 
 
 class NoisyTwistInput:
@@ -96,11 +106,13 @@ class ArmKinematics(LeafSystem):
     """A velocity-controlled arm carrying the camera: once per period (at mid-period, after the
     controller's tick) the camera twist (+ sigma n, as in :class:`CameraKinematics`) becomes
     joint velocities by :meth:`CameraOnArm.step` (Drake's ``DoDifferentialInverseKinematics``
-    under the position, velocity and acceleration limits) and q <- q + v dt.
+    under the position, velocity and acceleration limits, shaped by ``options``, an
+    :class:`ArmOptions`) and q <- q + v dt.
 
     ``events`` counts the steps at a joint limit, near a singular configuration, with the twist
     scaled down, and refused by the solver (:data:`ARM_EVENTS`), and ends with the smallest
-    Jacobian singular value met.
+    Jacobian singular value met; ``margins`` is the latest step's [distance of the nearest
+    joint to its limit (rad), the Jacobian's smallest singular value], for the controller.
 
     .. pydrake_system::
 
@@ -113,13 +125,15 @@ class ArmKinematics(LeafSystem):
         - X_WC
         - q
         - events
+        - margins
     """
 
     def __init__(self, *, camera: CameraOnArm, q0: np.ndarray, dt: float,
-                 noise_sigma: float = 0.0):
+                 noise_sigma: float = 0.0, options: ArmOptions | None = None):
         super().__init__()
         self._camera = camera
         self._dt = dt
+        self._options = options or ArmOptions()
         n = camera.robot.num_positions
         q0 = np.asarray(q0, float)
         if q0.shape != (n,):
@@ -128,24 +142,30 @@ class ArmKinematics(LeafSystem):
         self._q = self.DeclareDiscreteState(q0)
         self._v = self.DeclareDiscreteState(n)
         self._events = self.DeclareDiscreteState(np.r_[np.zeros(len(ARM_EVENTS)), np.inf])
+        J = camera.pose_and_jacobian(q0)[1]
+        self._margins = self.DeclareDiscreteState(np.array([
+            limit_margin(q0, camera.robot), np.linalg.svd(J, compute_uv=False)[-1]]))
         self.DeclarePeriodicDiscreteUpdateEvent(dt, dt / 2, self._update)
         self.DeclareStateOutputPort("positions", self._q)
         self.DeclareVectorOutputPort("X_WC", 16, self._calc_pose,
                                      prerequisites_of_calc={self.xd_ticket()})
         self.DeclareStateOutputPort("q", self._q)
         self.DeclareStateOutputPort("events", self._events)
+        self.DeclareStateOutputPort("margins", self._margins)
 
     def _update(self, context, discrete_state):
         twist = self._twist.Eval(context)
         q = context.get_discrete_state(self._q).value()
         v = context.get_discrete_state(self._v).value()
-        step = self._camera.step(q, v, twist, self._dt)
+        step = self._camera.step(q, v, twist, self._dt, self._options)
         events = context.get_discrete_state(self._events).value().copy()
         events[:-1] += step.events
         events[-1] = min(events[-1], step.sigma_min)
         discrete_state.get_mutable_vector(self._q).SetFromVector(step.q_next)
         discrete_state.get_mutable_vector(self._v).SetFromVector(step.v)
         discrete_state.get_mutable_vector(self._events).SetFromVector(events)
+        discrete_state.get_mutable_vector(self._margins).SetFromVector(
+            [step.limit_margin, step.sigma_min])
 
     def _calc_pose(self, context, output):
         output.SetFromVector(self._camera.pose(context.get_discrete_state(self._q).value())
@@ -161,6 +181,7 @@ class VisualServoController(LeafSystem):
         input_ports:
         - color_image
         - depth_image (used only by oracle-depth laws)
+        - arm_margins (optional: an ArmKinematics' margins)
         output_ports:
         - twist
         - step_record
@@ -174,7 +195,11 @@ class VisualServoController(LeafSystem):
     improved for ``stall_steps`` steps, when > 0; ``stop_reason`` in the record says why),
     scaled by ``velocity_scale`` to the twist (m/s, rad/s). ``step_record`` holds the latest
     step's figures (:data:`RECORD_FIELDS`), for a ``VectorLogSink``; ``status`` is the
-    :class:`ServoStatus` as a number.
+    :class:`ServoStatus` as a number. With ``arm_margins`` connected (eye-in-hand) the
+    controller sees the arm's joint-limit and singularity margins: a run whose arm is held at a
+    limit (a joint within ``LIMIT_MARGIN`` of it, or the Jacobian near-singular) for
+    ``limit_stop_steps`` (> 0) while the error grows is diverged
+    (:func:`~drake_rtvs.perception.photometric.grew_at_limit`).
 
     ``law`` is a prototype: each context holds its own deep copy in abstract state, which the
     tick advances in place (the law's network and previous image are too large to copy twice a
@@ -185,9 +210,11 @@ class VisualServoController(LeafSystem):
 
     def __init__(self, *, law, goal_image: np.ndarray, dt: float, velocity_scale: np.ndarray,
                  max_steps: int, width: int, height: int, settle_steps: int = 0,
-                 perturbation=None, flow_converged_px: float = 0.0, stall_steps: int = 0):
+                 perturbation=None, flow_converged_px: float = 0.0, stall_steps: int = 0,
+                 limit_stop_steps: int = 0):
         super().__init__()
         self._goal = goal_image
+        self._limit_stop_steps = limit_stop_steps
         self._settle_steps = settle_steps
         self._flow_converged_px = flow_converged_px
         self._stall_steps = stall_steps
@@ -198,6 +225,7 @@ class VisualServoController(LeafSystem):
             "color_image", AbstractValue.Make(ImageRgba8U(width, height)))
         self._depth = self.DeclareAbstractInputPort(
             "depth_image", AbstractValue.Make(ImageDepth32F(width, height)))
+        self._arm = self.DeclareVectorInputPort("arm_margins", 2)
         self._twist_index = self.DeclareDiscreteState(6)
         self._record_index = self.DeclareDiscreteState(len(RECORD_FIELDS))
         self._law_index = self.DeclareAbstractState(AbstractValue.Make(copy.deepcopy(law)))
@@ -245,9 +273,18 @@ class VisualServoController(LeafSystem):
             error, np.nan if first else old["motion_px"],
             np.nan if first else old["best_error"], np.nan if first else old["best_motion_px"],
             0 if first else int(old["steps_since_progress"]))
+        at_limit = False
+        if self._arm.HasValue(context):
+            margin, sigma_min = self._arm.Eval(context)
+            at_limit = bool(margin < LIMIT_MARGIN or sigma_min < SINGULAR_TOLERANCE)
+        limit_steps, limit_error, limit_motion = limit_update(
+            at_limit, error, old["motion_px"], 0 if first else int(old["limit_steps"]),
+            old["limit_error"], old["limit_motion_px"])
         progress = dict(lost_steps=int(old["lost_steps"]), motion=old["motion_px"],
                         initial_motion=old["initial_motion_px"], since_progress=since,
-                        stall_limit=self._stall_steps)
+                        stall_limit=self._stall_steps,
+                        limit_grew=grew_at_limit(limit_steps, self._limit_stop_steps, error,
+                                                 old["motion_px"], limit_error, limit_motion))
         status = run_status(error, initial, step, self._max_steps, stall=stall,
                             settle_steps=self._settle_steps,
                             flow_converged_px=self._flow_converged_px,
@@ -259,7 +296,9 @@ class VisualServoController(LeafSystem):
                       reference_error=reference, stall_steps=stall,
                       reference_motion_px=motion_reference, motion_stall_steps=motion_stall,
                       best_error=best_error, best_motion_px=best_motion,
-                      steps_since_progress=since, stop_reason=reason)
+                      steps_since_progress=since, stop_reason=reason,
+                      limit_steps=limit_steps, limit_error=limit_error,
+                      limit_motion_px=limit_motion)
         if status != ServoStatus.RUNNING:
             twist.SetFromVector(np.zeros(6))
         else:

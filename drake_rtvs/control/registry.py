@@ -10,20 +10,26 @@ CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
 #: photometric error below the threshold, the flow on the grey images, every grid point used.
 THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt": 0.1,
           "dcem_precondition": False, "depth_memory": 0.0, "flow_converged_px": 0.0,
-          "stall_seconds": 0.0, "flow_input": "grey", "outlier_factor": 0.0}
+          "stall_seconds": 0.0, "flow_input": "grey", "outlier_factor": 0.0,
+          "limit_stop_seconds": 0.0}
 
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (a 0.02 s
 #: control period, coarse phase on half-resolution SIFT matches in a worker thread, DCEM
 #: whitened and its mean velocity applied, the multi-view flow depth, settling, a settled image
 #: motion converging too, the flow on normalised images, the points the interaction model
 #: cannot explain left out), the thesis's RTVS and DFVS (0.1 s, dense flow alone, plain DCEM's
-#: best sample, two-view depth, the first photometric crossing), one row per addition, each
+#: best sample, two-view depth, the first photometric crossing, the arm's limits outside the
+#: loop), one row per addition, each
 #: the default without it (``rtvs-10hz``: a 0.1 s period; ``rtvs-no-precond``: plain DCEM;
 #: ``rtvs-two-view`` / ``dfvs-two-view``: the depth from the last two images; ``rtvs-no-coarse``:
 #: no coarse phase; ``rtvs-best``: the best sample applied; ``rtvs-orb``: the coarse phase on ORB
 #: instead of SIFT matches; ``rtvs-sift-sync``: the coarse pose from every full-resolution
 #: image in the loop, the accuracy reference of the worker thread's; ``rtvs-grey-flow``: the
-#: flow on the grey images as they are; ``rtvs-all-points``: every grid point in the law), and
+#: flow on the grey images as they are; ``rtvs-all-points``: every grid point in the law;
+#: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
+#: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
+#: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
+#: steered to the nearest feasible one; ``rtvs-arm``: all three), and
 #: the depth ablations (raw flow depth without eq. 3.7, true depth, an oracle).
 VARIANTS = {name: {"controller": name} for name in CONTROLLER_NAMES}
 VARIANTS.update({
@@ -39,6 +45,12 @@ VARIANTS.update({
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},
     "rtvs-two-view": {"controller": "rtvs", "depth_memory": 0.0},
     "dfvs-two-view": {"controller": "dfvs", "depth_memory": 0.0},
+    "rtvs-arm-centring": {"controller": "rtvs", "arm_centring": 1.0},
+    "rtvs-arm-dampers": {"controller": "rtvs", "arm_dampers": 0.2},
+    "rtvs-arm-steering": {"controller": "rtvs", "arm_steering": True},
+    "rtvs-arm": {"controller": "rtvs", "arm_centring": 1.0, "arm_dampers": 0.2,
+                 "arm_steering": True},
+    "rtvs-no-limit-stop": {"controller": "rtvs", "limit_stop_seconds": 0.0},
     "rtvs-raw": {"controller": "rtvs", "depth": "flow"},
     "rtvs-true": {"controller": "rtvs", "depth": "true"},
 })

@@ -22,7 +22,7 @@ LOST_STEPS = 10
 SETTLE_GAIN = 0.1
 #: Why a run diverged (the run file's ``stop_reason``), by code; 0: it did not.
 DIVERGE_REASONS = ("", "photometric error doubled", "goal lost", "image motion doubled",
-                   "stalled")
+                   "stalled", "arm held at a limit while the error grew")
 
 
 class ServoStatus(enum.IntEnum):
@@ -74,14 +74,39 @@ def progress_update(error: float, motion: float, best_error: float, best_motion:
     return float(best_error), float(best_motion), 0 if improved else since + 1
 
 
+def limit_update(at_limit: bool, error: float, motion: float, steps: int, reference_error: float,
+                 reference_motion: float) -> tuple[int, float, float]:
+    """(steps at the limit, the photometric error and image motion as the arm got there)
+    after a step with the arm ``at_limit`` (a joint at its position limit or the Jacobian
+    near-singular) or not: the count restarts whenever the arm leaves the limit."""
+    if not at_limit:
+        return 0, float("nan"), float("nan")
+    if steps == 0:
+        return 1, float(error), float(motion)
+    return steps + 1, float(reference_error), float(reference_motion)
+
+
+def grew_at_limit(limit_steps: int, limit_stop: int, error: float, motion: float,
+                  reference_error: float, reference_motion: float,
+                  gain: float = SETTLE_GAIN) -> bool:
+    """Whether the arm has been at a limit for ``limit_stop`` (> 0) steps or more while both
+    the photometric error and the image motion (unmeasured counts as grown) rose by more than
+    ``gain`` since it got there: what the controller sees of a twist the arm cannot follow."""
+    return (limit_stop > 0 and limit_steps >= limit_stop
+            and error > (1.0 + gain) * reference_error
+            and not motion <= (1.0 + gain) * reference_motion)
+
+
 def divergence_reason(error: float, initial_error: float, steps: int, *, lost_steps: int = 0,
                       motion: float = np.nan, initial_motion: float = np.nan,
-                      since_progress: int = 0, stall_limit: int = 0) -> int:
+                      since_progress: int = 0, stall_limit: int = 0,
+                      limit_grew: bool = False) -> int:
     """The :data:`DIVERGE_REASONS` code of a run after ``steps`` steps (0: not diverged):
     the photometric error doubled, the law lost the goal (``lost_steps`` without a
-    measurement), the image ``motion`` to the goal doubled, or, with ``stall_limit`` > 0,
+    measurement), the image ``motion`` to the goal doubled, with ``stall_limit`` > 0,
     neither the error nor the motion improved by :data:`SETTLE_GAIN` for ``stall_limit``
-    steps (``since_progress``)."""
+    steps (``since_progress``), or the arm is held at a limit while the error grows
+    (``limit_grew``, :func:`grew_at_limit`)."""
     if steps <= DIVERGE_AFTER:
         return 0
     if error > DIVERGE_FACTOR * initial_error:
@@ -92,6 +117,8 @@ def divergence_reason(error: float, initial_error: float, steps: int, *, lost_st
         return 3
     if stall_limit > 0 and since_progress >= stall_limit:
         return 4
+    if limit_grew:
+        return 5
     return 0
 
 
@@ -99,7 +126,8 @@ def run_status(error: float, initial_error: float, steps: int, max_steps: int, *
                stall: int = 0, settle_steps: int = 0, lost_steps: int = 0,
                motion: float = np.nan, initial_motion: float = np.nan,
                flow_converged_px: float = 0.0, motion_stall: int = 0,
-               since_progress: int = 0, stall_limit: int = 0) -> ServoStatus:
+               since_progress: int = 0, stall_limit: int = 0,
+               limit_grew: bool = False) -> ServoStatus:
     """The status after ``steps`` control steps whose latest error is ``error``.
 
     Converged below :data:`CONVERGED` once the error has stopped improving (``stall`` >=
@@ -109,14 +137,14 @@ def run_status(error: float, initial_error: float, steps: int, max_steps: int, *
     controller sees when the photometric error cannot fall (the light changed, a patch occludes
     the view, sensor noise). Diverged as the photometric error doubles, or from the law's view
     of the goal (``lost_steps`` without a measurement, or the image ``motion`` to the goal
-    doubling)."""
+    doubling, or the arm held at a limit while the error grows, ``limit_grew``)."""
     if error < CONVERGED and stall >= settle_steps:
         return ServoStatus.CONVERGED
     if flow_converged_px > 0 and motion < flow_converged_px and motion_stall >= settle_steps:
         return ServoStatus.CONVERGED
     if divergence_reason(error, initial_error, steps, lost_steps=lost_steps, motion=motion,
                          initial_motion=initial_motion, since_progress=since_progress,
-                         stall_limit=stall_limit):
+                         stall_limit=stall_limit, limit_grew=limit_grew):
         return ServoStatus.DIVERGED
     if steps > max_steps:
         return ServoStatus.BUDGET

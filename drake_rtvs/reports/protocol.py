@@ -8,12 +8,21 @@ it, and, in a room (the goal inside the scene's boxes' bounds), inside the room 
 box. A scene may set its own ranges (``protocol:`` in its YAML). The starts depend on the seed
 and the scene's name only.
 
+In an eye-in-hand scene (the camera on an arm's flange) a start is an arm configuration: the
+camera pose is drawn the same way (default 5-25 cm and 10-35 degrees), the configuration that
+puts the camera there is solved by Drake's ``InverseKinematics`` nearest the goal configuration,
+at least ``ARM_START_LIMIT_MARGIN`` inside every joint limit, and kept only when its camera
+Jacobian's smallest singular value is at least ``ARM_START_SINGULAR_MARGIN``, the arm is
+collision-free (with itself and the scene's boxes, :mod:`drake_rtvs.scenes.arm_collisions`), the
+camera is clear of every box and the overlap rule holds.
+
 Every controller runs from every start; a run converged when its final pose is within 2 cm and
-1 degree of the goal (the status is reported beside it: a failed run should be flagged
-``diverged``, not have spent its budget). The tables give the rate with its Wilson 95% interval,
-overall and by distance x angle bins, and the in-run step time (``t_flow + t_control``: all of a
-step's computation but the rendering) as its median, 99th percentile and maximum. Runs resume
-from ``OUT_DIR/protocol.parts/`` and run on the local cores or a dask cluster.
+1 degree of the goal (eye-in-hand: 1 cm and 0.5 degree; the status is reported beside it: a
+failed run should be flagged ``diverged``, not have spent its budget). The tables give the rate
+with its Wilson 95% interval, overall, by distance x angle bins and (eye-in-hand) per robot,
+and the in-run step time (``t_flow + t_control``: all of a step's computation but the
+rendering) as its median, 99th percentile and maximum. Runs resume from
+``OUT_DIR/protocol.parts/`` and run on the local cores or a dask cluster.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import numpy as np
 from drake_base.statistics import wilson_interval
 from drake_base.tables import write_table
 from drake_rtvs.control.registry import VARIANTS
+from drake_rtvs.eye_in_hand import ARM_EVENTS
 from drake_rtvs.se3 import rotation_about
 
 #: The protocol's defaults: distance (m) and rotation (degrees) ranges, overlap, tolerance.
@@ -36,6 +46,15 @@ DISTANCE_M = (0.3, 2.0)
 ANGLE_DEG = (5.0, 30.0)
 MIN_OVERLAP = 0.4
 TOLERANCE = (0.02, 1.0)  # m, degrees
+#: The eye-in-hand defaults: camera distance (m) and rotation (degrees) ranges, tolerance.
+ARM_DISTANCE_M = (0.05, 0.25)
+ARM_ANGLE_DEG = (10.0, 35.0)
+ARM_TOLERANCE = (0.01, 0.5)
+#: An arm start keeps this far (rad) inside every joint limit ...
+ARM_START_LIMIT_MARGIN = 0.02
+#: ... and this far from a singular configuration (the camera Jacobian's smallest singular
+#: value, as ``eye_in_hand.SINGULAR_TOLERANCE``).
+ARM_START_SINGULAR_MARGIN = 0.05
 CONTROLLERS = ("rtvs", "rtvs-thesis", "dfvs", "photovs")
 #: Bins of the report per range (equal widths).
 BINS = 4
@@ -95,14 +114,25 @@ def inside_boxes(scene, point: np.ndarray, margin: float) -> bool:
     return False
 
 
+def default_ranges(kind: str) -> tuple[tuple, tuple]:
+    """The default distance and angle ranges of a scene kind (``Scene.kind``)."""
+    return (ARM_DISTANCE_M, ARM_ANGLE_DEG) if kind == "eye-in-hand" else (DISTANCE_M, ANGLE_DEG)
+
+
+def tolerance_of(kind: str) -> tuple[float, float]:
+    """The convergence tolerance (m, degrees) of a scene kind."""
+    return ARM_TOLERANCE if kind == "eye-in-hand" else TOLERANCE
+
+
 def scene_ranges(scene, distance_m=None, angle_deg=None) -> tuple[tuple, tuple]:
     """The distance and angle ranges for ``scene``: the scene's own (``protocol:``), else the
-    given ones, else the defaults."""
+    given ones, else the defaults of its kind."""
     own = scene.config.protocol
+    default_distance, default_angle = default_ranges(scene.kind)
     distance = (own.distance_m if own is not None and own.distance_m is not None
-                else distance_m or DISTANCE_M)
+                else distance_m or default_distance)
     angle = own.angle_deg if own is not None and own.angle_deg is not None else angle_deg \
-        or ANGLE_DEG
+        or default_angle
     return tuple(map(float, distance)), tuple(map(float, angle))
 
 
@@ -114,6 +144,7 @@ class Start:
     distance_m: float
     angle_deg: float
     overlap: float
+    q: np.ndarray | None = None  # the arm's configuration (eye-in-hand)
 
 
 def sample_starts(scene, count: int, seed: int, distance_m=None, angle_deg=None,
@@ -125,15 +156,14 @@ def sample_starts(scene, count: int, seed: int, distance_m=None, angle_deg=None,
     from drake_rtvs.se3 import pose_error
     from drake_rtvs.servo import render_goal
 
-    if scene.arm is not None:
-        raise ValueError(f"scene {scene.name!r} is eye-in-hand: the protocol takes free-camera "
-                         "scenes")
     distance, angle = scene_ranges(scene, distance_m, angle_deg)
     k = intrinsics(scene)
     goal_depth = render_goal(scene)[1]
     bounds = scene_bounds(scene)
     goal = scene.X_WC_goal
-    room = bounds is not None and np.all((goal[:3, 3] > bounds[0]) & (goal[:3, 3] < bounds[1]))
+    room = scene.arm is None and bounds is not None and np.all(
+        (goal[:3, 3] > bounds[0]) & (goal[:3, 3] < bounds[1]))
+    arm = None if scene.arm is None else _ArmStarts(scene)
     rng = np.random.default_rng([seed, zlib.crc32(scene.name.encode())])
     starts: list[Start] = []
     tries = 0
@@ -147,14 +177,45 @@ def sample_starts(scene, count: int, seed: int, distance_m=None, angle_deg=None,
         p = X[:3, 3]
         if room and not (np.all(p > bounds[0] + CLEARANCE) and np.all(p < bounds[1] - CLEARANCE)):
             continue
-        if inside_boxes(scene, p, CLEARANCE):
+        if inside_boxes(scene, p, CLEARANCE if arm is None else ARM_CLEARANCE):
             continue
+        q = None
+        if arm is not None:
+            q = arm.configuration(X)
+            if q is None:
+                continue
+            X = arm.camera.pose(q)
         overlap = view_overlap(goal_depth, k, goal, X)
         if overlap < min_overlap:
             continue
         t, r = pose_error(X, goal)
-        starts.append(Start(scene.name, len(starts), X, t, r, overlap))
+        starts.append(Start(scene.name, len(starts), X, t, r, overlap, q))
     return starts
+
+
+#: Clearance (m) an eye-in-hand start's camera keeps from every box.
+ARM_CLEARANCE = 0.03
+
+
+class _ArmStarts:
+    """The arm configuration of an eye-in-hand start (see the module's docstring)."""
+
+    def __init__(self, scene):
+        from drake_rtvs.eye_in_hand import camera_kinematics
+        from drake_rtvs.scenes.arm_collisions import ArmSceneCollisions
+
+        self.scene = scene
+        self.camera = camera_kinematics(scene.arm.robot, scene.arm.X_FC)
+        self.collisions = ArmSceneCollisions(scene)
+
+    def configuration(self, X_WC: np.ndarray) -> np.ndarray | None:
+        q = self.camera.configuration_at(X_WC, self.scene.arm.q_goal, ARM_START_LIMIT_MARGIN)
+        if q is None:
+            return None
+        sigma_min = np.linalg.svd(self.camera.pose_and_jacobian(q)[1], compute_uv=False)[-1]
+        if sigma_min < ARM_START_SINGULAR_MARGIN or not self.collisions.collision_free(q):
+            return None
+        return q
 
 
 def run_seed(seed: int, scene: str, index: int) -> int:
@@ -164,8 +225,9 @@ def run_seed(seed: int, scene: str, index: int) -> int:
 
 
 def protocol_job(scene_name: str, index: int, X_WC: np.ndarray, variant: str, max_steps: int,
-                 seed: int, perturbation: dict, tolerance=TOLERANCE) -> dict:
-    """One run of the protocol: ``variant`` from start ``X_WC`` of scene ``scene_name``."""
+                 seed: int, perturbation: dict, q: np.ndarray | None = None) -> dict:
+    """One run of the protocol: ``variant`` from start ``X_WC`` of scene ``scene_name`` (from
+    the arm configuration ``q`` in an eye-in-hand scene)."""
     import torch
 
     from drake_rtvs.scenes.scene import load_scene
@@ -173,14 +235,21 @@ def protocol_job(scene_name: str, index: int, X_WC: np.ndarray, variant: str, ma
 
     torch.set_num_threads(1)
     scene = dataclasses.replace(load_scene(scene_name), X_WC_initial=np.asarray(X_WC, float))
+    if scene.arm is not None:
+        scene = dataclasses.replace(scene, arm=dataclasses.replace(
+            scene.arm, q_initial=np.asarray(q, float)))
+    tolerance = tolerance_of(scene.kind)
     options = dict(perturbation)
     if "perturb_seed" in options:
         options["perturb_seed"] = run_seed(options["perturb_seed"], scene.name, index)
     run = run_servo(scene, ServoOptions(**VARIANTS[variant], max_steps=max_steps, seed=seed,
                                         **options))
     step_ms = 1e3 * (run.t_flow + run.t_control)
+    arm = {} if scene.arm is None else {"robot": scene.arm.robot,
+                                        "arm_events": run.meta["arm_events"],
+                                        "min_singular_value": run.meta["min_singular_value"]}
     return {"scene": scene.name, "start": index, "controller": variant, "status": run.status,
-            "reason": run.meta["stop_reason"],
+            "reason": run.meta["stop_reason"], **arm,
             "steps": run.steps, "converged": bool(run.final_translation_error < tolerance[0]
                                                   and run.final_rotation_error_deg < tolerance[1]),
             "initial_t": run.initial_translation_error, "initial_r": run.initial_rotation_error_deg,
@@ -192,9 +261,10 @@ def run_protocol(scenes, controllers=CONTROLLERS, out_dir="out/rtvs_protocol", s
                  seed: int = 0, distance_m=None, angle_deg=None,
                  min_overlap: float = MIN_OVERLAP, max_steps: int = 3000,
                  workers: int | None = None, engine: str = "local", scheduler: str | None = None,
-                 perturbation: dict | None = None) -> dict:
+                 perturbation: dict | None = None, kind: str = "free") -> dict:
     """Samples ``starts`` starts per scene, runs every controller from each, writes the tables
-    and the figure into ``out_dir``; returns {"starts", "runs"}."""
+    and the figure into ``out_dir``; returns {"starts", "runs"}. Without ``scenes``, every
+    shipped scene of ``kind`` ("free" or "eye-in-hand"); the scenes must be of one kind."""
     from drake_base.atomic_io import atomic_path
     from drake_base.chunked_output import claim_parts
     from drake_base.parallel import check_engine, run_resumable
@@ -214,7 +284,12 @@ def run_protocol(scenes, controllers=CONTROLLERS, out_dir="out/rtvs_protocol", s
         raise ValueError(f"min_overlap must be in [0, 1], got {min_overlap}")
     perturbation = dict(perturbation or {})
     ServoOptions(**perturbation)  # bad perturbations fail before any work
-    loaded = [load_scene(s) for s in (scenes or shipped_scenes("free"))]
+    loaded = [load_scene(s) for s in (scenes or shipped_scenes(kind))]
+    kinds = sorted({scene.kind for scene in loaded})
+    if len(kinds) > 1:
+        raise ValueError("the protocol's scenes must be of one kind: "
+                         + "; ".join(f"{k}: " + ", ".join(s.name for s in loaded if s.kind == k)
+                                     for k in kinds))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     settings = {"starts": starts, "seed": seed, "max_steps": max_steps,
@@ -225,7 +300,8 @@ def run_protocol(scenes, controllers=CONTROLLERS, out_dir="out/rtvs_protocol", s
                for s in sample_starts(scene, starts, seed, distance_m, angle_deg, min_overlap)]
     names = {scene.name: str(scene.path) for scene in loaded}
     jobs = {parts / f"{s.scene}__{s.index:04d}__{c}.pkl":
-            (protocol_job, (names[s.scene], s.index, s.X_WC, c, max_steps, seed, perturbation))
+            (protocol_job, (names[s.scene], s.index, s.X_WC, c, max_steps, seed, perturbation,
+                            s.q))
             for c in controllers for s in sampled}
 
     def save(path: Path, run: dict) -> None:
@@ -260,9 +336,13 @@ def write_report(starts: list[Start], runs: list[dict], controllers, out: Path, 
     figure (``convergence``)."""
     from drake_base.figures import new_figure, save_figure
 
+    kind = scenes[0].kind
+    tolerance = tolerance_of(kind)
+    arm = kind == "eye-in-hand"
     write_table(out / "starts", ["scene", "start", "distance_m", "angle_deg", "overlap",
-                                 "x", "y", "z"],
+                                 "x", "y", "z"] + (["q"] if arm else []),
                 [[s.scene, s.index, s.distance_m, s.angle_deg, s.overlap, *s.X_WC[:3, 3]]
+                 + ([" ".join(f"{x:.6f}" for x in s.q)] if arm else [])
                  for s in starts], "The protocol's starts")
     write_table(out / "runs", ["scene", "start", "controller", "initial_m", "initial_deg",
                                "status", "reason", "converged", "steps", "final_cm",
@@ -285,14 +365,29 @@ def write_report(starts: list[Start], runs: list[dict], controllers, out: Path, 
                      sum(r["status"] != "diverged" for r in failed),
                      float(np.mean(steps)) if steps else float("nan"), *_times(times)])
     write_table(out / "summary", header, rows,
-                f"Converged within {100 * TOLERANCE[0]:g} cm / {TOLERANCE[1]:g} deg over "
+                f"Converged within {100 * tolerance[0]:g} cm / {tolerance[1]:g} deg over "
                 f"{len(starts)} random starts ({len(scenes)} scenes), Wilson 95% intervals")
+    if arm:
+        robots = sorted({r["robot"] for r in runs})
+        write_table(out / "robots", ["controller", "robot", "runs", "converged", "rate_%",
+                                     "wilson95_low_%", "wilson95_high_%", "diverged",
+                                     "joint_limit_steps", "singular_steps", "scaled_steps",
+                                     "refused_steps"],
+                    [[c, robot, *rate_row(mine), sum(r["status"] == "diverged" for r in mine),
+                      *[sum(r["arm_events"][e] for r in mine) for e in ARM_EVENTS]]
+                     for c in controllers for robot in robots
+                     for mine in [[r for r in runs if r["controller"] == c
+                                   and r["robot"] == robot]]],
+                    "Convergence per robot; the arm's events summed over its runs (steps at a "
+                    "joint limit, near a singular configuration, with the twist scaled down, "
+                    "refused)")
     write_table(out / "scenes", ["controller", "scene", "runs", "converged", "rate_%",
                                  "wilson95_low_%", "wilson95_high_%"],
                 [[c, scene.name, *rate_row([r for r in runs if r["controller"] == c
                                             and r["scene"] == scene.name])]
                  for c in controllers for scene in scenes], "Convergence per scene")
-    distance, angle = (distance_m or DISTANCE_M), (angle_deg or ANGLE_DEG)
+    default_distance, default_angle = default_ranges(kind)
+    distance, angle = (distance_m or default_distance), (angle_deg or default_angle)
     d_edges, a_edges = bin_edges(*distance), bin_edges(*angle)
     by_start = {(s.scene, s.index): s for s in starts}
     cells = []
