@@ -66,6 +66,9 @@ def _cmd_servo(args) -> int:
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition, dt=args.dt,
+                           arm_centring=args.arm_centring, arm_dampers=args.arm_dampers,
+                           arm_steering=args.arm_steering,
+                           limit_stop_seconds=args.limit_stop_seconds,
                            **perturbation_options(args))
     bar = progress_bar(total=args.max_steps, desc=f"{args.controller} on {scene.name}",
                        unit="step")
@@ -231,6 +234,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help="leave out the grid points whose flow residual, after a least-squares "
                         "fit of the camera motion, exceeds this many times the median "
                         "(occluders, depth outliers); 0: every point, the thesis")
+    p.add_argument("--arm-centring", type=nonnegative_float, default=defaults.arm_centring,
+                   help="eye-in-hand: joint centring in the differential IK's null space, the "
+                        "joints drifting to the middle of their ranges at this rate (1/s; a "
+                        "redundant arm); 0: none")
+    p.add_argument("--arm-dampers", type=nonnegative_float, default=defaults.arm_dampers,
+                   help="eye-in-hand: within this distance (rad) of a position limit a joint "
+                        "slows toward it, arriving at rest; 0: none")
+    p.add_argument("--arm-steering", action=argparse.BooleanOptionalAction,
+                   default=defaults.arm_steering,
+                   help="eye-in-hand: every twist becomes the joint velocity within the limits "
+                        "whose camera velocity is nearest it (steered), not the twist scaled "
+                        "down")
+    p.add_argument("--limit-stop-seconds", type=nonnegative_float,
+                   default=defaults.limit_stop_seconds,
+                   help="eye-in-hand: stop a run, diverged, once the arm has been held at a "
+                        "joint limit or near a singular configuration this long (s) while the "
+                        "image error grows; 0: never")
     p.add_argument("--out", required=True, help="RUN.npz to write")
     p.add_argument("--html", default=None, help="also write a Meshcat replay")
     p.add_argument("--video", default=None,

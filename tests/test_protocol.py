@@ -148,3 +148,19 @@ def test_the_report_draws_rates_of_100_and_0_percent(tmp_path):
     write_report(starts, runs, ["rtvs"], tmp_path, [scene])
     assert (tmp_path / "convergence.png").exists()
     assert "rtvs,4,3,75.0" in (tmp_path / "summary.csv").read_text()
+
+
+def test_the_eye_in_hand_protocol_runs_arm_starts(tmp_path):
+    """Eye-in-hand scenes: the starts are arm configurations, the report adds the per-robot
+    table with the arm's events, the tolerance is 1 cm / 0.5 deg; kinds do not mix."""
+    with pytest.raises(ValueError, match="one kind"):
+        run_protocol(["gallery_easy", "desk_ur5e_close"], ["dfvs"], tmp_path / "mixed",
+                     starts=1, max_steps=3)
+    out = tmp_path / "arm"
+    result = run_protocol(["desk_panda_close", "desk_ur5e_close"], ["dfvs"], out, starts=1,
+                          max_steps=3, workers=1)
+    assert len(result["runs"]) == 2 and all(s.q is not None for s in result["starts"])
+    robots = (out / "robots.csv").read_text().splitlines()
+    assert [line.split(",")[1] for line in robots[1:]] == ["panda", "ur5e"]
+    assert "1 cm / 0.5 deg" in (out / "summary.md").read_text()
+    assert all("refused_steps" in r["arm_events"] for r in result["runs"])
