@@ -91,7 +91,8 @@ def _cmd_servo(args) -> int:
         print(f"wrote {written}")
     control_ms = 1e3 * float(_median(run.t_control))
     flow_ms = 1e3 * float(_median(run.t_flow))
-    print(f"{run.status} after {run.steps} steps: final error "
+    reason = f" ({run.meta['stop_reason']})" if run.status == "diverged" else ""
+    print(f"{run.status}{reason} after {run.steps} steps: final error "
           f"{100 * run.final_translation_error:.1f} cm, {run.final_rotation_error_deg:.2f} deg "
           f"(from {run.initial_translation_error:.2f} m, {run.initial_rotation_error_deg:.1f} deg);"
           f" controller median {control_ms:.2f} ms, flow {flow_ms:.1f} ms; wrote {args.out}")
