@@ -19,6 +19,10 @@ ENGINES = ("local", "dask")
 
 #: Times a local pool is started on the unfinished jobs when its workers die.
 POOL_ATTEMPTS = 3
+#: A local worker process is replaced after this many jobs: diagrams with Python LeafSystems
+#: are never freed in pydrake (RobotLocomotion/drake#22515), about 0.4 GB a servo run with an
+#: arm's meshes in the renderer, so a long-lived worker would run out of memory.
+MAX_TASKS_PER_CHILD = 8
 
 Jobs = Sequence[tuple[Callable, tuple]]
 
@@ -95,7 +99,8 @@ def _run_pool(jobs: Jobs, indices: list[int], workers: int, done, finished: set[
     the machine (a pool given every job at once queues some ahead of its workers)."""
     pending = iter(indices)
     error = None
-    with ProcessPoolExecutor(min(workers, len(indices)), mp_context=get_context("spawn")) as pool:
+    with ProcessPoolExecutor(min(workers, len(indices)), mp_context=get_context("spawn"),
+                             max_tasks_per_child=MAX_TASKS_PER_CHILD) as pool:
         running: dict = {}
 
         def submit_next() -> None:
