@@ -1,8 +1,9 @@
 """Running independent jobs on the local cores or on a dask cluster, results in job order.
 
-Engines (:data:`ENGINES`): ``local``, in this process for one worker and in spawned processes
-otherwise (Drake is not fork-safe); ``dask``, on a ``dask.distributed`` cluster: the scheduler
-address given, else ``$DASK_SCHEDULER_ADDRESS``, else a local cluster of ``workers`` processes.
+Engines (:data:`ENGINES`): ``local``, in this process for one worker and a few jobs and in
+spawned processes otherwise (Drake is not fork-safe); ``dask``, on a ``dask.distributed``
+cluster: the scheduler address given, else ``$DASK_SCHEDULER_ADDRESS``, else a local cluster of
+``workers`` processes.
 """
 
 from __future__ import annotations
@@ -78,7 +79,7 @@ def run_parallel(jobs: Jobs, workers: int | None = None, desc: str = "") -> list
 
 
 def _run_local(jobs: Jobs, workers: int, done: Callable[[int, object], None]) -> None:
-    if workers == 1:
+    if workers == 1 and len(jobs) <= MAX_TASKS_PER_CHILD:  # (more would pile up leaked memory)
         for k, (fn, args) in enumerate(jobs):
             done(k, fn(*args))
         return

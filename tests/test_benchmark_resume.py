@@ -155,3 +155,17 @@ def test_run_jobs_in_order_and_a_failed_job_stops_the_pool():
         parallel._run_pool(jobs, list(range(len(jobs))), 1,
                            lambda k, r: delivered.append(k), finished)
     assert delivered == [0] and finished == {0}
+
+
+def test_local_workers_are_replaced_after_a_few_jobs():
+    """pydrake never frees a Diagram with Python LeafSystems (drake#22515): a worker process
+    runs at most MAX_TASKS_PER_CHILD jobs, and one worker with many jobs runs in a pool too."""
+    import os
+
+    from drake_base.parallel import MAX_TASKS_PER_CHILD, run_jobs
+
+    count = 2 * MAX_TASKS_PER_CHILD + 1
+    pids = run_jobs([(os.getpid, ())] * count, 1)
+    assert os.getpid() not in pids
+    assert max(pids.count(p) for p in set(pids)) <= MAX_TASKS_PER_CHILD and len(set(pids)) >= 3
+    assert run_jobs([(os.getpid, ())] * 2, 1) == [os.getpid()] * 2  # a few: in this process
