@@ -1,4 +1,5 @@
-"""Pieces both command lines share: argument checks that fail before any long work."""
+"""Pieces both command lines share: argument checks that fail before any long work, and the
+options naming a user's robots file and models folder."""
 
 from __future__ import annotations
 
@@ -6,6 +7,9 @@ import argparse
 import math
 import shlex
 import sys
+from dataclasses import dataclass
+
+from drake_base.cli_options import add_options, option
 
 
 def positive_int(text: str) -> int:
@@ -53,13 +57,62 @@ class HelpFormatter(argparse.HelpFormatter):
         return f"{text} (default: %(default)s)"
 
 
-def add_subcommand(subparsers, name: str, help: str) -> argparse.ArgumentParser:
-    """A subcommand parser that shows every option's default."""
-    return subparsers.add_parser(name, help=help, description=help, formatter_class=HelpFormatter)
+def add_subcommand(subparsers, name: str, help: str, models_dir: bool = False
+                   ) -> argparse.ArgumentParser:
+    """A subcommand parser that shows every option's default, with ``--robots-file`` (and
+    ``--models-dir`` when ``models_dir``: the commands that read or write networks)."""
+    parser = subparsers.add_parser(name, help=help, description=help,
+                                   formatter_class=HelpFormatter)
+    add_model_sources(parser, models_dir)
+    return parser
+
+
+@dataclass
+class ModelSources:
+    """Where a user's robots and networks live, outside the package (every subcommand's
+    ``--robots-file`` and, where networks are read or written, ``--models-dir``)."""
+
+    robots_file: str | None = option(
+        None, help="a robots YAML file whose entries join models/robots.yaml (a relative "
+                   "model_url is read from the file's folder; several: $DRAKE_PLANNING_ROBOTS)",
+        metavar="FILE")
+    models_dir: str | None = option(
+        None, help="folder searched for ROBOT_{delan,mlp,cost_to_go}.pt before the shipped "
+                   "networks (also $DRAKE_PLANNING_MODELS_DIR)", metavar="DIR")
+
+
+def add_model_sources(parser: argparse.ArgumentParser, models_dir: bool = True) -> None:
+    """``--robots-file`` (and ``--models-dir``) on ``parser``."""
+    add_options(parser, ModelSources, only=("robots_file", "models_dir") if models_dir
+                else ("robots_file",))
+
+
+def apply_robots_files(prog: str, argv) -> None:
+    """Adds the ``--robots-file`` files anywhere in ``argv`` to the registry, before the
+    parsers (whose robot choices they extend) are built; a bad file exits 2 naming it."""
+    pre = argparse.ArgumentParser(prog=prog, add_help=False, allow_abbrev=False)
+    add_model_sources(pre, models_dir=False)
+    known, _ = pre.parse_known_args([a for a in argv if a not in ("-h", "--help")])
+    from drake_base.robots import use_robots_file
+
+    path = getattr(known, "robots_file", None)
+    if path:
+        try:
+            use_robots_file(path)
+        except (ValueError, FileNotFoundError) as e:
+            pre.exit(2, f"{prog}: error: --robots-file: {e}\n")
+
+
+def _apply_models_dir(args: argparse.Namespace) -> None:
+    from drake_base.packages import use_models_dir
+
+    if getattr(args, "models_dir", None):
+        use_models_dir(args.models_dir, create=getattr(args, "creates_models_dir", False))
 
 
 def run_main(parser: argparse.ArgumentParser, argv=None) -> int:
-    """Parses and dispatches to ``args.func``; input errors exit 2 with one clear line."""
+    """Parses and dispatches to ``args.func``; input errors exit 2 with one clear line. Build
+    ``parser`` after :func:`apply_robots_files`."""
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     # the command as given (provenance of what it writes), also when called as main(argv)
@@ -68,6 +121,7 @@ def run_main(parser: argparse.ArgumentParser, argv=None) -> int:
         parser.print_help()
         return 0
     try:
+        _apply_models_dir(args)
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as e:
         parser.exit(2, f"{parser.prog}: error: {e}\n")

@@ -23,6 +23,9 @@ from pydrake.multibody.parsing import PackageMap, Parser
 MODELS_PACKAGE = "drake_planning_models"
 
 DRAKE_MODELS_ENV = "DRAKE_MODELS_DIR"
+#: The environment variable naming a user's models folders (joined by ``os.pathsep``), searched
+#: for networks before the installed ``models/`` (``--models-dir`` extends it).
+USER_MODELS_ENV = "DRAKE_PLANNING_MODELS_DIR"
 
 
 def installed_models_dir() -> Path:
@@ -53,6 +56,26 @@ def drake_models_dir() -> Path | None:
     path = Path(value).expanduser().resolve()
     if not path.is_dir():
         raise FileNotFoundError(f"{DRAKE_MODELS_ENV}={value!r} is not a directory")
+    return path
+
+
+def user_models_dirs() -> list[Path]:
+    """The user's models folders of ``$DRAKE_PLANNING_MODELS_DIR``, in search order."""
+    value = os.environ.get(USER_MODELS_ENV, "")
+    return [Path(part).expanduser().resolve() for part in value.split(os.pathsep) if part]
+
+
+def use_models_dir(path: str | os.PathLike, create: bool = False) -> Path:
+    """Puts the folder ``path`` first in this process's (and its workers') network search
+    (``$DRAKE_PLANNING_MODELS_DIR``); ``create`` makes it, else it must exist."""
+    path = Path(path).expanduser().resolve()
+    if create:
+        path.mkdir(parents=True, exist_ok=True)
+    if not path.is_dir():
+        raise FileNotFoundError(f"models folder {str(path)!r} does not exist (from --models-dir "
+                                f"or ${USER_MODELS_ENV})")
+    rest = [p for p in user_models_dirs() if p != path]
+    os.environ[USER_MODELS_ENV] = os.pathsep.join(str(p) for p in [path, *rest])
     return path
 
 

@@ -1,12 +1,20 @@
 """The one description of a robot arm that every command takes by name.
 Robots are data (``models/robots.yaml``): a model file, the frame welded to the world, the
-end-effector frame and a nominal configuration. :class:`Robot` builds the MultibodyPlant,
-reads the limits from it, and offers fast batched forward kinematics of the end-effector point.
+end-effector frame, a nominal configuration and optionally a task-space box. :class:`Robot`
+builds the MultibodyPlant, reads the limits from it, and offers fast batched forward kinematics
+of the end-effector point.
+
+A user's robots files add their entries to the shipped registry: the files named in
+``$DRAKE_PLANNING_ROBOTS`` (several joined by ``os.pathsep``), which the commands'
+``--robots-file`` extends (:func:`use_robots_file`; the variable carries it to worker
+processes). A relative ``model_url`` (or ``pybullet_model``) in such a file is read from that
+file's folder.
 """
 
 
 
 import dataclasses
+import os
 from functools import cache, cached_property
 from pathlib import Path
 
@@ -19,6 +27,16 @@ from drake_base.kinematics import SerialChainKinematics
 from drake_base.packages import MODELS_DIR, make_parser
 
 ROBOTS_FILE = MODELS_DIR / "robots.yaml"
+#: The environment variable naming a user's robots files (joined by ``os.pathsep``).
+ROBOTS_ENV = "DRAKE_PLANNING_ROBOTS"
+
+
+@dataclasses.dataclass
+class TaskBoxConfig:
+    """An axis-aligned box of flange positions in world (m): the robot's own task space."""
+
+    lower: list[float] = dataclasses.field(default_factory=list)
+    upper: list[float] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass
@@ -33,6 +51,9 @@ class RobotConfig:
     # The model PyBullet loads for its IK baseline: "pybullet_data:<path>" for a model PyBullet
     # ships, else a URL/path like model_url (default: model_url itself).
     pybullet_model: str = ""
+    # The robot's task-space box (the ``robot`` box of the commands); default: derived from the
+    # arm's reach (drake_pickplace.tasks.reach_box).
+    task_box: TaskBoxConfig | None = None
 
 
 @dataclasses.dataclass
@@ -161,9 +182,75 @@ class Robot:
         return "\n".join(lines)
 
 
-def load_robot_configs(path: Path = ROBOTS_FILE) -> dict[str, RobotConfig]:
-    data = yaml_load_typed(schema=RobotsFile, filename=str(path))
-    return {config.name: config for config in data.robots}
+def user_robots_files() -> list[Path]:
+    """The user's robots files named in ``$DRAKE_PLANNING_ROBOTS``, in order."""
+    value = os.environ.get(ROBOTS_ENV, "")
+    return [Path(part).expanduser().resolve() for part in value.split(os.pathsep) if part]
+
+
+def use_robots_file(path: str | os.PathLike) -> None:
+    """Adds the robots file ``path`` to this process's registry (and its workers', through
+    ``$DRAKE_PLANNING_ROBOTS``); a missing or invalid file fails here, naming it."""
+    path = Path(path).expanduser().resolve()
+    _read_robots_file(path)  # fails early, naming the file
+    files = user_robots_files()
+    if path not in files:
+        os.environ[ROBOTS_ENV] = os.pathsep.join(str(p) for p in [*files, path])
+
+
+def _resolve_relative(url: str, folder: Path) -> str:
+    if not url or "://" in url or ":" in url.split("/")[0] or Path(url).is_absolute():
+        return url  # package:// URLs, pybullet_data:..., absolute paths
+    return str((folder / url).resolve())
+
+
+def _read_robots_file(path: Path) -> list[RobotConfig]:
+    if not path.is_file():
+        raise FileNotFoundError(f"robots file {str(path)!r} does not exist (from --robots-file "
+                                f"or ${ROBOTS_ENV})")
+    try:
+        data = yaml_load_typed(schema=RobotsFile, filename=str(path))
+    except RuntimeError as e:
+        raise ValueError(f"robots file {str(path)!r}: {e}") from None
+    configs = []
+    for k, config in enumerate(data.robots):
+        where = f"robots file {str(path)!r}: robots[{k}]"
+        for key in ("name", "model_url", "base_frame", "end_effector_frame"):
+            if not getattr(config, key):
+                raise ValueError(f"{where}: {key} is missing")
+        if config.task_box is not None:
+            box = config.task_box
+            if len(box.lower) != 3 or len(box.upper) != 3 or any(
+                    lo >= hi for lo, hi in zip(box.lower, box.upper)):
+                raise ValueError(f"{where} ({config.name}): task_box needs lower and upper, "
+                                 f"3 numbers each, lower < upper")
+        config.model_url = _resolve_relative(config.model_url, path.parent)
+        config.pybullet_model = _resolve_relative(config.pybullet_model, path.parent)
+        if "://" not in config.model_url and not Path(config.model_url).is_file():
+            raise ValueError(f"{where} ({config.name}): model_url {config.model_url!r} "
+                             f"does not exist")
+        configs.append(config)
+    return configs
+
+
+@cache
+def _configs_of(files: tuple[tuple[Path, float], ...]) -> dict[str, tuple[RobotConfig, Path]]:
+    out: dict[str, tuple[RobotConfig, Path]] = {}
+    for path, _ in files:
+        for config in _read_robots_file(path):
+            if config.name in out:
+                raise ValueError(f"robot {config.name!r} is defined twice: in "
+                                 f"{str(out[config.name][1])!r} and {str(path)!r}")
+            out[config.name] = (config, path)
+    return out
+
+
+def load_robot_configs(path: Path | None = None) -> dict[str, RobotConfig]:
+    """The registry: the entries of ``path``, or by default of the shipped
+    ``models/robots.yaml`` and the user's robots files (:func:`user_robots_files`)."""
+    paths = [Path(path)] if path is not None else [ROBOTS_FILE, *user_robots_files()]
+    key = tuple((p, p.stat().st_mtime if p.is_file() else -1.0) for p in paths)
+    return {name: dataclasses.replace(config) for name, (config, _) in _configs_of(key).items()}
 
 
 def known_robots() -> list[str]:
@@ -171,9 +258,15 @@ def known_robots() -> list[str]:
 
 
 @cache
+def _robot_of(name: str, key: str) -> Robot:
+    return Robot(load_robot_configs()[name])
+
+
 def get_robot(name: str) -> Robot:
-    """The robot called ``name`` (cached); a clear error lists the known names otherwise."""
+    """The robot called ``name`` (cached per entry); a clear error lists the known names
+    otherwise."""
     configs = load_robot_configs()
     if name not in configs:
-        raise ValueError(f"unknown robot {name!r}; known robots: {', '.join(sorted(configs))}")
-    return Robot(configs[name])
+        raise ValueError(f"unknown robot {name!r}; known robots: {', '.join(sorted(configs))}"
+                         f" (add one with --robots-file FILE or ${ROBOTS_ENV})")
+    return _robot_of(name, repr(configs[name]))

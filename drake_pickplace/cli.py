@@ -9,12 +9,41 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from functools import partial
 
 from drake_base.atomic_io import check_writable
 from drake_base.cli_options import add_config_option, add_options, from_args
-from drake_base.cli_support import add_subcommand, positive_float, positive_int, run_main
+from drake_base.cli_support import (
+    add_subcommand,
+    apply_robots_files,
+    positive_float,
+    positive_int,
+    run_main,
+)
 from drake_base.reproduce import add_reproduce_arguments, results_folder, run_stages
 from drake_base.robots import get_robot
+
+#: The command's name.
+PROG = "drake-pickplace"
+
+
+def _with_networks(func, args: argparse.Namespace) -> int:
+    """Runs ``func`` with the network files of ``--checkpoint`` / ``--cost-to-go`` in use."""
+    from drake_pickplace.learning.checkpoints import NetworkFiles
+
+    from_args(NetworkFiles, args).apply(getattr(args, "robot", None))
+    return func(args)
+
+
+def _robots(args: argparse.Namespace) -> list[str]:
+    """``--robots``, by default the robots with networks (an error when there are none)."""
+    from drake_pickplace.learning.checkpoints import robots_with_networks
+
+    robots = args.robots or robots_with_networks()
+    if not robots:
+        raise ValueError("no robot has networks: name --robots, or fit one with "
+                         "`drake-pickplace fit-robot --robot R --models-dir DIR`")
+    return robots
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
@@ -38,7 +67,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 def _cmd_dataset_benchmark(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.dataset_benchmark import run_dataset_benchmark
 
-    run_dataset_benchmark(args.robots, args.pairs, args.out_dir, seed=args.seed,
+    run_dataset_benchmark(_robots(args), args.pairs, args.out_dir, seed=args.seed,
                           starts_list=args.starts, trajectory_pairs=args.trajectory_pairs)
     return 0
 
@@ -81,7 +110,7 @@ def _cmd_value(args: argparse.Namespace) -> int:
 
     get_robot(args.robot)
     check_writable(args.out)
-    count, units = evaluate_query(args.robot, args.model, args.query, args.out, args.checkpoint)
+    count, units = evaluate_query(args.robot, args.model, args.query, args.out)
     print(f"wrote {count} values ({units}) to {args.out}")
     return 0
 
@@ -89,7 +118,7 @@ def _cmd_value(args: argparse.Namespace) -> int:
 def _cmd_value_benchmark(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.value_report import value_benchmark
 
-    value_benchmark(args.robots, args.out_dir, objects=args.objects, threads=args.threads)
+    value_benchmark(_robots(args), args.out_dir, objects=args.objects, threads=args.threads)
     return 0
 
 
@@ -114,7 +143,7 @@ def _cmd_sequence(args: argparse.Namespace) -> int:
 def _cmd_sequence_benchmark(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.sequencing_time import table_4_3
 
-    for robot in args.robots:
+    for robot in _robots(args):
         table_4_3(robot, args.sizes, args.out_dir, cost_name=args.cost, seed=args.seed)
     return 0
 
@@ -193,7 +222,7 @@ def _cmd_value_ik_figure(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.reproduce import stages
 
-    return run_stages(main, stages(args.robots, args.quick),
+    return run_stages(main, stages(_robots(args), args.quick),
                       results_folder(args.out_dir, args.quick), args.quick)
 
 
@@ -205,6 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_pickplace.execution.planning import SEQUENCERS
     from drake_pickplace.ground_truth.cost_to_go_dataset import CostToGoConfig, CostToGoWriter
     from drake_pickplace.ground_truth.dataset import DatasetConfig, DatasetWriter
+    from drake_pickplace.learning.checkpoints import NetworkFiles, robots_with_networks
     from drake_pickplace.learning.cost_to_go import CostToGoTrainConfig
     from drake_pickplace.learning.training import TrainConfig
     from drake_pickplace.learning.value_functions import COSTS
@@ -213,13 +243,17 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_pickplace.tasks import BOXES
 
     robots, boxes = known_robots(), list(BOXES)
-    parser = argparse.ArgumentParser(prog="drake-pickplace", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(title="subcommands", metavar="COMMAND")
 
-    def command(name: str, help: str, func, config=None, **options) -> argparse.ArgumentParser:
-        """A subcommand; with ``config`` its dataclass's flags and ``--config``."""
-        p = add_subcommand(sub, name, help)
-        p.set_defaults(func=func)
+    def command(name: str, help: str, func, config=None, networks: bool = False,
+                **options) -> argparse.ArgumentParser:
+        """A subcommand; with ``config`` its dataclass's flags and ``--config``; ``networks``:
+        it reads networks (``--models-dir``, ``--checkpoint``, ``--cost-to-go``)."""
+        p = add_subcommand(sub, name, help, models_dir=networks)
+        p.set_defaults(func=func if not networks else partial(_with_networks, func))
+        if networks:
+            add_options(p, NetworkFiles)
         if config is not None:
             add_options(p, config, **options)
             add_config_option(p, config)
@@ -227,8 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     def robot_option(p, many: bool = False) -> None:
         if many:
-            p.add_argument("--robots", nargs="+", choices=robots, default=robots,
-                           help="robots from models/robots.yaml")
+            p.add_argument("--robots", nargs="+", choices=robots, default=None,
+                           help="robots from models/robots.yaml (default: those with networks: "
+                                f"{' '.join(robots_with_networks()) or 'none'})")
         else:
             p.add_argument("--robot", required=True, choices=robots,
                            help="a robot from models/robots.yaml")
@@ -298,17 +333,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="independent dataset .npz to report errors on (default: none)")
     out_option(p, "checkpoint (.pt) to write")
 
-    p = command("value", "evaluate an arc-length cost on query pairs", _cmd_value)
+    p = command("value", "evaluate an arc-length cost on query pairs", _cmd_value,
+                networks=True)
     robot_option(p)
     p.add_argument("--model", choices=COSTS, required=True, help="edge cost kind")
     p.add_argument("--query", required=True, help=".npz with x_start (N,3), x_goal (N,3) in m")
     out_option(p, ".npz to write (the query plus value, rad)")
-    p.add_argument("--checkpoint", default=None,
-                   help="network checkpoint (default: the model shipped in models/)")
 
     p = command("value-benchmark",
                 "Table 4.4, cost-matrix inference time and the gradient-flow figure",
-                _cmd_value_benchmark)
+                _cmd_value_benchmark, networks=True)
     robot_option(p, many=True)
     p.add_argument("--objects", type=positive_int, default=50,
                    help="objects of the timed cost matrix (2 x objects + 1 points)")
@@ -316,7 +350,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="torch CPU threads while timing (default: 1)")
     out_dir_option(p, "out/value_benchmark")
 
-    p = command("sequence", "pick-and-place order by capacity-1 vehicle routing", _cmd_sequence)
+    p = command("sequence", "pick-and-place order by capacity-1 vehicle routing", _cmd_sequence,
+                networks=True)
     robot_option(p)
     p.add_argument("--objects", required=True, help="objects YAML file")
     p.add_argument("--cost", choices=COSTS, default="delan", help="edge cost")
@@ -327,7 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
     out_option(p, "JSON file to write")
 
     p = command("sequence-benchmark", "Table 4.3: cost-matrix and routing time",
-                _cmd_sequence_benchmark)
+                _cmd_sequence_benchmark, networks=True)
     robot_option(p, many=True)
     p.add_argument("--sizes", type=positive_int, nargs="+", default=[4, 6, 10, 20, 50],
                    help="numbers of objects")
@@ -336,8 +371,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the layouts")
     out_dir_option(p, "out/sequence_benchmark")
 
-    p = command("plan", "sequence and execute a layout; a retimed joint trajectory", _cmd_plan,
-                ExecutorSettings)
+    p = command("plan", "sequence and execute a layout; a retimed joint trajectory (exit 1 if "
+                "it fails)", _cmd_plan, ExecutorSettings, networks=True)
     robot_option(p)
     p.add_argument("--objects", required=True, help="objects YAML file")
     p.add_argument("--sequencer", choices=SEQUENCERS, default="delan",
@@ -348,12 +383,14 @@ def build_parser() -> argparse.ArgumentParser:
     out_option(p, "PLAN.npz to write")
     p.add_argument("--html", default=None, help="also write a Meshcat replay (StaticHtml)")
 
-    p = command("demo", "10-object Panda task: tables and a replay (the main demo)", _cmd_demo)
+    p = command("demo", "10-object Panda task: tables and a replay (the main demo)", _cmd_demo,
+                networks=True)
     p.add_argument("--objects", type=positive_int, default=10, help="objects in the layout")
     p.add_argument("--seed", type=int, default=0, help="seed of the layout")
     out_dir_option(p, "out/demo")
 
-    p = command("figures", "Figs. 4.4 and 4.8 (and 4.7 from benchmark runs)", _cmd_figures)
+    p = command("figures", "Figs. 4.4 and 4.8 (and 4.7 from benchmark runs)", _cmd_figures,
+                networks=True)
     robot_option(p)
     p.add_argument("--runs", nargs="*", default=[],
                    help="runs_*.csv files of `benchmark` for Fig. 4.7 (default: none)")
@@ -364,7 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("value-ik-figure",
                 "one task executed by metric-ik and by value-ik: joint paths side by side",
-                _cmd_value_ik_figure)
+                _cmd_value_ik_figure, networks=True)
     robot_option(p)
     p.add_argument("--objects", type=positive_int, default=6, help="objects in the layout")
     p.add_argument("--box", choices=boxes, default="seed", help="task-space box of the layout")
@@ -374,21 +411,24 @@ def build_parser() -> argparse.ArgumentParser:
     out_dir_option(p, "out/figures")
 
     p = command("reproduce", "every pick-and-place table and figure, stage by stage (resumes)",
-                _cmd_reproduce)
+                _cmd_reproduce, networks=True)
     robot_option(p, many=True)
     add_reproduce_arguments(p, "small sizes for a first look in minutes")
 
     p = command("benchmark", "Tables 4.1, 4.2 and Figs. 4.5/4.6 for every robot", _cmd_benchmark,
-                BenchmarkConfig)
+                BenchmarkConfig, networks=True)
     p.description += ". " + BenchmarkConfig.RESUMES
     out_dir_option(p, "out/benchmark")
 
     p = command("arrival-benchmark",
                 "metric IK's failed legs, stall recoveries and arc length vs the oracle over "
-                "random layouts (exit 1 if a plan fails)", _cmd_arrival_benchmark, ArrivalConfig)
+                "random layouts (exit 1 if a plan fails)", _cmd_arrival_benchmark, ArrivalConfig,
+                networks=True)
     out_dir_option(p, "out/arrival_benchmark")
     return parser
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    apply_robots_files(PROG, argv)
     return run_main(build_parser(), argv)

@@ -1,12 +1,15 @@
 """The problems: the task-space boxes targets are drawn from and the pick-and-place layouts
 (the objects file, its validation, random layouts for benchmarks).
 
-The objects file (YAML)::
+The objects file (YAML; ``drake-pickplace layout`` writes random ones)::
 
     start_q: [...]        # optional; default: the robot's nominal configuration
     depot: [x, y, z]      # optional; default: the flange position at start_q
     objects:
       - {pick: [x, y, z], place: [x, y, z]}
+
+Boxes: ``seed`` (the method's), ``tabletop`` and ``robot``, each robot's own: its registry
+entry's ``task_box``, or a box derived from its reach (:func:`reach_box`).
 """
 
 import dataclasses
@@ -38,13 +41,69 @@ SEED_BOX = TaskBox("seed", (-0.8, -0.3, 0.2), (0.8, 0.3, 0.8))
 #: A table top in front of the robot, within reach of both arms.
 TABLETOP_BOX = TaskBox("tabletop", (0.3, -0.3, 0.1), (0.65, 0.3, 0.4))
 
-BOXES = {box.name: box for box in (SEED_BOX, TABLETOP_BOX)}
+#: The name of each robot's own box (its registry entry's ``task_box`` or :func:`reach_box`).
+ROBOT_BOX = "robot"
+#: Every box by name; ``robot`` stands for each robot's own (:func:`get_box` with the robot).
+BOXES = {box.name: box for box in (SEED_BOX, TABLETOP_BOX)} | {ROBOT_BOX: None}
+
+#: The share of a derived box's sampled points that must be reachable.
+REACH_BOX_REACHABLE = 0.97
 
 
-def get_box(name: str) -> TaskBox:
+def get_box(name: str, robot: "Robot | str | None" = None) -> TaskBox:
+    """The box ``name``; ``robot`` (a Robot or its name) is needed for the ``robot`` box."""
     if name not in BOXES:
         raise ValueError(f"unknown box {name!r}; known boxes: {', '.join(BOXES)}")
-    return BOXES[name]
+    if name != ROBOT_BOX:
+        return BOXES[name]
+    if robot is None:
+        raise ValueError(f"the {ROBOT_BOX!r} box is each robot's own: name the robot")
+    from drake_base.robots import get_robot
+
+    return robot_box(get_robot(robot) if isinstance(robot, str) else robot)
+
+
+def robot_box(robot: Robot) -> TaskBox:
+    """``robot``'s own box: the registry's ``task_box``, else :func:`reach_box`."""
+    box = robot.config.task_box
+    if box is not None:
+        return TaskBox(ROBOT_BOX, tuple(map(float, box.lower)), tuple(map(float, box.upper)))
+    return reach_box(robot)
+
+
+def reach_box(robot: Robot, samples: int = 4000, probes: int = 200) -> TaskBox:
+    """A box derived from the arm's reach, shaped like the method's seed box (on both sides of
+    the arm, wider than deep): around the shoulder height (the median flange height over
+    uniform configurations) and scaled by the reach R (the 95th percentile of the flange's
+    distance from the shoulder), x in +-0.9 R, y in +-0.35 R, z from -0.2 R to +0.55 R about
+    the shoulder (at least 0.05 R above the base); shrunk about its centre by 10% at a time until
+    :data:`REACH_BOX_REACHABLE` of ``probes`` sampled points have an IK solution. Deterministic
+    (seeded), cached per robot model."""
+    key = (robot.name, repr(robot.config), samples, probes)
+    if key not in _REACH_BOXES:
+        _REACH_BOXES[key] = _reach_box(robot, samples, probes)
+    return _REACH_BOXES[key]
+
+
+_REACH_BOXES: dict[tuple, TaskBox] = {}
+
+
+def _reach_box(robot: Robot, samples: int, probes: int) -> TaskBox:
+    rng = np.random.default_rng(0)
+    p = robot.fk(robot.random_configurations(samples, rng))
+    shoulder = np.array([0.0, 0.0, float(np.median(p[:, 2]))])  # the base is the world origin
+    reach = float(np.percentile(np.linalg.norm(p - shoulder, axis=1), 95))
+    lower = shoulder + reach * np.array([-0.9, -0.35, -0.2])
+    upper = shoulder + reach * np.array([0.9, 0.35, 0.55])
+    lower[2] = max(lower[2], 0.05 * reach)
+    centre = (lower + upper) / 2
+    for _ in range(8):
+        box = TaskBox(ROBOT_BOX, tuple(map(float, lower)), tuple(map(float, upper)))
+        if reachable(robot, box.sample(probes, rng), rng=rng).mean() >= REACH_BOX_REACHABLE:
+            break
+        lower, upper = centre + 0.9 * (lower - centre), centre + 0.9 * (upper - centre)
+    return TaskBox(ROBOT_BOX, tuple(round(float(v), 4) for v in lower),
+                   tuple(round(float(v), 4) for v in upper))
 
 
 @dataclasses.dataclass

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from drake_base.atomic_io import check_writable
 from drake_base.cli_support import (
     add_subcommand,
+    apply_robots_files,
     nonnegative_float,
     positive_float,
     positive_int,
@@ -15,6 +17,9 @@ from drake_base.cli_support import (
 )
 from drake_base.progress import progress_bar
 from drake_base.reproduce import add_reproduce_arguments, results_folder, run_stages
+
+#: The command's name.
+PROG = "drake-rtvs"
 
 
 def _quiet_torch() -> None:
@@ -203,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_rtvs.servo import ServoOptions
 
     defaults = ServoOptions()
-    parser = argparse.ArgumentParser(prog="drake-rtvs", description=__doc__)
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__)
     sub = parser.add_subparsers(title="subcommands", metavar="COMMAND")
     p = add_subcommand(sub, "scenes", "list the shipped scenes")
     p.set_defaults(func=_cmd_scenes)
@@ -347,4 +352,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    apply_robots_files(PROG, argv)
     return run_main(build_parser(), argv)

@@ -98,7 +98,7 @@ def generate_chunk(config: CostToGoConfig, chunk: int) -> dict[str, np.ndarray]:
     solver.ik.reseed([config.seed, chunk, 1])
     robot = solver.robot
     rng = np.random.default_rng([config.seed, chunk, 0])
-    box = get_box(config.box)
+    box = get_box(config.box, config.robot)
     total = config.chunk_samples(chunk)
     targets, candidate_sets, unreachable = [], [], 0
     while len(targets) * config.configurations_per_target < total:
@@ -155,7 +155,7 @@ class CostToGoWriter(ChunkedOutput):
         return self.config.chunk_samples(chunk)
 
     def describe(self, data: dict[str, np.ndarray], counts: dict[str, int]) -> dict:
-        box = get_box(self.config.box)
+        box = get_box(self.config.box, self.config.robot)
         return dict(formulation="V(q, x) = min ||q - q'|| s.t. FK(q') = x, joint limits",
                     frame=get_robot(self.config.robot).config.end_effector_frame,
                     box_bounds=[list(box.lower), list(box.upper)], **counts,

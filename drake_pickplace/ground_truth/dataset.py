@@ -82,7 +82,7 @@ def _solver_for(config: DatasetConfig, chunk: int) -> ArcLengthSolver:
 def generate_chunk(config: DatasetConfig, chunk: int) -> dict[str, np.ndarray]:
     """Solves chunk ``chunk``: its pairs of reachable points, with unreachable draws counted."""
     solver = _solver_for(config, chunk)
-    box = get_box(config.box)
+    box = get_box(config.box, config.robot)
     rng = np.random.default_rng([config.seed, chunk, 0])
     n = solver.robot.num_positions
     rows: dict[str, list] = {name: [] for name in ARRAYS}
@@ -152,7 +152,7 @@ class DatasetWriter(ChunkedOutput):
         return self.config.chunk_pairs(chunk)
 
     def describe(self, data: dict[str, np.ndarray], counts: dict[str, int]) -> dict:
-        box = get_box(self.config.box)
+        box = get_box(self.config.box, self.config.robot)
         return dict(formulation="pair program min ||q_a - q_b||^2 (equivalent to eq. 4.1)",
                     frame=get_robot(self.config.robot).config.end_effector_frame,
                     box_bounds=[list(box.lower), list(box.upper)], **counts,

@@ -24,10 +24,10 @@ from drake_base.atomic_io import atomic_path
 from drake_base.cli_options import option
 from drake_base.cli_support import positive_float, positive_int
 from drake_base.packages import MODELS_DIR
+from drake_pickplace.learning.checkpoints import COST_TO_GO_FORMAT as FORMAT
 from drake_pickplace.learning.checkpoints import load_state, read_payload
 from drake_pickplace.learning.fit import fit
 
-FORMAT = "drake-planning-cost-to-go/1"
 #: Weight of the q* - q regression beside that of V.
 DELTA_WEIGHT = 0.5
 VALIDATION_FRACTION = 0.1
@@ -230,6 +230,12 @@ def shipped_cost_to_go(robot: str) -> Path:
     return MODELS_DIR / "value_functions" / f"{robot}_cost_to_go.pt"
 
 
+def _found_cost_to_go(robot: str) -> Path:
+    from drake_pickplace.learning.checkpoints import require_network
+
+    return require_network(robot, "cost_to_go")
+
+
 def save_cost_to_go(path: str | os.PathLike, cost: CostToGo, training: dict) -> None:
     payload = {"format": FORMAT, "robot": cost.robot, "num_positions": cost.model.num_positions,
                "model_kwargs": cost.meta["model_kwargs"], "state_dict": cost.model.state_dict(),
@@ -245,8 +251,10 @@ def load_cost_to_go(path: str | os.PathLike, robot: str | None = None) -> CostTo
 
 
 def get_cost_to_go(robot: str, checkpoint: str | os.PathLike | None = None) -> CostToGo:
-    """The cost-to-go network of ``robot`` (the shipped one unless ``checkpoint``), cached."""
-    path = shipped_cost_to_go(robot) if checkpoint is None else Path(checkpoint)
+    """The cost-to-go network of ``robot``, cached: ``checkpoint``, or the one
+    :func:`~drake_pickplace.learning.checkpoints.find_network` finds (given files, the user's
+    models folders, then the shipped one)."""
+    path = _found_cost_to_go(robot) if checkpoint is None else Path(checkpoint)
     from drake_pickplace.cache import CACHE
 
     return CACHE.get("costs", ("cost_to_go", robot, str(path)),

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from drake_base.robots import Robot, get_robot
-from drake_pickplace.learning.checkpoints import load_checkpoint, shipped_checkpoint
+from drake_pickplace.learning.checkpoints import load_checkpoint, require_network
 
 #: Every edge cost, and those that are learned networks.
 COSTS = ("euclidean", "mlp", "delan", "exact")
@@ -47,7 +47,7 @@ class NetworkCost:
 
     @classmethod
     def load(cls, robot: str, kind: str, checkpoint=None) -> NetworkCost:
-        path = shipped_checkpoint(robot, kind) if checkpoint is None else checkpoint
+        path = require_network(robot, kind) if checkpoint is None else checkpoint
         return cls(*load_checkpoint(path, robot=robot, kind=kind))
 
     def arc_length(self, x_i, x_j) -> np.ndarray:
@@ -122,7 +122,9 @@ class ExactCost:
 
 
 def get_cost(robot: str, kind: str, checkpoint=None):
-    """The edge cost ``kind`` for ``robot`` (shipped model unless ``checkpoint`` is given)."""
+    """The edge cost ``kind`` for ``robot``: the network ``checkpoint``, or the one
+    :func:`~drake_pickplace.learning.checkpoints.find_network` finds (given files, the user's
+    models folders, then the shipped one)."""
     if kind not in COSTS:
         raise ValueError(f"unknown cost {kind!r}; choose one of {', '.join(COSTS)}")
     if kind == "euclidean":

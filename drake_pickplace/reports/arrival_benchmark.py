@@ -26,12 +26,19 @@ from drake_pickplace.tasks import BOXES
 REFERENCE_EXECUTORS = ("oracle", "jac-ik")
 
 
+def _robots_with_networks() -> list[str]:
+    from drake_pickplace.learning.checkpoints import robots_with_networks
+
+    return robots_with_networks()
+
+
 @dataclass
 class ArrivalConfig:
     """The settings of an arrival benchmark (the ``arrival-benchmark`` command's flags)."""
 
-    robots: list[str] = option(help="robots from models/robots.yaml", choices=known_robots,
-                               default_factory=known_robots)
+    robots: list[str] = option(help="robots from models/robots.yaml (default: those with "
+                                    "networks)", choices=known_robots,
+                               default_factory=_robots_with_networks)
     layouts: int = option(100, help="random layouts per robot", type=positive_int)
     objects: int = option(10, help="objects per layout", type=positive_int)
     box: str = option("seed", help="task-space box of the layouts", choices=lambda: list(BOXES))

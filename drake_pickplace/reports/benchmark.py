@@ -35,7 +35,7 @@ from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.execution.executors import EXECUTORS, METRIC_EXECUTORS, make_executor
 from drake_pickplace.execution.legs import ExecutorSettings, path_arc_length
-from drake_pickplace.tasks import BOXES
+from drake_pickplace.tasks import BOXES, ROBOT_BOX
 
 #: The executors on the learned metric whose ratios to jac-ik and the oracle are the targets.
 #: The task-space boxes in a fixed order (a box's index seeds its layouts).
@@ -46,6 +46,12 @@ def _sequencers():
     from drake_pickplace.execution.planning import SEQUENCERS
 
     return SEQUENCERS
+
+
+def _robots_with_networks() -> list[str]:
+    from drake_pickplace.learning.checkpoints import robots_with_networks
+
+    return robots_with_networks()
 
 
 @dataclass
@@ -62,8 +68,9 @@ class BenchmarkConfig:
         "delete the folder or choose another --out-dir. The folder is removed once every table "
         "is written.")
 
-    robots: list[str] = option(help="robots from models/robots.yaml", choices=known_robots,
-                               default_factory=known_robots)
+    robots: list[str] = option(help="robots from models/robots.yaml (default: those with "
+                                    "networks)", choices=known_robots,
+                               default_factory=_robots_with_networks)
     pairs: int = option(1000, help="start-goal pairs for Figs. 4.5/4.6 (0: none)", type=int)
     layouts: int = option(10, help="layouts per size and box", type=positive_int)
     sizes: list[int] = option(help="numbers of objects", type=positive_int,
@@ -74,7 +81,7 @@ class BenchmarkConfig:
     executors: list[str] = option(help="executors to compare", choices=EXECUTORS,
                                   default_factory=lambda: list(EXECUTORS))
     boxes: list[str] = option(help="task-space boxes of the layouts", choices=BOX_NAMES,
-                              default_factory=lambda: list(BOX_NAMES))
+                              default_factory=lambda: [b for b in BOX_NAMES if b != ROBOT_BOX])
     seed: int = option(0, help="seed of the layouts and pairs")
     exact_max_objects: int = option(10, help="the exact sequencer only up to this many objects "
                                              "(it is slow)", type=positive_int)
@@ -113,7 +120,7 @@ def benchmark_layout(robot, box: str, size: int, index: int, seed: int):
     from drake_pickplace.tasks import get_box, random_layout
 
     rng = np.random.default_rng([seed, size, index, BOX_NAMES.index(box)])
-    return random_layout(robot, size, get_box(box), rng)
+    return random_layout(robot, size, get_box(box, robot), rng)
 
 
 def layout_job(robot_name: str, box: str, size: int, index: int, seed: int, sequencers,
@@ -158,7 +165,7 @@ def pair_job(robot_name: str, box: str, index: int, seed: int, executors) -> lis
     robot = get_robot(robot_name)
     rng = np.random.default_rng([seed, 999, index, BOX_NAMES.index(box)])
     while True:
-        points = get_box(box).sample(2, rng)
+        points = get_box(box, robot).sample(2, rng)
         if reachable(robot, points, rng=rng).all():
             break
     solutions = IkSolutions(robot, seed=index).solve(points[0])

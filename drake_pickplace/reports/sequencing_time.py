@@ -28,7 +28,7 @@ def table_4_3(robot_name: str, sizes, out_dir, cost_name: str = "delan", seed: i
         cost_times, solve_times, gaps, endings = [], [], [], set()
         instances = max(repeats, gap_instances if size <= EXACT_MAX_OBJECTS else 0)
         for k in range(instances):
-            layout = random_layout(robot, size, get_box(box), rng)
+            layout = random_layout(robot, size, get_box(box, robot), rng)
             result = sequence_layout(layout, cost)
             if k < repeats:
                 cost_times.append(result["cost_time_s"])
