@@ -158,19 +158,19 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.html:
         check_writable(args.html, "--html")
     layout = load_layout(args.objects, robot)
-    try:
-        plan = plan_layout(robot, layout, args.sequencer, args.executor,
-                           from_args(ExecutorSettings, args))
-    except RuntimeError as e:  # ExecutionError names the target; nothing is written
-        print(f"drake-pickplace plan: failed: {e}", file=sys.stderr)
+    plan = plan_layout(robot, layout, args.sequencer, args.executor,
+                       from_args(ExecutorSettings, args), keep_failed=True)
+    if plan.status != "arrived":  # nothing is written
+        print(f"drake-pickplace plan: {plan.describe_status()}", file=sys.stderr)
         return 1
-    plan.save(args.out)
     if args.html:
         from drake_pickplace.reports.replay import write_plan_html
 
         write_plan_html(robot, plan, args.html)
+    plan.save(args.out)
     print(f"order {plan.order}: joint arc length {plan.arc_length:.3f} rad, execution "
-          f"{plan.duration:.2f} s; wrote {args.out}" + (f" and {args.html}" if args.html else ""))
+          f"{plan.duration:.2f} s; {plan.describe_status()}; wrote {args.out}"
+          + (f" and {args.html}" if args.html else ""))
     return 0
 
 

@@ -1,6 +1,15 @@
-"""Time-optimal retiming of a joint path with Drake's Toppra (thesis Table 4.2)."""
+"""Time-optimal retiming of a joint path with Drake's Toppra (thesis Table 4.2).
+
+When Toppra fails on a leg's knots (Drake logs e.g. "Toppra failed to find the maximum path
+acceleration at knot 44/52"), the leg is retried on coarser knots (:data:`KNOT_SPACINGS`);
+:func:`retime_leg_report` says which spacing retimed it and how many tries failed first (a plan
+reports it in ``meta["retiming"]``), and those messages of Drake's are held back while it tries.
+"""
 
 from __future__ import annotations
+
+import logging
+from contextlib import contextmanager
 
 import numpy as np
 from pydrake.multibody.optimization import CalcGridPointsOptions, Toppra
@@ -24,21 +33,53 @@ def path_parameter(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return s, q
 
 
+class RetimingError(RuntimeError):
+    """Toppra found no time parameterisation for a leg on any knot spacing."""
+
+
+class _HoldToppraMessages(logging.Filter):
+    """Drops Drake's log lines of a failed Toppra solve (the caller retries and reports)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("Toppra")
+
+
+@contextmanager
+def _toppra_messages_held():
+    logger, held = logging.getLogger("drake"), _HoldToppraMessages()
+    logger.addFilter(held)
+    try:
+        yield
+    finally:
+        logger.removeFilter(held)
+
+
 def retime_leg(robot: Robot, waypoints: np.ndarray, sample_dt: float = 0.02
                ) -> tuple[np.ndarray, np.ndarray]:
     """Rest-to-rest time-optimal samples of one leg: (t (T,), q (T, n)), t from 0."""
+    t, q, _ = retime_leg_report(robot, waypoints, sample_dt)
+    return t, q
+
+
+def retime_leg_report(robot: Robot, waypoints: np.ndarray, sample_dt: float = 0.02
+                      ) -> tuple[np.ndarray, np.ndarray, dict]:
+    """:func:`retime_leg` and how it went: ``{"knot_spacing": rad, "failed_tries": k}``
+    (``failed_tries`` > 0: Toppra failed on the finer knots first). Raises
+    :class:`RetimingError` when every spacing fails."""
     s, q = path_parameter(waypoints)
     if len(s) < 2:
-        return np.zeros(1), q[:1]
+        return np.zeros(1), q[:1], {"knot_spacing": KNOT_SPACINGS[0], "failed_tries": 0}
     # A dense, kinked path can defeat Toppra's acceleration bound at a knot (e.g. where a joint
     # stops at its position limit and the others go on): retry on coarser knots (the path keeps
     # every waypoint's neighbourhood within the spacing).
-    for spacing in KNOT_SPACINGS:
-        keep = _thin(s, spacing)
-        result = _solve(robot, s[keep], q[keep], sample_dt)
-        if result is not None:
-            return result
-    raise RuntimeError("Toppra found no time parameterisation for a leg")
+    with _toppra_messages_held():
+        for tries, spacing in enumerate(KNOT_SPACINGS):
+            keep = _thin(s, spacing)
+            result = _solve(robot, s[keep], q[keep], sample_dt)
+            if result is not None:
+                return (*result, {"knot_spacing": spacing, "failed_tries": tries})
+    raise RetimingError(f"Toppra found no time parameterisation for the leg on any knot "
+                        f"spacing ({', '.join(map(str, KNOT_SPACINGS))} rad)")
 
 
 def _thin(s: np.ndarray, spacing: float) -> np.ndarray:
