@@ -4,7 +4,8 @@ A plan is valid only if every target is reached within the tolerance and the ret
 respects the joint position and velocity limits; anything else raises before a file is written,
 or, with ``keep_failed``, gives a plan whose status is ``failed`` (``meta["failure"]``: the leg,
 its target and the reason; it holds the start configuration alone and is not saved by the
-``plan`` command). ``meta["status"]`` is ``arrived`` or ``failed``; ``meta["retiming"]`` lists the legs Toppra retimed only on coarser knots
+``plan`` command). ``meta["status"]`` is ``arrived`` or ``failed``; ``meta["retiming"]`` lists
+the legs Toppra retimed only on coarser knots
 (:func:`~drake_pickplace.execution.retiming.retime_leg_report`).
 """
 
