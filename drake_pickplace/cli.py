@@ -174,6 +174,21 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_layout(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from drake_pickplace.tasks import get_box, random_layout
+
+    robot = get_robot(args.robot)
+    check_writable(args.out)
+    box = get_box(args.box, robot)
+    layout = random_layout(robot, args.objects, box, np.random.default_rng(args.seed))
+    layout.save(args.out)
+    print(f"{layout.num_objects} objects in the {args.box} box {list(box.lower)} - "
+          f"{list(box.upper)} m, from {robot.name}'s nominal configuration; wrote {args.out}")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.demo import run_demo
 
@@ -370,6 +385,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="edge cost")
     p.add_argument("--seed", type=int, default=0, help="seed of the layouts")
     out_dir_option(p, "out/sequence_benchmark")
+
+    p = command("layout", "a random layout: reachable picks and places in a box, the objects file "
+                "of `sequence` and `plan`", _cmd_layout)
+    robot_option(p)
+    p.add_argument("--objects", type=positive_int, required=True, help="number of objects")
+    p.add_argument("--box", choices=boxes, default="robot",
+                   help="task-space box of the picks and places (robot: the robot's own)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the layout")
+    out_option(p, "objects YAML file to write")
 
     p = command("plan", "sequence and execute a layout; a retimed joint trajectory (exit 1 if "
                 "it fails)", _cmd_plan, ExecutorSettings, networks=True)

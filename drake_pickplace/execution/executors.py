@@ -44,8 +44,12 @@ def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = N
                                             getattr(metric_cost, "error", None))
     if name == "value-ik":
         from drake_pickplace.execution.value_ik import value_ik
+        from drake_pickplace.learning.cost_to_go import get_cost_to_go
 
-        return lambda q0, targets: value_ik(robot, q0, targets, settings)
+        # value-ik's own network (its q* picks each target's IK branch and warm-starts the exact
+        # correction), loaded now so that a missing one fails before any work
+        cost_to_go = get_cost_to_go(robot.name)
+        return lambda q0, targets: value_ik(robot, q0, targets, settings, cost_to_go)
     function = {"jac-ik": reactive.jac_ik, "pybullet-ik": reactive.pybullet_ik,
                 "multi-ik": ik_based.multi_ik, "robotsp": ik_based.robotsp,
                 "oracle": ik_based.oracle}[name]

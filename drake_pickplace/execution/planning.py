@@ -115,6 +115,7 @@ def plan_layout(robot: Robot, layout: Layout, sequencer: str, executor: str,
     :class:`ExecutionError` names the target), or with ``keep_failed`` gives a plan whose status
     is ``failed`` (see the module docstring)."""
     settings = settings or ExecutorSettings()
+    run = make_executor(robot, executor, settings, metric_cost)  # loads its networks first
     start = time.perf_counter()
     if order is None:
         order = layout_order(robot, layout, sequencer)
@@ -122,7 +123,6 @@ def plan_layout(robot: Robot, layout: Layout, sequencer: str, executor: str,
     targets = ordered_targets(layout, order)
     meta = {"robot": robot.name, "sequencer": sequencer, "executor": executor,
             "settings": asdict(settings), "sequence_time_s": sequence_time}
-    run = make_executor(robot, executor, settings, metric_cost)
     leg_k = None
     try:
         start = time.perf_counter()
