@@ -27,6 +27,9 @@ class Stage:
     folder: str
     argv: tuple[str, ...]
     what: str
+    #: arguments that change how the stage runs, not what it writes (workers, engine): appended
+    #: to ``argv`` and left out of its marker, so a resume may change them
+    run_argv: tuple[str, ...] = ()
 
 
 def add_reproduce_arguments(parser, quick_help: str) -> None:
@@ -69,9 +72,9 @@ def run_stages(main: Callable[[list[str]], int], stages: Sequence[Stage], out_di
         if stage_done(folder, argv, quick):
             log(f"{head}: done already ({folder})")
             continue
-        log(f"{head}: {' '.join(argv)}")
+        log(f"{head}: {' '.join([*argv, *stage.run_argv])}")
         folder.mkdir(parents=True, exist_ok=True)
-        code = int(main(argv) or 0)
+        code = int(main([*argv, *stage.run_argv]) or 0)
         if code != 0:
             log(f"{head}: exit {code}; rerun the command to resume here")
             return code

@@ -189,6 +189,19 @@ def _cmd_layout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fit_robot(args: argparse.Namespace) -> int:
+    from drake_base.packages import user_models_dirs
+    from drake_pickplace.fit_robot import FitConfig, fit_robot
+
+    config = from_args(FitConfig, args)
+    get_robot(config.robot)  # a model that does not load fails before any work
+    folders = user_models_dirs()  # --models-dir first, then $DRAKE_PLANNING_MODELS_DIR
+    if not folders:
+        raise ValueError("fit-robot writes the networks into a models folder: give "
+                         "--models-dir DIR (or set DRAKE_PLANNING_MODELS_DIR=DIR)")
+    return fit_robot(config, folders[0], main)
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.demo import run_demo
 
@@ -242,11 +255,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from drake_base.cli_support import ModelSources
     from drake_base.parallel import ENGINES
     from drake_base.robots import known_robots
     from drake_pickplace.execution.executors import EXECUTORS
     from drake_pickplace.execution.legs import ExecutorSettings
     from drake_pickplace.execution.planning import SEQUENCERS
+    from drake_pickplace.fit_robot import FitConfig
     from drake_pickplace.ground_truth.cost_to_go_dataset import CostToGoConfig, CostToGoWriter
     from drake_pickplace.ground_truth.dataset import DatasetConfig, DatasetWriter
     from drake_pickplace.learning.checkpoints import NetworkFiles, robots_with_networks
@@ -433,6 +448,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the order both executors follow")
     p.add_argument("--seed", type=int, default=0, help="seed of the layout, as in `benchmark`")
     out_dir_option(p, "out/figures")
+
+    p = command("fit-robot", "ground truth, DeLaN, MLP and cost-to-go network for a robot, with "
+                "the shipped networks' recipe, into --models-dir (resumes)", _cmd_fit_robot,
+                FitConfig)
+    p.description += (". Stages: arc-length pairs and held-out pairs (32 starts, the robot's "
+                      "box), cost-to-go samples and held-out samples, DeLaN, MLP, cost-to-go "
+                      "network; the networks are written as DIR/ROBOT_{delan,mlp,cost_to_go}.pt "
+                      "and the held-out errors as DIR/ROBOT_fit_report.{json,md}, the datasets "
+                      "into DIR/fit_ROBOT[_quick]/; a rerun skips the finished stages")
+    add_options(p, ModelSources, only=("models_dir",))
+    p.set_defaults(creates_models_dir=True)
 
     p = command("reproduce", "every pick-and-place table and figure, stage by stage (resumes)",
                 _cmd_reproduce, networks=True)

@@ -11,7 +11,9 @@
       - {mesh: model.obj, xyz: [...], rpy_deg: [...], scale: 1.0}
 
 Camera frame as in Drake (+z optical axis, +x right, +y down); rpy is Drake's RollPitchYaw.
-Texture and mesh paths are relative to the YAML file. In a ``robot`` block, ``camera`` is X_FC,
+Texture and mesh paths are relative to the YAML file; a texture not found there is read from the
+shipped textures (``models/scenes/textures/``) by its file name, so a copied shipped scene keeps
+its ``../textures/x.png``. In a ``robot`` block, ``camera`` is X_FC,
 the camera's pose in the robot's flange (end-effector) frame, and the initial and goal camera
 poses are the forward kinematics of ``q_initial`` and ``q_goal``.
 """
@@ -26,6 +28,17 @@ from drake_base.packages import MODELS_DIR
 from drake_rtvs.se3 import pose_from_xyz_rpy
 
 SCENES_DIR = MODELS_DIR / "scenes"
+#: The shipped textures, where a texture missing beside a scene file is looked for.
+TEXTURES_DIR = SCENES_DIR / "textures"
+
+
+def resolve_asset(scene_file: Path, relative: str, texture: bool = False) -> Path:
+    """A texture or mesh path of ``scene_file``: relative to its folder, or for a texture not
+    found there the shipped texture of that file name (when one exists)."""
+    path = (Path(scene_file).parent / relative).resolve()
+    if texture and not path.is_file() and (TEXTURES_DIR / Path(relative).name).is_file():
+        return TEXTURES_DIR / Path(relative).name
+    return path
 
 
 @dataclasses.dataclass
@@ -111,8 +124,9 @@ class Scene:
     def kind(self) -> str:
         return "free" if self.arm is None else "eye-in-hand"
 
-    def resolve(self, relative: str) -> Path:
-        return (self.path.parent / relative).resolve()
+    def resolve(self, relative: str, texture: bool = False) -> Path:
+        """A path of the scene file (see :func:`resolve_asset`)."""
+        return resolve_asset(self.path, relative, texture)
 
 
 #: Shipped scenes by kind: free-flying camera scenes at the top level, eye-in-hand in a folder.
@@ -189,8 +203,10 @@ def load_scene(name_or_path: str) -> Scene:
         _vector(obj.rpy_deg, 3, f"{here}.rpy_deg")
         for key in ("texture", "mesh"):
             value = getattr(obj, key)
-            if value is not None and not (path.parent / value).is_file():
-                raise ConfigError(f"{here}.{key}: file {str(path.parent / value)!r} not found")
+            if value is not None and not resolve_asset(path, value, key == "texture").is_file():
+                raise ConfigError(f"{here}.{key}: file {str(path.parent / value)!r} not found"
+                                  + (f" (nor {str(TEXTURES_DIR / Path(value).name)!r})"
+                                     if key == "texture" else ""))
     return Scene(path.stem, path, config, poses[0], poses[1], arm)
 
 

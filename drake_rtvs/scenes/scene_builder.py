@@ -100,13 +100,15 @@ def add_scene(builder, scene: Scene, viewer: tuple[Path, dict[str, str]] | None 
         for props in (illustration, perception):
             props.AddProperty("phong", "diffuse", rgba)
         if obj.texture:
-            perception.AddProperty("phong", "diffuse_map", str(scene.resolve(obj.texture)))
+            perception.AddProperty("phong", "diffuse_map",
+                                   str(scene.resolve(obj.texture, texture=True)))
         perception.AddProperty("label", "id", RenderLabel(k + 1))
         instance.set_perception_properties(perception)
         if viewer is not None and obj.texture and obj.box is not None:
             # Meshcat draws a Box in its plain colour: the viewer gets the box as a textured mesh.
             mesh = write_textured_box(viewer[0], f"object_{k}", obj.box,
-                                      scene.resolve(obj.texture), rgba=obj.rgba or (1, 1, 1, 1))
+                                      scene.resolve(obj.texture, texture=True),
+                                      rgba=obj.rgba or (1, 1, 1, 1))
             plant.RegisterVisualGeometry(world, instance)
             shown = GeometryInstance(X, Mesh(str(mesh)), f"object_{k}_viewer")
             shown.set_illustration_properties(illustration)
