@@ -87,6 +87,8 @@ class Robot:
         url = self.config.model_url
         if url.startswith("package://"):
             (instance,) = parser.AddModels(url=url)
+        elif (named := urdf_with_geometry_names(Path(url))) is not None:
+            (instance,) = parser.AddModelsFromString(named, "urdf")
         else:
             (instance,) = parser.AddModels(file_name=str(Path(url)))
         base = plant.GetFrameByName(self.config.base_frame, instance)
@@ -180,6 +182,40 @@ class Robot:
                 f"{self.nominal_q[i]:>9.3f}"
             )
         return "\n".join(lines)
+
+
+def urdf_with_geometry_names(path: Path) -> str | None:
+    """The URDF at ``path`` with a name for every unnamed (or, within its link, repeated)
+    ``<visual>`` and ``<collision>`` (``LINK_visual_K``, ``LINK_collision_K``) and its relative
+    mesh files made absolute, or None when the file needs none of that (or is no URDF).
+    Drake names unnamed geometry after its shape (``ROBOT::Cylinder``), which can clash in a
+    viewer's scene; given names never do."""
+    import xml.etree.ElementTree as ET
+
+    if path.suffix.lower() != ".urdf":
+        return None
+    ET.register_namespace("drake", "http://drake.mit.edu")  # keeps drake:acceleration as is
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError:  # e.g. an undeclared drake: prefix: Drake reads it as it is
+        return None
+    renamed = False
+    for link in root.iter("link"):
+        for role in ("visual", "collision"):
+            seen: set[str] = set()
+            for k, element in enumerate(link.findall(role)):
+                name = element.get("name")
+                if not name or name in seen:
+                    element.set("name", f"{link.get('name')}_{role}_{k}")
+                    renamed = True
+                seen.add(element.get("name"))
+    if not renamed:
+        return None
+    for mesh in root.iter("mesh"):
+        filename = mesh.get("filename", "")
+        if filename and "://" not in filename and not Path(filename).is_absolute():
+            mesh.set("filename", str((path.parent / filename).resolve()))
+    return ET.tostring(root, encoding="unicode")
 
 
 def user_robots_files() -> list[Path]:

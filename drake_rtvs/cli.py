@@ -52,6 +52,21 @@ def _cmd_make_scenes(args) -> int:
     return 0
 
 
+def _cmd_make_eye_in_hand_scene(args) -> int:
+    from drake_base.cli_options import from_args
+    from drake_rtvs.scenes.eye_in_hand_scene import EyeInHandSceneConfig, write_eye_in_hand_scene
+    from drake_rtvs.scenes.scene import load_scene
+
+    config = from_args(EyeInHandSceneConfig, args)
+    check_writable(config.out)
+    path, numbers = write_eye_in_hand_scene(config)
+    load_scene(str(path))  # the written scene loads
+    print(f"wrote {path} (and its textures/): q_goal {numbers['q_goal']}, look-at "
+          f"{[round(v, 4) for v in numbers['look_at']]}, start {100 * numbers['distance_m']:.1f} "
+          f"cm, {numbers['angle_deg']:.1f} deg from the goal camera")
+    return 0
+
+
 def _cmd_servo(args) -> int:
     from drake_rtvs.scenes.scene import load_scene
     from drake_rtvs.servo import ServoOptions, run_servo
@@ -81,16 +96,21 @@ def _cmd_servo(args) -> int:
 
     run = run_servo(scene, options, progress)
     bar.close()
-    run.save(args.out)
+    # The replay and the video first, the run file last: a failure leaves no run file behind.
     if args.html:
         from drake_rtvs.reports.replay import write_run_html
 
-        write_run_html(scene, run.X_WC, args.html, options.dt, q=run.q)
+        try:
+            write_run_html(scene, run.X_WC, args.html, options.dt, q=run.q)
+        except RuntimeError as e:  # Drake refusing the scene's models: name them, no traceback
+            raise ValueError(f"--html: the replay of scene {scene.name!r} could not be built "
+                             f"(nothing written): {e}") from None
     if args.video:
         from drake_rtvs.reports.video import write_run_video
 
         written = write_run_video(scene, args.video, run.X_WC, run.photometric_error, q=run.q)
         print(f"wrote {written}")
+    run.save(args.out)
     control_ms = 1e3 * float(_median(run.t_control))
     flow_ms = 1e3 * float(_median(run.t_flow))
     print(f"{run.status} after {run.steps} steps: final error "
@@ -195,6 +215,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from drake_base.cli_options import add_options
     from drake_rtvs.control.dcem import APPLY_MODES
     from drake_rtvs.control.laws import FRONT_ENDS
     from drake_rtvs.control.registry import (
@@ -205,6 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     from drake_rtvs.perception.flow import FLOW_INPUTS
     from drake_rtvs.perception.flow_depth import DEPTH_MODES
+    from drake_rtvs.scenes.eye_in_hand_scene import EyeInHandSceneConfig
     from drake_rtvs.servo import ServoOptions
 
     defaults = ServoOptions()
@@ -216,6 +238,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = add_subcommand(sub, "make-scenes", "regenerate the shipped scenes and their textures")
     p.add_argument("--out-dir", default="models/scenes", help="folder for the scene files")
     p.set_defaults(func=_cmd_make_scenes)
+
+    p = add_subcommand(sub, "make-eye-in-hand-scene",
+                       "write an eye-in-hand scene for any arm: a desk under the goal camera "
+                       "(from a goal configuration or a look-at point), the start displaced")
+    add_options(p, EyeInHandSceneConfig)
+    p.set_defaults(func=_cmd_make_eye_in_hand_scene)
 
     p = add_subcommand(sub, "servo", "servo the camera to a scene's goal image")
     p.add_argument("--scene", required=True,
