@@ -48,10 +48,15 @@ def _robots(args: argparse.Namespace) -> list[str]:
 
 def _cmd_robots(args: argparse.Namespace) -> int:
     from drake_base.robots import known_robots
+    from drake_pickplace.tasks import robot_box
 
     names = [args.robot] if args.robot else known_robots()
     for name in names:
-        print(get_robot(name).describe())
+        robot = get_robot(name)
+        box = robot_box(robot)
+        where = "registry" if robot.config.task_box is not None else "derived from its reach"
+        print(robot.describe())
+        print(f"  task box ({where}): {list(box.lower)} - {list(box.upper)} m")
     return 0
 
 
