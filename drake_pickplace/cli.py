@@ -113,8 +113,14 @@ def _cmd_train_cost_to_go(args: argparse.Namespace) -> int:
 def _cmd_value(args: argparse.Namespace) -> int:
     from drake_pickplace.learning.value_functions import evaluate_query
 
+    from drake_pickplace.learning.checkpoints import network_identity
+
     get_robot(args.robot)
     check_writable(args.out)
+    given = [network_identity(path)[1] for path in getattr(args, "checkpoint", None) or []]
+    if given and args.model not in given:
+        raise ValueError(f"--checkpoint holds {', '.join(given)} network(s), not the --model "
+                         f"{args.model!r} evaluated")
     count, units = evaluate_query(args.robot, args.model, args.query, args.out)
     print(f"wrote {count} values ({units}) to {args.out}")
     return 0

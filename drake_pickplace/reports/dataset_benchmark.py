@@ -17,7 +17,7 @@ from drake_base.progress import progress_bar
 from drake_base.robots import get_robot
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.ground_truth.arc_length import ArcLengthSolver
-from drake_pickplace.tasks import SEED_BOX
+from drake_pickplace.tasks import robot_box
 
 DEFAULT_STARTS = 4
 
@@ -28,12 +28,14 @@ def ik_seeds_for(starts: int) -> int:
 
 
 def reachable_pairs(robot, count: int, seed: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """``count`` pairs of points of the seed box both reachable; also the unreachable draws."""
+    """``count`` pairs of points of the robot's box (the seed box for the shipped arms) both
+    reachable; also the unreachable draws."""
     probe = ArcLengthSolver(robot, starts=1, ik_seeds=256, seed=seed)
     rng = np.random.default_rng(seed)
+    box = robot_box(robot)
     points, unreachable = [], 0
     while len(points) < 2 * count:
-        x = SEED_BOX.sample(64, rng)
+        x = box.sample(64, rng)
         for p, solutions in zip(x, probe.ik_solutions(x)):
             if len(solutions):
                 points.append(p)

@@ -12,7 +12,12 @@ import torch
 from drake_base.packages import MODELS_DIR
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.ground_truth.dataset import load_dataset, load_datasets
-from drake_pickplace.learning.checkpoints import load_checkpoint, shipped_checkpoint
+from drake_pickplace.learning.checkpoints import (
+    find_network,
+    load_checkpoint,
+    require_network,
+    shipped_checkpoint,
+)
 from drake_pickplace.learning.training import errors, solved_pairs, split_indices
 from drake_pickplace.tasks import SEED_BOX
 
@@ -26,10 +31,12 @@ def shipped_dataset(robot: str, name: str = "seed_box") -> Path:
 
 
 def training_datasets(meta: dict) -> list[Path]:
-    """The shipped datasets a checkpoint was trained on (by file name, in training order)."""
+    """The datasets a checkpoint was trained on, in training order: each recorded path when it
+    is an existing absolute one (e.g. ``fit-robot``'s), else the shipped file of that name."""
     data = meta["training"]["data"]
     names = [data] if isinstance(data, str) else data
-    return [MODELS_DIR / "datasets" / Path(name).name for name in names]
+    return [Path(name) if Path(name).is_absolute() and Path(name).is_file()
+            else MODELS_DIR / "datasets" / Path(name).name for name in names]
 
 
 def evaluate_split(robot: str, kind: str, checkpoint=None, dataset=None,
@@ -74,12 +81,17 @@ def table_4_4(robots, out_dir) -> list[list]:
     for robot in robots:
         for variant in VARIANTS:
             for kind in ("mlp", "delan"):
-                path = shipped_checkpoint(robot, kind, variant)
-                if not path.exists():
+                # the default variant as every command finds it (a user's models folder first)
+                path = (find_network(robot, kind) if variant is None
+                        else shipped_checkpoint(robot, kind, variant))
+                if path is None or not path.exists():
                     continue
                 _, meta = load_checkpoint(path, robot, kind)
-                e = evaluate_split(robot, kind, variant=variant)
-                h = evaluate_heldout(robot, kind, variant=variant)
+                e = evaluate_split(robot, kind, path)
+                heldout = shipped_dataset(robot, "seed_box_test")
+                h = (evaluate_heldout(robot, kind, path, heldout) if heldout.is_file() else
+                     dict.fromkeys(("mse", "median_relative", "p90_relative", "mae"),
+                                   float("nan")))  # fit-robot's: in ROBOT_fit_report.md
                 rows.append([robot, kind, variant or "default", _configuration(meta),
                              len(split_indices_of(meta)), meta["metrics"]["epochs"],
                              e["train"]["mse"], e["test"]["mse"],
@@ -156,7 +168,7 @@ def gradient_flow_figure(robot: str, out: str | Path, goal=(0.4, 0.0, 0.5)) -> P
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    model, _ = load_checkpoint(shipped_checkpoint(robot, "delan"), robot, "delan")
+    model, _ = load_checkpoint(require_network(robot, "delan"), robot, "delan")
     xs = np.linspace(SEED_BOX.lower[0], SEED_BOX.upper[0], 60)
     ys = np.linspace(SEED_BOX.lower[1], SEED_BOX.upper[1], 30)
     X, Y = np.meshgrid(xs, ys)
