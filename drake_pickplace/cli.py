@@ -111,9 +111,8 @@ def _cmd_train_cost_to_go(args: argparse.Namespace) -> int:
 
 
 def _cmd_value(args: argparse.Namespace) -> int:
-    from drake_pickplace.learning.value_functions import evaluate_query
-
     from drake_pickplace.learning.checkpoints import network_identity
+    from drake_pickplace.learning.value_functions import evaluate_query
 
     get_robot(args.robot)
     check_writable(args.out)
