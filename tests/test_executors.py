@@ -192,6 +192,20 @@ def test_plan_cli_failures_write_nothing(tmp_path, capsys):
     assert code == 2 and "--w-rel-sweep" in err and not out.exists()
 
 
+def test_plans_carry_a_status(panda):
+    layout = random_layout(panda, 2, TABLETOP_BOX, np.random.default_rng(1))
+    plan = plan_layout(panda, layout, "euclidean", "multi-ik")
+    assert plan.status == "arrived" and plan.meta["failure"] is None
+    assert plan.describe_status().startswith("status: arrived (5 legs")
+    failed = plan_layout(panda, layout, "euclidean", "metric-ik", ExecutorSettings(max_steps=2),
+                         keep_failed=True)
+    assert failed.status == "failed" and failed.meta["failure"]["leg"] == 0
+    assert failed.meta["failure"]["target"] == f"object {failed.order[0]} pick"
+    assert "status: failed at leg 0 (target 0, object" in failed.describe_status()
+    with pytest.raises(ExecutionError):
+        plan_layout(panda, layout, "euclidean", "metric-ik", ExecutorSettings(max_steps=2))
+
+
 def test_shortest_layered_path_matches_brute_force():
     import itertools
 

@@ -35,3 +35,17 @@ def test_leg_along_a_joint_limit_is_retimed(panda):
                              panda.position_upper - waypoints)) == 0.0
     t, q = retime_leg(panda, waypoints)
     _check_samples(panda, t, q, waypoints)
+
+
+def test_retiming_report_says_which_knots_retimed_a_leg(panda, caplog):
+    """The leg along a joint limit: three failed tries reported, Drake's messages held back."""
+    from drake_pickplace.execution.retiming import retime_leg_report
+
+    waypoints = np.load(DATA / "panda_leg_along_joint_limit.npy")
+    with caplog.at_level("WARNING", logger="drake"):
+        t, q, report = retime_leg_report(panda, waypoints)
+    assert report == {"knot_spacing": 0.1, "failed_tries": 3}
+    assert not [r for r in caplog.records if r.getMessage().startswith("Toppra")]
+    _, _, straight = retime_leg_report(panda, np.linspace(panda.nominal_q,
+                                                          panda.nominal_q + 0.4, 30))
+    assert straight["failed_tries"] == 0
