@@ -186,9 +186,14 @@ def load_layout(path, robot: Robot) -> Layout:
 def random_layout(robot: Robot, num_objects: int, box: TaskBox, rng: np.random.Generator
                   ) -> Layout:
     """``num_objects`` random reachable picks and places in ``box``, from the nominal pose."""
-    points = []
+    points, drawn = [], 0
     while len(points) < 2 * num_objects:
+        if drawn >= 100 * (2 * num_objects) and len(points) < drawn // 1000 + 1:
+            raise ValueError(f"the {box.name} box {list(box.lower)} - {list(box.upper)} m is out "
+                             f"of {robot.name}'s reach ({len(points)} of {drawn} sampled points "
+                             "reachable): choose another box (--box robot: the robot's own)")
         candidates = box.sample(2 * num_objects, rng)
+        drawn += len(candidates)
         points += list(candidates[reachable(robot, candidates, rng=rng)])
     points = np.array(points[: 2 * num_objects])
     return make_layout(robot, points[:num_objects], points[num_objects:], check_reach=False)

@@ -164,10 +164,13 @@ def pair_job(robot_name: str, box: str, index: int, seed: int, executors) -> lis
 
     robot = get_robot(robot_name)
     rng = np.random.default_rng([seed, 999, index, BOX_NAMES.index(box)])
-    while True:
+    for _ in range(1000):
         points = get_box(box, robot).sample(2, rng)
         if reachable(robot, points, rng=rng).all():
             break
+    else:
+        raise ValueError(f"the {box} box is out of {robot_name}'s reach: no reachable start-goal "
+                         "pair in 1000 draws (--boxes robot: the robot's own)")
     solutions = IkSolutions(robot, seed=index).solve(points[0])
     q0 = solutions[np.argmin(np.linalg.norm(solutions - robot.nominal_q, axis=1))]
     rows = []
