@@ -22,6 +22,21 @@ ROBOTS_FILE = MODELS_DIR / "robots.yaml"
 
 
 @dataclasses.dataclass
+class GripperConfig:
+    """A robot entry's gripper: its model, welded to the end-effector frame at ``xyz`` /
+    ``rpy_deg`` (its ``base_frame`` in the flange frame), the tool centre point (between the
+    fingertips) in its base frame, and its finger joints' positions open and closed (m)."""
+
+    model_url: str = ""
+    base_frame: str = ""
+    xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    tcp_xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    open_positions: list[float] = dataclasses.field(default_factory=list)
+    closed_positions: list[float] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
 class RobotConfig:
     """One entry of ``models/robots.yaml``."""
 
@@ -33,6 +48,8 @@ class RobotConfig:
     # The model PyBullet loads for its IK baseline: "pybullet_data:<path>" for a model PyBullet
     # ships, else a URL/path like model_url (default: model_url itself).
     pybullet_model: str = ""
+    # The gripper mounted on the end-effector frame in a work cell (none: a bare flange).
+    gripper: GripperConfig | None = None
 
 
 @dataclasses.dataclass
@@ -71,6 +88,39 @@ class Robot:
         base = plant.GetFrameByName(self.config.base_frame, instance)
         plant.WeldFrames(plant.world_frame(), base)
         return instance
+
+    def add_gripper_to_plant(self, plant: MultibodyPlant, scene_graph=None,
+                             packages: dict[str, str] | None = None):
+        """Adds the robot's gripper (``config.gripper``), welded to the end-effector frame of
+        the arm already in ``plant``; returns its model instance."""
+        from pydrake.math import RigidTransform, RollPitchYaw
+
+        gripper = self.config.gripper
+        if gripper is None:
+            raise ValueError(f"robot {self.name!r} has no gripper in its robots.yaml entry")
+        parser = make_parser(plant, scene_graph, packages)
+        parser.SetAutoRenaming(True)
+        url = gripper.model_url
+        (instance,) = (parser.AddModels(url=url) if url.startswith("package://")
+                       else parser.AddModels(file_name=str(Path(url))))
+        X = RigidTransform(RollPitchYaw(np.deg2rad(gripper.rpy_deg)), gripper.xyz)
+        plant.WeldFrames(plant.GetFrameByName(self.config.end_effector_frame),
+                         plant.GetFrameByName(gripper.base_frame, instance), X)
+        return instance
+
+    @property
+    def X_ET(self) -> np.ndarray:
+        """The tool centre point's pose in the end-effector (flange) frame (4x4): the gripper's
+        mount, then ``tcp_xyz`` along its base frame; the identity without a gripper."""
+        X = np.eye(4)
+        gripper = self.config.gripper
+        if gripper is None:
+            return X
+        from pydrake.math import RollPitchYaw
+
+        X[:3, :3] = RollPitchYaw(np.deg2rad(gripper.rpy_deg)).ToRotationMatrix().matrix()
+        X[:3, 3] = np.asarray(gripper.xyz) + X[:3, :3] @ np.asarray(gripper.tcp_xyz)
+        return X
 
     @property
     def model_package(self) -> str | None:

@@ -26,6 +26,25 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_cells(args: argparse.Namespace) -> int:
+    from drake_pickplace.cells import load_cell, shipped_cells
+
+    for name in shipped_cells(args.robot):
+        cell = load_cell(name)
+        print(f"{name:<18} {cell.robot:<6} {len(cell.objects):>2} objects "
+              f"{len(cell.fixed) - (cell.config.table is not None):>2} obstacles  "
+              f"{cell.config.description}")
+    return 0
+
+
+def _cmd_make_cells(args: argparse.Namespace) -> int:
+    from drake_pickplace.make_cells import write_cells
+
+    for path in write_cells(args.out_dir):
+        print(f"wrote {path}")
+    return 0
+
+
 def _cmd_dataset(args: argparse.Namespace) -> int:
     """``dataset`` and ``cost-to-go-dataset`` (``args.writer``: the ChunkedOutput class)."""
     writer = args.writer(from_args(args.writer.config_type, args), args.out)  # validates
@@ -253,6 +272,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("robots", "print each robot's joints and limits", _cmd_robots)
     p.add_argument("--robot", choices=robots, help="only this robot (default: all)")
+
+    p = command("cells", "list the shipped work cells (models/cells/)", _cmd_cells)
+    p.add_argument("--robot", choices=robots, help="only this robot's cells (default: all)")
+    p = command("make-cells", "write the shipped work cells, each checked (every object's "
+                "grasp and pre-grasp collision-free)", _cmd_make_cells)
+    p.add_argument("--out-dir", default=None,
+                   help="folder for the cell files (default: the package's models/cells)")
 
     for name, description, config, writer in (
             ("dataset", "ground-truth arc lengths between end-effector positions",

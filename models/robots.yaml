@@ -9,8 +9,15 @@ robots:
     end_effector_frame: panda_link8
     nominal_q: [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
     pybullet_model: pybullet_data:franka_panda/panda.urdf
+    gripper: {model_url: package://drake_models/franka_description/urdf/hand.urdf,
+              base_frame: panda_hand, rpy_deg: [0, 0, -45], tcp_xyz: [0, 0, 0.1034],
+              open_positions: [0.04, 0.04], closed_positions: [0.0, 0.0]}
   - name: ur5e
     model_url: package://drake_planning_models/ur5e.urdf
     base_frame: base_link
     end_effector_frame: tool0
     nominal_q: [0.0, -1.571, 1.571, -1.571, -1.571, 0.0]
+    # a parallel gripper of primitives: `python -m drake_base.gripper_urdf --out models/ur5e_gripper.urdf`
+    gripper: {model_url: package://drake_planning_models/ur5e_gripper.urdf,
+              base_frame: gripper_base, tcp_xyz: [0, 0, 0.11],
+              open_positions: [0.04, 0.04], closed_positions: [0.0, 0.0]}
