@@ -16,7 +16,8 @@ configuration): joint centring in the differential IK's null space (a redundant 
 leaves them free), velocity dampers that slow a joint as it nears a position limit (it arrives
 at rest instead of at speed), and steering: every step takes the joint velocity within the
 limits whose camera velocity is nearest the twist, so a twist one joint cannot follow is turned
-by the others rather than scaled down as a whole. The nearest velocity v* never works against
+by the others rather than scaled down as a whole (an arm of fewer than six joints is always
+steered: it can follow almost no twist in direction). The nearest velocity v* never works against
 the twist: v = 0 is feasible, so |J v* - V|^2 <= |V|^2, hence V . J v* >= |J v*|^2 / 2 >= 0.
 """
 
@@ -232,7 +233,9 @@ class CameraOnArm:
         centre = (r.position_lower + r.position_upper) / 2
         secondary = options.centring_gain * (centre - q) if options.centring_gain > 0 else None
         refused = False
-        if options.steering:
+        # (an arm of fewer than six joints can follow almost no camera twist in direction:
+        # Drake's direction-keeping step would leave it still, so it is always steered)
+        if options.steering or J.shape[1] < 6:
             v = nearest_feasible_velocity(J, V, *bounds, v_previous, secondary)
         else:
             params = self._parameters(dt)

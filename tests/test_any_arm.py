@@ -141,3 +141,5 @@ def test_new_arm_through_every_command(tmp_path, arm_files, capsys):
                                 "--html", html, *sources])
     assert code in (0, 3)  # converged, or the step budget spent
     assert run.is_file() and "<html" in html.read_text()[:2000].lower()
+    with np.load(run) as f:  # four joints cannot keep a 6-D twist's direction: steered, it moves
+        assert np.max(np.abs(f["q"] - f["q"][0])) > 1e-3
