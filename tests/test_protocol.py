@@ -69,8 +69,7 @@ def test_starts_are_seeded_valid_and_per_scene():
         assert np.all(s.X_WC[:3, 3] > [-0.9, -2.925, 0.05])  # inside the room
     with pytest.raises(ValueError, match="widen the ranges"):
         sample_starts(scene, 1, seed=0, angle_deg=(170, 180), min_overlap=0.9, max_tries=50)
-    with pytest.raises(ValueError, match="eye-in-hand"):
-        sample_starts(load_scene("desk_ur5e_close"), 1, seed=0)
+    assert starts[0].q is None  # (a free camera; eye-in-hand starts carry the arm's q)
 
 
 def test_bins_cover_the_range():
