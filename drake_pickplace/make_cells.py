@@ -108,10 +108,9 @@ def check_cell(cell, model=None) -> list[str]:
     seeds = np.vstack([cell.start_q, robot.nominal_q, robot.random_configurations(14, rng)])
     problems = []
     for obj in cell.objects:
-        earlier = frozenset(range(obj.index))
+        placed = frozenset(range(obj.index))
         for at, X_WO in (("pick", obj.X_W_pick), ("place", obj.X_W_place)):
             X_WT = grasp_pose(X_WO)
-            placed = earlier
             model.set_state(placed, None, absent=obj.index)
             grasp = tcp_configuration(robot, X_WT, seeds, model.collision_free)
             model.set_state(placed, obj.index)
