@@ -130,6 +130,15 @@ class CellCollisionModel:
     def collision_free(self, q) -> bool:
         return bool(self.checker.CheckConfigCollisionFree(self.full(q)))
 
+    def distance_rows(self, q, influence: float) -> tuple[np.ndarray, np.ndarray]:
+        """The signed distances (m, padding taken off) within ``influence`` of the robot (with
+        its load) to anything else at arm configuration ``q``, and their Jacobians with respect
+        to the arm's joints (K, n)."""
+        clearance = self.checker.CalcRobotClearance(self.full(q), influence)
+        return (np.asarray(clearance.distances(), float),
+                np.asarray(clearance.jacobians(), float).reshape(-1, len(self.full(q)))
+                [:, :self._n_arm])
+
     def clearance(self, q) -> float:
         """The smallest signed distance (m) between the robot (with its load) and anything
         else within INFLUENCE (INFLUENCE where nothing is nearer)."""
@@ -146,6 +155,25 @@ class CellCollisionModel:
             if first < 0 and not self.collision_free(q):
                 first = k
         return PathAudit(first < 0, first, float(smallest), len(dense))
+
+
+class CellClearance:
+    """The cell's :class:`~drake_pickplace.execution.clearance.ClearanceRows` in its current
+    object state: what a collision-aware executor's steps keep their distance from."""
+
+    def __init__(self, model: CellCollisionModel, influence: float | None = None,
+                 max_rows: int | None = None):
+        from drake_pickplace.execution import clearance
+
+        self.model = model
+        self.influence = clearance.INFLUENCE_DISTANCE if influence is None else influence
+        self.max_rows = clearance.MAX_ROWS if max_rows is None else max_rows
+
+    def __call__(self, q) -> tuple[np.ndarray, np.ndarray]:
+        return self.model.distance_rows(q, self.influence)
+
+    def collision_free(self, q) -> bool:
+        return self.model.collision_free(q)
 
 
 def densify(path: np.ndarray, step: float) -> np.ndarray:

@@ -13,6 +13,7 @@ import numpy as np
 
 from drake_base.robots import Robot
 from drake_pickplace.execution import ik_based, reactive
+from drake_pickplace.execution.clearance import ClearanceRows
 from drake_pickplace.execution.legs import ExecutorSettings
 
 #: Every executor, in the order of the method's tables; ``metric-ik`` is the method;
@@ -22,15 +23,18 @@ EXECUTORS = ("metric-ik", "metric-ik-sweep", "value-ik", "jac-ik", "pybullet-ik"
              "robotsp", "oracle")
 #: The executors that follow the learned metric (the method and its sweep).
 METRIC_EXECUTORS = ("metric-ik", "metric-ik-sweep")
+#: The executors that keep their distance to a cell's obstacles when given its clearance.
+COLLISION_AWARE = METRIC_EXECUTORS
 
 Executor = Callable[[np.ndarray, np.ndarray], list[np.ndarray]]
 
 
 def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = None,
-                  metric_cost=None) -> Executor:
+                  metric_cost=None, clearance: ClearanceRows | None = None) -> Executor:
     """``executor(q0, targets) -> legs`` for ``name``; ``metric_cost`` (a cost with
     ``.metric`` and optionally ``.error``) feeds metric IK, the shipped DeLaN of ``robot`` by
-    default."""
+    default. ``clearance`` (a cell's signed distances) makes the executors of
+    :data:`COLLISION_AWARE` avoid collisions; the others ignore it (their paths are audited)."""
     settings = settings or ExecutorSettings()
     if name not in EXECUTORS:
         raise ValueError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")
@@ -41,7 +45,8 @@ def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = N
             metric_cost = get_cost(robot.name, "delan")
         function = reactive.metric_ik if name == "metric-ik" else reactive.metric_ik_sweep
         return lambda q0, targets: function(robot, q0, targets, settings, metric_cost.metric,
-                                            getattr(metric_cost, "error", None))
+                                            getattr(metric_cost, "error", None),
+                                            clearance=clearance)
     if name == "value-ik":
         from drake_pickplace.execution.value_ik import value_ik
         from drake_pickplace.learning.cost_to_go import get_cost_to_go

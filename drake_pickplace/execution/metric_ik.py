@@ -43,6 +43,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
+from drake_pickplace.execution.clearance import ClearanceRows, damper_rows
+
 from drake_base.robots import Robot
 from drake_pickplace.execution.legs import ExecutorSettings
 from drake_pickplace.ik.joint_space import nearest_solution
@@ -88,16 +90,28 @@ class LegResult:
 
 
 class MetricIkStep:
-    """One metric-IK step as a reusable Drake program (no allocation per step)."""
+    """One metric-IK step as a reusable Drake program (no allocation per step).
 
-    def __init__(self, robot: Robot, options: MetricIkOptions | None = None):
+    With ``clearance`` (the signed distances of the arm and its load to everything else and
+    their Jacobians, :class:`~drake_pickplace.execution.clearance.ClearanceRows`) each step
+    also keeps the linearised distances above the safety distance (velocity dampers, see
+    :func:`~drake_pickplace.execution.clearance.damper_rows`): collision-aware metric IK."""
+
+    def __init__(self, robot: Robot, options: MetricIkOptions | None = None,
+                 clearance: ClearanceRows | None = None):
         self.robot = robot
         self.options = options or MetricIkOptions()
+        self.clearance = clearance
         n = robot.num_positions
         prog = MathematicalProgram()
         self._qd = prog.NewContinuousVariables(n, "qdot")
         self._cost = prog.AddQuadraticCost(np.eye(n), np.zeros(n), self._qd, is_convex=True)
         self._bounds = prog.AddBoundingBoxConstraint(-np.ones(n), np.ones(n), self._qd)
+        self._dampers = None
+        if clearance is not None:
+            rows = clearance.max_rows
+            self._dampers = prog.AddLinearConstraint(np.zeros((rows, n)), np.full(rows, -np.inf),
+                                                     np.full(rows, np.inf), self._qd)
         self._prog = prog
         self._solver = OsqpSolver()
         self._solver_options = SolverOptions()
@@ -143,6 +157,9 @@ class MetricIkStep:
         self._cost.evaluator().UpdateCoefficients(hessian, g, 0.0, is_convex=True)
         lower, upper = self.bounds(q, qd_prev)
         self._bounds.evaluator().set_bounds(lower, upper)
+        if self._dampers is not None:
+            A, b = damper_rows(*self.clearance(q), dt, self.clearance.max_rows)
+            self._dampers.evaluator().UpdateCoefficients(A, b, np.full(len(b), np.inf))
         result = self._solver.Solve(self._prog, None, self._solver_options)
         if not result.is_success():
             return np.zeros_like(q)

@@ -18,6 +18,7 @@ from pydrake.multibody.inverse_kinematics import (
 
 from drake_base.paths import path_length
 from drake_base.robots import Robot
+from drake_pickplace.execution.clearance import ClearanceRows
 from drake_pickplace.execution.legs import ExecutionError, ExecutorSettings, Legs
 from drake_pickplace.execution.metric_ik import LegResult, MetricIkOptions, MetricIkStep, run_leg
 from drake_pickplace.ik.solutions import ik_solutions_for
@@ -27,17 +28,20 @@ MAX_FLANGE_SPEED = 1.0
 
 
 def metric_ik(robot: Robot, q0, targets, settings: ExecutorSettings, metric,
-              error=None) -> Legs:
+              error=None, clearance: ClearanceRows | None = None) -> Legs:
     """``metric(x, x_goal) -> H``: the DeLaN metric (or any other, e.g. identity);
     ``error(x, x_goal)``: the xyz error it weighs (default x - x_goal). A stalled leg
     recovers on the joint line to the target's nearest IK solution (memoised, as the IK-based
-    executors use them); ``stats`` counts the legs and steps that did."""
+    executors use them); ``stats`` counts the legs and steps that did. With ``clearance``
+    every step keeps its distances (collision-aware, :mod:`~drake_pickplace.execution.clearance`)
+    and the recovery heads only for collision-free IK solutions."""
     return metric_ik_sweep(robot, q0, targets, settings, metric, error, (settings.w_rel,),
-                           lookahead=False)
+                           lookahead=False, clearance=clearance)
 
 
 def metric_ik_sweep(robot: Robot, q0, targets, settings: ExecutorSettings, metric,
-                    error=None, gains=None, lookahead: bool | None = None) -> Legs:
+                    error=None, gains=None, lookahead: bool | None = None,
+                    clearance: ClearanceRows | None = None) -> Legs:
     """Metric IK rolled out at every gain w_rel of ``gains`` (``settings.w_rel_sweep`` by
     default) from each leg's start, keeping the leg that arrives with the least joint arc
     length (beyond the thesis; one gain without lookahead is the method, :func:`metric_ik`).
@@ -58,12 +62,15 @@ def metric_ik_sweep(robot: Robot, q0, targets, settings: ExecutorSettings, metri
     if settings.w_rel <= 0:
         raise ValueError(f"w_rel: must be positive, got {settings.w_rel}")
 
-    steps = {w: MetricIkStep(robot, MetricIkOptions.from_settings(settings, w))
+    steps = {w: MetricIkStep(robot, MetricIkOptions.from_settings(settings, w), clearance)
              for w in {*gains, settings.w_rel}}
     rollouts: dict[tuple, tuple[float, LegResult, float]] = {}
 
     def solutions(goal: np.ndarray) -> np.ndarray:
-        return ik_solutions_for(robot, goal, settings)
+        found = ik_solutions_for(robot, goal, settings)
+        if clearance is None or not len(found):
+            return found
+        return found[[clearance.collision_free(q) for q in found]]
 
     def rollout(q: np.ndarray, k: int, w: float, bound: float = np.inf
                 ) -> tuple[float, LegResult]:

@@ -1,0 +1,254 @@
+"""A pick-and-place plan in a work cell: transits by an executor, approaches along the hand's axis,
+every segment audited against the cell's collision model.
+
+For each object, in the sequencer's order (the routing on the learned cost between the flange
+positions above the picks and places, as :func:`~drake_pickplace.execution.planning.plan_layout`),
+the plan has
+
+* a **transit** to the flange position above the pick, by the executor (collision-aware ones keep
+  their distance to the table, the obstacles, the standing and the placed objects,
+  :data:`~drake_pickplace.execution.executors.COLLISION_AWARE`), the hand held pointing down;
+* an **align**: the joint line to the top-down grasp pose :data:`APPROACH_HEIGHT` above the
+  object (the fingers closing across its yaw; a parallel gripper grasps the same at yaw + 180 deg,
+  the nearer configuration is taken);
+* an **approach** straight down the hand's axis to the grasp (IK every :data:`APPROACH_STEP`,
+  each seeded from the one before) and the **retreat** back up the same line; the same at the
+  place, with the object held (attached to the hand) on the transit and the align between;
+* a last transit back to the flange position of the start.
+
+While the hand descends to an object, grasps or releases it and rises again, that object is left
+out of the model: it rests on its support, in contact with it. Every segment is audited
+(:meth:`~drake_pickplace.cell_collisions.CellCollisionModel.audit`) in its object state; a
+collision, a missed target or a limit violation fails the plan (``meta["failure"]`` names the
+segment), never silently. ``meta["min_clearance_m"]`` is the smallest clearance over the plan and
+``meta["segments"]`` each segment's kind, target, joint arc length and clearance.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from drake_base.robots import Robot
+from drake_base.versions import package_versions
+from drake_pickplace.cell_collisions import CellClearance, CellCollisionModel
+from drake_pickplace.cells import Cell
+from drake_pickplace.execution.executors import COLLISION_AWARE, make_executor
+from drake_pickplace.execution.legs import (
+    ExecutionError,
+    ExecutorSettings,
+    joint_line,
+    path_arc_length,
+)
+from drake_pickplace.execution.planning import Plan, layout_order
+from drake_pickplace.execution.retiming import RetimingError, retime_leg_report
+from drake_pickplace.ik.grasps import above, grasp_pose, tcp_configuration, tcp_pose
+from drake_pickplace.tasks import Layout
+
+#: The hand approaches and leaves every pick and place from this far above it (m).
+APPROACH_HEIGHT = 0.10
+#: The approach line is solved by IK at most this far apart (m).
+APPROACH_STEP = 0.01
+#: A turn about z; a parallel gripper's grasp is the same turned by it.
+HALF_TURN = np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+@dataclass
+class Segment:
+    """A piece of a cell plan: its ``kind`` (transit, align, approach, retreat), what it goes
+    to (``target``), its joint path and the object state it is audited in."""
+
+    kind: str
+    target: str
+    q: np.ndarray
+    placed: frozenset
+    held: int | None
+    absent: int | None
+    min_clearance: float = np.nan
+
+
+class CellPlanError(RuntimeError):
+    """A cell plan that failed: names the segment and why."""
+
+    def __init__(self, segment: int, target: str, reason: str):
+        super().__init__(f"segment {segment} ({target}): {reason}")
+        self.segment, self.target, self.reason = segment, target, reason
+
+
+def flange_position(robot: Robot, X_WT: np.ndarray) -> np.ndarray:
+    """Where the flange is when the tool centre point is at X_WT."""
+    return (X_WT @ np.linalg.inv(robot.X_ET))[:3, 3]
+
+
+def cell_layout(robot: Robot, cell: Cell) -> Layout:
+    """The cell as the sequencer's layout: the flange positions above the picks and places,
+    the start's as the depot."""
+    def point(X_WO):
+        return flange_position(robot, above(grasp_pose(X_WO), APPROACH_HEIGHT))
+
+    return Layout(cell.start_q.copy(), robot.fk(cell.start_q),
+                  np.array([point(o.X_W_pick) for o in cell.objects]),
+                  np.array([point(o.X_W_place) for o in cell.objects]))
+
+
+class CellPlanner:
+    """Plans ``cell`` with ``executor`` (see the module docstring); one collision model and one
+    executor, reused for every plan of the cell."""
+
+    def __init__(self, cell: Cell, executor: str = "metric-ik",
+                 settings: ExecutorSettings | None = None, model: CellCollisionModel | None = None):
+        from drake_base.robots import get_robot
+
+        self.cell, self.executor = cell, executor
+        self.robot = get_robot(cell.robot)
+        self.settings = settings or ExecutorSettings(keep_pointing_down=True)
+        self.model = model or CellCollisionModel(cell)
+        self.collision_aware = executor in COLLISION_AWARE
+        self.clearance = CellClearance(self.model) if self.collision_aware else None
+        self._run = make_executor(self.robot, executor, self.settings, clearance=self.clearance)
+
+    def grasp_configuration(self, X_WO: np.ndarray, q_near: np.ndarray, height: float
+                            ) -> np.ndarray | None:
+        """The configuration nearest ``q_near`` with the hand top-down on X_WO, ``height``
+        above it (either of the gripper's two symmetric yaws), collision-free in the model's
+        current state."""
+        best = None
+        for X in (X_WO, X_WO @ HALF_TURN):
+            q = tcp_configuration(self.robot, above(grasp_pose(X), height),
+                                  np.array([q_near, self.robot.nominal_q]),
+                                  self.model.collision_free)
+            if q is not None and (best is None or np.linalg.norm(q - q_near)
+                                  < np.linalg.norm(best - q_near)):
+                best = q
+        return best
+
+    def axis_line(self, q_top: np.ndarray) -> np.ndarray | None:
+        """The joint path from ``q_top`` (the hand top-down :data:`APPROACH_HEIGHT` above a
+        grasp) straight down the hand's axis to the grasp; None where IK fails."""
+        X_top = tcp_pose(self.robot, q_top)
+        count = int(np.ceil(APPROACH_HEIGHT / APPROACH_STEP))
+        path = [q_top]
+        for i in range(1, count + 1):
+            X = X_top.copy()
+            X[2, 3] -= APPROACH_HEIGHT * i / count
+            q = tcp_configuration(self.robot, X, path[-1][None])
+            if q is None:
+                return None
+            path.append(q)
+        return np.array(path)
+
+    def plan(self, sequencer: str = "delan", order: list[int] | None = None) -> Plan:
+        """The cell's plan: ``status`` arrived, or failed with ``meta["failure"]`` (the
+        segment, its target and why; the plan then holds the start alone)."""
+        robot, cell, settings = self.robot, self.cell, self.settings
+        layout = cell_layout(robot, cell)
+        start = time.perf_counter()
+        if order is None:
+            order = layout_order(robot, layout, sequencer)
+        meta = {"robot": robot.name, "cell": cell.name, "cell_file": str(cell.path),
+                "sequencer": sequencer, "executor": self.executor,
+                "collision_aware": self.collision_aware, "settings": asdict(settings),
+                "sequence_time_s": time.perf_counter() - start,
+                "approach_height_m": APPROACH_HEIGHT}
+        segments: list[Segment] = []
+        start = time.perf_counter()
+        try:
+            self._execute(layout, order, segments)
+            meta["execute_time_s"] = time.perf_counter() - start
+            for k, segment in enumerate(segments):
+                self._audit(k, segment)
+            plan = self._assemble(segments, order, meta)
+        except (CellPlanError, ExecutionError, RetimingError) as e:
+            k = getattr(e, "segment", len(segments))
+            target = getattr(e, "target", segments[-1].target if segments else "")
+            meta.update({"status": "failed", "failure": {
+                "leg": k, "target": target, "reason": getattr(e, "reason", str(e))},
+                "arc_length_rad": 0.0, "duration_s": 0.0, "versions": package_versions(),
+                "segments": [_describe(s) for s in segments]})
+            return Plan(cell.start_q[None].copy(), np.zeros(1), np.zeros((0, 3)),
+                        np.zeros(0, int), list(order), 0.0, meta)
+        return plan
+
+    def _execute(self, layout: Layout, order: list[int], segments: list[Segment]) -> None:
+        """Appends the plan's segments, executing each transit in its object state."""
+        cell = self.cell
+        q = cell.start_q.copy()
+        placed: frozenset = frozenset()
+        for k in order:
+            obj = cell.objects[k]
+            for where, X_WO, flange in (("pick", obj.X_W_pick, layout.picks[k]),
+                                        ("place", obj.X_W_place, layout.places[k])):
+                held = k if where == "place" else None
+                target = f"object {k} {where}"
+                q = self._transit(q, flange, target, placed, held, segments)
+                self.model.set_state(placed, held)
+                q_top = self.grasp_configuration(X_WO, q, APPROACH_HEIGHT)
+                if q_top is None:
+                    raise CellPlanError(len(segments), target, "no collision-free top-down "
+                                        f"configuration {APPROACH_HEIGHT} m above it")
+                segments.append(Segment("align", target, joint_line(q, q_top), placed, held,
+                                        None))
+                line = self.axis_line(q_top)
+                if line is None:
+                    raise CellPlanError(len(segments), target,
+                                        "IK failed on the line down the hand's axis")
+                segments.append(Segment("approach", target, line, placed, None, k))
+                segments.append(Segment("retreat", target, line[::-1].copy(), placed, None, k))
+                q = line[0]
+                if where == "place":
+                    placed = placed | {k}
+        self._transit(q, layout.depot, "start", placed, None, segments)
+
+    def _transit(self, q: np.ndarray, flange: np.ndarray, target: str, placed: frozenset,
+                 held: int | None, segments: list[Segment]) -> np.ndarray:
+        self.model.set_state(placed, held)
+        try:
+            (leg,) = self._run(q, flange[None])
+        except ExecutionError as e:
+            raise CellPlanError(len(segments), target, str(e).split(": ", 1)[-1]) from e
+        segments.append(Segment("transit", target, np.asarray(leg), placed, held, None))
+        return np.asarray(leg)[-1]
+
+    def _audit(self, k: int, segment: Segment) -> None:
+        self.model.set_state(segment.placed, segment.held, segment.absent)
+        audit = self.model.audit(segment.q)
+        segment.min_clearance = audit.min_clearance
+        if not audit.collision_free:
+            raise CellPlanError(k, segment.target, f"collision on the {segment.kind} "
+                                f"(clearance {1e3 * audit.min_clearance:.1f} mm)")
+
+    def _assemble(self, segments: list[Segment], order: list[int], meta: dict) -> Plan:
+        robot = self.robot
+        qs, ts, index, t0, retried = [self.cell.start_q[None]], [np.zeros(1)], [], 0.0, []
+        targets = []
+        for k, segment in enumerate(segments):
+            if len(segment.q) > 1 and np.max(np.abs(np.diff(segment.q, axis=0))) > 1e-9:
+                t, q, report = retime_leg_report(robot, segment.q)
+                if report["failed_tries"]:
+                    retried.append({"leg": k, **report})
+                qs.append(q[1:])
+                ts.append(t0 + t[1:])
+                t0 += t[-1]
+            if segment.kind == "approach" or (segment.kind == "transit"
+                                              and segment.target == "start"):
+                targets.append(tcp_pose(robot, segment.q[-1])[:3, 3])
+                index.append(sum(len(a) for a in qs) - 1)
+        q_all, t_all = np.vstack(qs), np.concatenate(ts)
+        if not robot.within_limits(q_all):
+            raise CellPlanError(len(segments) - 1, "plan", "leaves the joint position limits")
+        arc = path_arc_length([s.q for s in segments])
+        meta.update({"status": "arrived", "failure": None, "arc_length_rad": arc,
+                     "duration_s": float(t_all[-1]),
+                     "min_clearance_m": float(min(s.min_clearance for s in segments)),
+                     "segments": [_describe(s) for s in segments],
+                     "retiming": {"retried_legs": retried}, "versions": package_versions()})
+        return Plan(q_all, t_all, np.array(targets), np.array(index), list(order), arc, meta)
+
+
+def _describe(segment: Segment) -> dict:
+    return {"kind": segment.kind, "target": segment.target,
+            "arc_length_rad": path_arc_length([segment.q]),
+            "min_clearance_m": None if np.isnan(segment.min_clearance)
+            else float(segment.min_clearance)}
