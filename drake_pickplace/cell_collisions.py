@@ -130,6 +130,11 @@ class CellCollisionModel:
     def collision_free(self, q) -> bool:
         return bool(self.checker.CheckConfigCollisionFree(self.full(q)))
 
+    def edge_free(self, q_a, q_b) -> bool:
+        """Whether the straight joint edge from ``q_a`` to ``q_b`` is collision-free (checked at
+        :data:`AUDIT_STEP`)."""
+        return bool(self.checker.CheckEdgeCollisionFree(self.full(q_a), self.full(q_b)))
+
     def distance_rows(self, q, influence: float) -> tuple[np.ndarray, np.ndarray]:
         """The signed distances (m, padding taken off) within ``influence`` of the robot (with
         its load) to anything else at arm configuration ``q``, and their Jacobians with respect

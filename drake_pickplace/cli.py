@@ -182,13 +182,28 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from drake_pickplace.execution.planning import plan_layout
     from drake_pickplace.tasks import load_layout
 
-    robot = get_robot(args.robot)
     check_writable(args.out)
     if args.html:
         check_writable(args.html, "--html")
-    layout = load_layout(args.objects, robot)
-    plan = plan_layout(robot, layout, args.sequencer, args.executor,
-                       from_args(ExecutorSettings, args), keep_failed=True)
+    settings = from_args(ExecutorSettings, args)
+    if args.cell is not None:
+        from drake_pickplace.cells import load_cell
+        from drake_pickplace.execution.cell_planning import CellPlanner
+
+        cell = load_cell(args.cell)
+        if args.robot is not None and args.robot != cell.robot:
+            raise ValueError(f"--robot {args.robot}: the cell {args.cell!r} is {cell.robot}'s")
+        if args.html:
+            raise ValueError("--html: replays of a cell plan are not built yet; plan without it")
+        robot = get_robot(cell.robot)
+        plan = CellPlanner(cell, args.executor, settings).plan(args.sequencer)
+    else:
+        if args.robot is None:
+            raise ValueError("--robot: required with --objects (a cell names its robot)")
+        robot = get_robot(args.robot)
+        layout = load_layout(args.objects, robot)
+        plan = plan_layout(robot, layout, args.sequencer, args.executor, settings,
+                           keep_failed=True)
     if plan.status != "arrived":  # nothing is written
         print(f"drake-pickplace plan: {plan.describe_status()}", file=sys.stderr)
         return 1
@@ -318,14 +333,14 @@ def build_parser() -> argparse.ArgumentParser:
             add_config_option(p, config)
         return p
 
-    def robot_option(p, many: bool = False) -> None:
+    def robot_option(p, many: bool = False, required: bool = True, help: str = "") -> None:
         if many:
             p.add_argument("--robots", nargs="+", choices=robots, default=None,
                            help="robots from models/robots.yaml (default: those with networks: "
                                 f"{' '.join(robots_with_networks()) or 'none'})")
         else:
-            p.add_argument("--robot", required=True, choices=robots,
-                           help="a robot from models/robots.yaml")
+            p.add_argument("--robot", required=required, choices=robots,
+                           help=help or "a robot from models/robots.yaml")
 
     def out_option(p, help: str = "the .npz file to write") -> None:
         p.add_argument("--out", required=True, help=help)
@@ -448,8 +463,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("plan", "sequence and execute a layout; a retimed joint trajectory (exit 1 if "
                 "it fails)", _cmd_plan, ExecutorSettings, networks=True)
-    robot_option(p)
-    p.add_argument("--objects", required=True, help="objects YAML file")
+    robot_option(p, required=False, help="a robot from models/robots.yaml (required with "
+                                          "--objects; a cell names its own)")
+    task = p.add_mutually_exclusive_group(required=True)
+    task.add_argument("--objects", help="objects YAML file (the arm in empty space)")
+    task.add_argument("--cell", help="a work cell: a shipped cell's name (`drake-pickplace "
+                                     "cells`) or a cell YAML file; the plan avoids and is "
+                                     "audited against its table, obstacles and objects")
     p.add_argument("--sequencer", choices=SEQUENCERS, default="delan",
                    help="edge cost of the routing, or value (the cost-to-go rolled along the "
                         "chain)")

@@ -16,6 +16,13 @@ the plan has
   place, with the object held (attached to the hand) on the transit and the align between;
 * a last transit back to the flange position of the start.
 
+The learned value knows no obstacles: where a collision-aware executor's transit collides (its
+dampers held it at an obstacle, and its stall recovery's joint line crossed one) or does not
+arrive, that transit is planned instead, by RRT-Connect on the same collision model to the
+nearest collision-free IK solution (:mod:`~drake_pickplace.execution.joint_planner`;
+``meta["planned_transits"]`` counts them). The other executors are baselines: their collisions
+fail the plan.
+
 While the hand descends to an object, grasps or releases it and rises again, that object is left
 out of the model: it rests on its support, in contact with it. Every segment is audited
 (:meth:`~drake_pickplace.cell_collisions.CellCollisionModel.audit`) in its object state; a
@@ -27,7 +34,7 @@ segment), never silently. ``meta["min_clearance_m"]`` is the smallest clearance 
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -51,6 +58,8 @@ from drake_pickplace.tasks import Layout
 APPROACH_HEIGHT = 0.10
 #: The approach line is solved by IK at most this far apart (m).
 APPROACH_STEP = 0.01
+#: IK seeds tried for each grasp yaw (see :meth:`CellPlanner.grasp_configurations`).
+GRASP_SEEDS = 6
 #: A turn about z; a parallel gripper's grasp is the same turned by it.
 HALF_TURN = np.diag([-1.0, -1.0, 1.0, 1.0])
 
@@ -67,12 +76,14 @@ class Segment:
     held: int | None
     absent: int | None
     min_clearance: float = np.nan
+    #: planned by the joint planner: the executor's own transit collided or did not arrive
+    planned: bool = False
 
 
 class CellPlanError(RuntimeError):
     """A cell plan that failed: names the segment and why."""
 
-    def __init__(self, segment: int, target: str, reason: str):
+    def __init__(self, segment: int | None, target: str, reason: str):
         super().__init__(f"segment {segment} ({target}): {reason}")
         self.segment, self.target, self.reason = segment, target, reason
 
@@ -103,26 +114,35 @@ class CellPlanner:
 
         self.cell, self.executor = cell, executor
         self.robot = get_robot(cell.robot)
-        self.settings = settings or ExecutorSettings(keep_pointing_down=True)
+        # a cell's transits keep the hand pointing down (the grasps are top-down)
+        self.settings = replace(settings or ExecutorSettings(), keep_pointing_down=True)
         self.model = model or CellCollisionModel(cell)
         self.collision_aware = executor in COLLISION_AWARE
         self.clearance = CellClearance(self.model) if self.collision_aware else None
         self._run = make_executor(self.robot, executor, self.settings, clearance=self.clearance)
 
-    def grasp_configuration(self, X_WO: np.ndarray, q_near: np.ndarray, height: float
-                            ) -> np.ndarray | None:
-        """The configuration nearest ``q_near`` with the hand top-down on X_WO, ``height``
-        above it (either of the gripper's two symmetric yaws), collision-free in the model's
-        current state."""
-        best = None
+    def grasp_configurations(self, X_WO: np.ndarray, q_near: np.ndarray, height: float
+                             ) -> list[np.ndarray]:
+        """Configurations with the hand top-down on X_WO, ``height`` above it, at either of
+        the gripper's two symmetric yaws, collision-free in the model's current state: IK from
+        ``q_near``, the nominal configuration and the flange position's IK solutions nearest
+        ``q_near`` (:data:`GRASP_SEEDS` in all), distinct, nearest ``q_near`` first."""
+        from drake_pickplace.ik.solutions import ik_solutions_for
+
+        robot = self.robot
+        X_top = above(grasp_pose(X_WO), height)
+        solutions = ik_solutions_for(robot, flange_position(robot, X_top), self.settings)
+        solutions = sorted(np.reshape(solutions, (-1, len(q_near))),
+                           key=lambda s: float(np.linalg.norm(s - q_near)))
+        seeds = [q_near, robot.nominal_q, *solutions][:GRASP_SEEDS]
+        found: list[np.ndarray] = []
         for X in (X_WO, X_WO @ HALF_TURN):
-            q = tcp_configuration(self.robot, above(grasp_pose(X), height),
-                                  np.array([q_near, self.robot.nominal_q]),
-                                  self.model.collision_free)
-            if q is not None and (best is None or np.linalg.norm(q - q_near)
-                                  < np.linalg.norm(best - q_near)):
-                best = q
-        return best
+            for seed in seeds:
+                q = tcp_configuration(robot, above(grasp_pose(X), height), seed[None],
+                                      self.model.collision_free)
+                if q is not None and all(np.linalg.norm(q - f) > 1e-3 for f in found):
+                    found.append(q)
+        return sorted(found, key=lambda q: float(np.linalg.norm(q - q_near)))
 
     def axis_line(self, q_top: np.ndarray) -> np.ndarray | None:
         """The joint path from ``q_top`` (the hand top-down :data:`APPROACH_HEIGHT` above a
@@ -157,11 +177,11 @@ class CellPlanner:
         try:
             self._execute(layout, order, segments)
             meta["execute_time_s"] = time.perf_counter() - start
-            for k, segment in enumerate(segments):
-                self._audit(k, segment)
+            meta["planned_transits"] = sum(s.planned for s in segments)
             plan = self._assemble(segments, order, meta)
         except (CellPlanError, ExecutionError, RetimingError) as e:
-            k = getattr(e, "segment", len(segments))
+            k = getattr(e, "segment", None)
+            k = len(segments) if k is None else k
             target = getattr(e, "target", segments[-1].target if segments else "")
             meta.update({"status": "failed", "failure": {
                 "leg": k, "target": target, "reason": getattr(e, "reason", str(e))},
@@ -183,19 +203,12 @@ class CellPlanner:
                 held = k if where == "place" else None
                 target = f"object {k} {where}"
                 q = self._transit(q, flange, target, placed, held, segments)
-                self.model.set_state(placed, held)
-                q_top = self.grasp_configuration(X_WO, q, APPROACH_HEIGHT)
-                if q_top is None:
-                    raise CellPlanError(len(segments), target, "no collision-free top-down "
-                                        f"configuration {APPROACH_HEIGHT} m above it")
-                segments.append(Segment("align", target, joint_line(q, q_top), placed, held,
-                                        None))
-                line = self.axis_line(q_top)
-                if line is None:
-                    raise CellPlanError(len(segments), target,
-                                        "IK failed on the line down the hand's axis")
-                segments.append(Segment("approach", target, line, placed, None, k))
-                segments.append(Segment("retreat", target, line[::-1].copy(), placed, None, k))
+                q_top, line = self._approach_line(X_WO, q, placed, held, k, len(segments),
+                                                  target)
+                self._add(segments, self._connect("align", target, q, q_top, placed, held))
+                self._add(segments, Segment("approach", target, line, placed, None, k))
+                self._add(segments, Segment("retreat", target, line[::-1].copy(), placed, None,
+                                            k))
                 q = line[0]
                 if where == "place":
                     placed = placed | {k}
@@ -203,21 +216,93 @@ class CellPlanner:
 
     def _transit(self, q: np.ndarray, flange: np.ndarray, target: str, placed: frozenset,
                  held: int | None, segments: list[Segment]) -> np.ndarray:
+        """The executor's transit to ``flange``; for a collision-aware executor whose transit
+        collides or does not arrive, the joint planner's path to the nearest collision-free IK
+        solution instead."""
         self.model.set_state(placed, held)
         try:
             (leg,) = self._run(q, flange[None])
+            segment = Segment("transit", target, np.asarray(leg), placed, held, None)
+            failure = None
         except ExecutionError as e:
-            raise CellPlanError(len(segments), target, str(e).split(": ", 1)[-1]) from e
-        segments.append(Segment("transit", target, np.asarray(leg), placed, held, None))
-        return np.asarray(leg)[-1]
+            segment, failure = None, str(e).split(": ", 1)[-1]
+        if segment is not None:
+            try:
+                self._add(segments, segment)
+                return segment.q[-1]
+            except CellPlanError as e:
+                failure = e.reason
+        if not self.collision_aware:
+            raise CellPlanError(len(segments), target, failure)
+        path = self._planned_transit(q, flange)
+        if path is None:
+            raise CellPlanError(len(segments), target, f"{failure}; the joint planner found "
+                                "no collision-free path either")
+        self._add(segments, Segment("transit", target, path, placed, held, None, planned=True))
+        return path[-1]
 
-    def _audit(self, k: int, segment: Segment) -> None:
+    def _approach_line(self, X_WO: np.ndarray, q: np.ndarray, placed: frozenset,
+                       held: int | None, k: int, segment: int, target: str
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """(q_top, the line down the hand's axis) of the first grasp yaw, nearest ``q`` first,
+        whose top configuration is collision-free with the object ``held`` and whose line is
+        without object ``k``."""
+        self.model.set_state(placed, held)
+        tops = self.grasp_configurations(X_WO, q, APPROACH_HEIGHT)
+        if not tops:
+            raise CellPlanError(segment, target, "no collision-free top-down configuration "
+                                f"{APPROACH_HEIGHT} m above it")
+        self.model.set_state(placed, None, k)
+        for q_top in tops:
+            line = self.axis_line(q_top)
+            if line is not None and self.model.audit(line).collision_free:
+                return q_top, line
+        raise CellPlanError(segment, target, "no collision-free approach down the hand's axis "
+                            "(either grasp yaw)")
+
+    def _connect(self, kind: str, target: str, q_a: np.ndarray, q_b: np.ndarray,
+                 placed: frozenset, held: int | None) -> Segment:
+        """The joint line from ``q_a`` to ``q_b`` where it is collision-free, else the joint
+        planner's path (``planned``)."""
+        self.model.set_state(placed, held)
+        if self.model.edge_free(q_a, q_b):
+            return Segment(kind, target, joint_line(q_a, q_b), placed, held, None)
+        path = self._planned_path(q_a, [q_b])
+        if path is None:
+            raise CellPlanError(None, target, f"no collision-free path for the {kind}")
+        return Segment(kind, target, path, placed, held, None, planned=True)
+
+    def _planned_transit(self, q: np.ndarray, flange: np.ndarray) -> np.ndarray | None:
+        from drake_pickplace.ik.solutions import ik_solutions_for
+
+        solutions = [s for s in ik_solutions_for(self.robot, flange, self.settings)
+                     if self.model.collision_free(s)]
+        return self._planned_path(q, sorted(solutions,
+                                            key=lambda s: float(np.linalg.norm(s - q)))[:3])
+
+    def _planned_path(self, q: np.ndarray, goals) -> np.ndarray | None:
+        """The joint planner's path from ``q`` to the first of ``goals`` it connects, its
+        straight pieces discretised; None if it connects none."""
+        from drake_pickplace.execution.joint_planner import rrt_connect
+
+        robot = self.robot
+        for goal in goals:
+            path = rrt_connect(q, goal, robot.position_lower, robot.position_upper,
+                               self.model.edge_free, seed=self.settings.seed)
+            if path is not None:
+                return np.vstack([joint_line(a, b)[:-1] for a, b in zip(path[:-1], path[1:])]
+                                 + [path[-1:]])
+        return None
+
+    def _add(self, segments: list[Segment], segment: Segment) -> None:
+        """Audits ``segment`` in its object state and appends it; a collision raises."""
         self.model.set_state(segment.placed, segment.held, segment.absent)
         audit = self.model.audit(segment.q)
         segment.min_clearance = audit.min_clearance
         if not audit.collision_free:
-            raise CellPlanError(k, segment.target, f"collision on the {segment.kind} "
-                                f"(clearance {1e3 * audit.min_clearance:.1f} mm)")
+            raise CellPlanError(len(segments), segment.target, f"collision on the "
+                                f"{segment.kind} (clearance {1e3 * audit.min_clearance:.1f} mm)")
+        segments.append(segment)
 
     def _assemble(self, segments: list[Segment], order: list[int], meta: dict) -> Plan:
         robot = self.robot
@@ -251,4 +336,4 @@ def _describe(segment: Segment) -> dict:
     return {"kind": segment.kind, "target": segment.target,
             "arc_length_rad": path_arc_length([segment.q]),
             "min_clearance_m": None if np.isnan(segment.min_clearance)
-            else float(segment.min_clearance)}
+            else float(segment.min_clearance), "planned": segment.planned}

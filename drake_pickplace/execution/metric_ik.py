@@ -43,9 +43,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
-from drake_pickplace.execution.clearance import ClearanceRows, damper_rows
-
 from drake_base.robots import Robot
+from drake_pickplace.execution.clearance import ClearanceRows, damper_rows
 from drake_pickplace.execution.legs import ExecutorSettings
 from drake_pickplace.ik.joint_space import nearest_solution
 

@@ -70,7 +70,11 @@ class Plan:
         retried = self.meta.get("retiming", {}).get("retried_legs", [])
         notes = "; ".join(f"leg {r['leg']} retimed on {r['knot_spacing']} rad knots after "
                           f"{r['failed_tries']} failed Toppra tries" for r in retried)
-        return f"status: arrived ({len(self.targets)} legs" + (f"; {notes})" if notes else ")")
+        clearance = self.meta.get("min_clearance_m")
+        audited = ("" if clearance is None
+                   else f"; collision-free, min clearance {1e3 * clearance:.1f} mm")
+        return (f"status: arrived ({len(self.targets)} legs{audited}"
+                + (f"; {notes})" if notes else ")"))
 
     def save(self, path) -> None:
         save_npz(path, q=self.q, t=self.t, targets=self.targets, target_index=self.target_index,
