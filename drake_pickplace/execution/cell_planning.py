@@ -34,6 +34,7 @@ segment), never silently. ``meta["min_clearance_m"]`` is the smallest clearance 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
@@ -58,8 +59,9 @@ from drake_pickplace.tasks import Layout
 APPROACH_HEIGHT = 0.10
 #: The approach line is solved by IK at most this far apart (m).
 APPROACH_STEP = 0.01
-#: IK seeds tried for each grasp yaw (see :meth:`CellPlanner.grasp_configurations`).
-GRASP_SEEDS = 6
+#: Top-down configurations sought for each grasp yaw
+#: (see :meth:`CellPlanner.grasp_configurations`).
+GRASP_CANDIDATES = 2
 #: A turn about z; a parallel gripper's grasp is the same turned by it.
 HALF_TURN = np.diag([-1.0, -1.0, 1.0, 1.0])
 
@@ -125,8 +127,9 @@ class CellPlanner:
                              ) -> list[np.ndarray]:
         """Configurations with the hand top-down on X_WO, ``height`` above it, at either of
         the gripper's two symmetric yaws, collision-free in the model's current state: IK from
-        ``q_near``, the nominal configuration and the flange position's IK solutions nearest
-        ``q_near`` (:data:`GRASP_SEEDS` in all), distinct, nearest ``q_near`` first."""
+        ``q_near``, the nominal configuration and the flange position's IK solutions, nearest
+        ``q_near`` first, until :data:`GRASP_CANDIDATES` distinct ones are found a yaw;
+        nearest ``q_near`` first."""
         from drake_pickplace.ik.solutions import ik_solutions_for
 
         robot = self.robot
@@ -134,14 +137,18 @@ class CellPlanner:
         solutions = ik_solutions_for(robot, flange_position(robot, X_top), self.settings)
         solutions = sorted(np.reshape(solutions, (-1, len(q_near))),
                            key=lambda s: float(np.linalg.norm(s - q_near)))
-        seeds = [q_near, robot.nominal_q, *solutions][:GRASP_SEEDS]
+        seeds = [q_near, robot.nominal_q, *solutions]
         found: list[np.ndarray] = []
         for X in (X_WO, X_WO @ HALF_TURN):
+            count = 0
             for seed in seeds:
                 q = tcp_configuration(robot, above(grasp_pose(X), height), seed[None],
                                       self.model.collision_free)
                 if q is not None and all(np.linalg.norm(q - f) > 1e-3 for f in found):
                     found.append(q)
+                    count += 1
+                    if count == GRASP_CANDIDATES:
+                        break
         return sorted(found, key=lambda q: float(np.linalg.norm(q - q_near)))
 
     def axis_line(self, q_top: np.ndarray) -> np.ndarray | None:
@@ -173,11 +180,17 @@ class CellPlanner:
                 "sequence_time_s": time.perf_counter() - start,
                 "approach_height_m": APPROACH_HEIGHT}
         segments: list[Segment] = []
+        self._step_times: list[float] = []
         start = time.perf_counter()
         try:
             self._execute(layout, order, segments)
             meta["execute_time_s"] = time.perf_counter() - start
             meta["planned_transits"] = sum(s.planned for s in segments)
+            if self._step_times:
+                ms = 1e3 * np.asarray(self._step_times)
+                meta["step_ms"] = {"median": float(np.median(ms)),
+                                   "p99": float(np.percentile(ms, 99)), "max": float(ms.max()),
+                                   "steps": len(ms)}
             plan = self._assemble(segments, order, meta)
         except (CellPlanError, ExecutionError, RetimingError) as e:
             k = getattr(e, "segment", None)
@@ -202,7 +215,9 @@ class CellPlanner:
                                         ("place", obj.X_W_place, layout.places[k])):
                 held = k if where == "place" else None
                 target = f"object {k} {where}"
-                q = self._transit(q, flange, target, placed, held, segments)
+                q = self._transit(q, flange, target, placed, held, segments,
+                                  lambda q, X_WO=X_WO: self.grasp_configurations(
+                                      X_WO, q, APPROACH_HEIGHT))
                 q_top, line = self._approach_line(X_WO, q, placed, held, k, len(segments),
                                                   target)
                 self._add(segments, self._connect("align", target, q, q_top, placed, held))
@@ -212,16 +227,20 @@ class CellPlanner:
                 q = line[0]
                 if where == "place":
                     placed = placed | {k}
-        self._transit(q, layout.depot, "start", placed, None, segments)
+        self._transit(q, layout.depot, "start", placed, None, segments,
+                      lambda q: [cell.start_q])
 
     def _transit(self, q: np.ndarray, flange: np.ndarray, target: str, placed: frozenset,
-                 held: int | None, segments: list[Segment]) -> np.ndarray:
+                 held: int | None, segments: list[Segment],
+                 goals: Callable[[np.ndarray], list[np.ndarray]]) -> np.ndarray:
         """The executor's transit to ``flange``; for a collision-aware executor whose transit
-        collides or does not arrive, the joint planner's path to the nearest collision-free IK
-        solution instead."""
+        collides or does not arrive, the joint planner's path to the first it connects of
+        ``goals(q)`` (the top-down configurations above the target, nearest first) instead."""
         self.model.set_state(placed, held)
         try:
-            (leg,) = self._run(q, flange[None])
+            legs = self._run(q, flange[None])
+            (leg,) = legs
+            self._step_times += getattr(legs, "step_times", [])
             segment = Segment("transit", target, np.asarray(leg), placed, held, None)
             failure = None
         except ExecutionError as e:
@@ -234,7 +253,8 @@ class CellPlanner:
                 failure = e.reason
         if not self.collision_aware:
             raise CellPlanError(len(segments), target, failure)
-        path = self._planned_transit(q, flange)
+        self.model.set_state(placed, held)
+        path = self._planned_path(q, goals(q)[:3])
         if path is None:
             raise CellPlanError(len(segments), target, f"{failure}; the joint planner found "
                                 "no collision-free path either")
@@ -271,14 +291,6 @@ class CellPlanner:
         if path is None:
             raise CellPlanError(None, target, f"no collision-free path for the {kind}")
         return Segment(kind, target, path, placed, held, None, planned=True)
-
-    def _planned_transit(self, q: np.ndarray, flange: np.ndarray) -> np.ndarray | None:
-        from drake_pickplace.ik.solutions import ik_solutions_for
-
-        solutions = [s for s in ik_solutions_for(self.robot, flange, self.settings)
-                     if self.model.collision_free(s)]
-        return self._planned_path(q, sorted(solutions,
-                                            key=lambda s: float(np.linalg.norm(s - q)))[:3])
 
     def _planned_path(self, q: np.ndarray, goals) -> np.ndarray | None:
         """The joint planner's path from ``q`` to the first of ``goals`` it connects, its

@@ -18,6 +18,11 @@ EXTEND_STEP = 0.3
 MAX_ITERATIONS = 4000
 #: Random shortcut attempts on a found path.
 SHORTCUTS = 100
+#: A found path is shortcut between points at most this far apart (rad).
+SHORTCUT_SPACING = 0.1
+#: Half of the samples are drawn within this margin (rad) of the box spanned by the start and
+#: the goal (the rest anywhere inside the limits): local detours are found first.
+LOCAL_MARGIN = 1.0
 
 
 def rrt_connect(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -54,8 +59,10 @@ def rrt_connect(q_start: np.ndarray, q_goal: np.ndarray, lower: np.ndarray, uppe
         return out
 
     grow = 0
-    for _ in range(max_iterations):
-        sample = rng.uniform(lower, upper)
+    local = (np.maximum(lower, np.minimum(q_start, q_goal) - LOCAL_MARGIN),
+             np.minimum(upper, np.maximum(q_start, q_goal) + LOCAL_MARGIN))
+    for iteration in range(max_iterations):
+        sample = rng.uniform(*local) if iteration % 2 == 0 else rng.uniform(lower, upper)
         i = extend(grow, sample)
         if i is not None:
             other = 1 - grow
@@ -73,7 +80,11 @@ def shortcut(path: np.ndarray, edge_free: Callable[[np.ndarray, np.ndarray], boo
              rng: np.random.Generator, attempts: int = SHORTCUTS) -> np.ndarray:
     """``path`` shortened: from each kept point, straight on to the farthest later point the
     edge reaches freely (greedy), then random pairs of points joined where the edge is free."""
-    path = [np.asarray(q, float) for q in path]
+    from drake_base.paths import linear_path
+
+    pieces = [linear_path(a, b, max(2, int(np.ceil(np.linalg.norm(b - a) / SHORTCUT_SPACING))
+                                     + 1))[:-1] for a, b in zip(path[:-1], path[1:])]
+    path = [*np.vstack(pieces), np.asarray(path[-1], float)]
     kept, i = [path[0]], 0
     while i < len(path) - 1:
         j = next(j for j in range(len(path) - 1, i, -1)

@@ -33,6 +33,8 @@ class Legs(list):
     def __init__(self, legs=(), stats: dict | None = None):
         super().__init__(legs)
         self.stats = dict(stats or {})
+        #: the duration (s) of every step of the kept legs, where the executor steps
+        self.step_times: list[float] = []
 
 
 @dataclass

@@ -113,6 +113,7 @@ def metric_ik_sweep(robot: Robot, q0, targets, settings: ExecutorSettings, metri
         _, _, kept_index, kept = min(scored, key=lambda c: c[:3])
         kept_gain = gains[kept_index]
         legs.append(kept.q)
+        legs.step_times += kept.step_times
         legs.stats["steps"] += kept.steps
         legs.stats["recovery_legs"] += int(kept.recovery_steps > 0)
         legs.stats["recovery_steps"] += kept.recovery_steps

@@ -1,0 +1,162 @@
+"""Plans in a work cell: the velocity dampers, the joint planner, audited cell plans, the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_pickplace.execution.clearance import SAFETY_DISTANCE, damper_rows
+from drake_pickplace.execution.joint_planner import rrt_connect
+
+#: One object carried past a 30 cm post standing between its pick and its place.
+POST_CELL = """robot: panda
+table: {box: [1.4, 1.6, 0.04], xyz: [0.35, 0, -0.02]}
+obstacles:
+  - {box: [0.1, 0.1, 0.3], xyz: [0.5, 0.0, 0.15]}
+objects:
+  - box: [0.04, 0.04, 0.08]
+    pick: {xyz: [0.45, -0.3, 0.04]}
+    place: {xyz: [0.45, 0.3, 0.04], yaw_deg: 90}
+"""
+
+
+def test_damper_rows_keep_the_nearest_pairs_and_pad_the_rest():
+    phi = np.array([0.08, 0.002, 0.03])
+    J = np.arange(6.0).reshape(3, 2)
+    A, b = damper_rows(phi, J, dt=0.1, max_rows=4, gain=0.5, safety=0.005)
+    assert A.shape == (4, 2) and b.shape == (4,)
+    np.testing.assert_allclose(A[:3], 0.1 * J[[1, 2, 0]])  # nearest first
+    np.testing.assert_allclose(b[:3], -0.5 * (phi[[1, 2, 0]] - 0.005))
+    assert b[0] > 0  # inside the safety distance: the step must move away
+    assert np.all(A[3] == 0) and b[3] == -np.inf
+    A, b = damper_rows(phi, J, dt=0.1, max_rows=2)
+    np.testing.assert_allclose(A, 0.1 * J[[1, 2]])
+    with pytest.raises(ValueError, match="one row per distance"):
+        damper_rows(phi, J[:2], dt=0.1)
+
+
+def test_collision_aware_metric_ik_step_keeps_its_distance_from_a_floor():
+    from drake_base.robots import get_robot
+    from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep, run_leg
+
+    robot = get_robot("panda")
+    q0 = robot.nominal_q.copy()
+    x0 = robot.fk(q0)
+    floor = x0[2] - 0.15
+    goal = x0 + np.array([0.1, 0.05, -0.3])  # 15 cm below the floor
+
+    class Floor:
+        max_rows = 4
+
+        def __call__(self, q):
+            p, J = robot.fk_jacobian(q)
+            return np.array([p[2] - floor]), J[2:3]
+
+        def collision_free(self, q):
+            return robot.fk(q)[2] >= floor
+
+    def identity(x, x_goal):
+        return np.eye(3)
+
+    options = MetricIkOptions(max_steps=300)
+    free = run_leg(MetricIkStep(robot, options), identity, q0, goal)
+    guarded = run_leg(MetricIkStep(robot, options, Floor()), identity, q0, goal)
+    assert free.reached and robot.fk(free.q)[:, 2].min() < floor - 0.1  # it would go through
+    heights = robot.fk(guarded.q)[:, 2]
+    assert not guarded.reached
+    assert heights.min() > floor + SAFETY_DISTANCE - 2e-3  # held at the safety distance
+    assert heights[-1] < floor + SAFETY_DISTANCE + 5e-3  # ... and as near it as that allows
+
+
+def _wall_edge_free(a, b, samples: int = 50) -> bool:
+    """A 2-D toy world: a wall at x = 0.5 for |y| < 0.6."""
+    s = np.linspace(0.0, 1.0, samples)[:, None]
+    points = (1 - s) * a + s * b
+    return not np.any((np.abs(points[:, 0] - 0.5) < 0.05) & (np.abs(points[:, 1]) < 0.6))
+
+
+def test_joint_planner_goes_around_a_wall_deterministically():
+    lower, upper = np.array([-1.0, -1.0]), np.array([2.0, 1.0])
+    start, goal = np.array([0.0, 0.0]), np.array([1.0, 0.0])
+    path = rrt_connect(start, goal, lower, upper, _wall_edge_free, seed=3)
+    assert path is not None
+    np.testing.assert_array_equal(path[0], start)
+    np.testing.assert_array_equal(path[-1], goal)
+    assert all(_wall_edge_free(a, b) for a, b in zip(path[:-1], path[1:]))
+    assert np.all(np.abs(path[1:-1, 1]) >= 0.55)  # over the end of the wall
+    np.testing.assert_array_equal(path, rrt_connect(start, goal, lower, upper,
+                                                    _wall_edge_free, seed=3))
+    # shortcut: no longer than twice the detour over the wall's end
+    assert np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)) < 2 * 2 * np.hypot(0.5, 0.6)
+    boxed = rrt_connect(start, goal, np.array([-1.0, -0.5]), np.array([2.0, 0.5]),
+                        _wall_edge_free, max_iterations=200)
+    assert boxed is None  # the wall closes the box: no path
+
+
+@pytest.mark.slow
+def test_cell_plan_carries_an_object_past_a_post_without_collision(tmp_path):
+    from drake_pickplace.cell_collisions import CellCollisionModel
+    from drake_pickplace.cli import main
+    from drake_pickplace.execution.cell_planning import APPROACH_HEIGHT
+
+    path = tmp_path / "post.yaml"
+    path.write_text(POST_CELL)
+    out = tmp_path / "plan.npz"
+    assert main(["plan", "--cell", str(path), "--executor", "metric-ik", "--out",
+                 str(out)]) == 0
+    with np.load(out) as f:
+        q, targets, index = f["q"], f["targets"], f["target_index"]
+        meta = json.loads(str(f["meta"]))
+    assert meta["status"] == "arrived" and meta["collision_aware"]
+    assert meta["min_clearance_m"] > 0
+    assert all(s["min_clearance_m"] > 0 for s in meta["segments"])
+    kinds = [s["kind"] for s in meta["segments"]]
+    assert kinds.count("approach") == 2 and kinds.count("retreat") == 2
+    # the tool centre point reaches the object's centre at the pick and at the place
+    from drake_base.robots import get_robot
+    from drake_pickplace.cell_collisions import densify
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.ik.grasps import tcp_pose
+
+    cell = load_cell(path)
+    robot = get_robot("panda")
+    reached = np.array([tcp_pose(robot, q[i])[:3, 3] for i in index])
+    np.testing.assert_allclose(reached[:2], [cell.picks[0], cell.places[0]], atol=1e-3)
+    np.testing.assert_allclose(targets[:2], reached[:2], atol=1e-9)
+    # audited again here, on the retimed samples: while the object is carried clear of the
+    # table, the hand and the object never touch the post or the table
+    model = CellCollisionModel(cell)
+    model.set_state(frozenset(), 0)
+    carried = densify(q[index[0]:index[1] + 1], 0.01)
+    lifted = [c for c in carried if tcp_pose(robot, c)[2, 3] > cell.picks[0][2] + 0.02]
+    assert len(lifted) > 10
+    assert all(model.collision_free(c) for c in lifted)
+    assert max(tcp_pose(robot, c)[2, 3] for c in lifted) >= APPROACH_HEIGHT
+
+
+def test_a_baseline_that_collides_fails_its_plan(tmp_path):
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner
+
+    path = tmp_path / "post.yaml"
+    path.write_text(POST_CELL)
+    plan = CellPlanner(load_cell(path), "jac-ik").plan()
+    assert plan.status == "failed"
+    assert "collision on the transit" in plan.meta["failure"]["reason"]
+    assert plan.meta["failure"]["target"] == "object 0 place"
+    assert "collision" in plan.describe_status()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--cell", "panda_open_table", "--robot", "ur5e"], "is panda's"),
+    (["--objects", "x.yaml"], "--robot: required with --objects"),
+    (["--cell", "no_such_cell"], "unknown cell 'no_such_cell'"),
+])
+def test_plan_cell_flags_are_checked_first(tmp_path, capsys, argv, message):
+    from drake_pickplace.cli import main
+
+    with pytest.raises(SystemExit) as error:
+        main(["plan", *argv, "--out", str(tmp_path / "p.npz")])
+    assert error.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "p.npz").exists()
