@@ -54,3 +54,37 @@ def damper_rows(phi: np.ndarray, J: np.ndarray, dt: float, max_rows: int = MAX_R
     A[:len(nearest)] = J[nearest] * dt
     b[:len(nearest)] = -gain * (phi[nearest] - safety)
     return A, b
+
+
+class DampedQp:
+    """min 0.5 qd^T P qd + g^T qd over [lower, upper] with the dampers A qd >= b: one small
+    program built once and updated in place, solved by ``solver`` (Drake's Clarabel by
+    default: the dampers' rows change every step, which an interior-point solver takes in its
+    stride)."""
+
+    def __init__(self, n: int, max_rows: int = MAX_ROWS, solver: str = "clarabel"):
+        from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
+
+        prog = MathematicalProgram()
+        self._qd = prog.NewContinuousVariables(n, "qdot")
+        self._cost = prog.AddQuadraticCost(np.eye(n), np.zeros(n), self._qd, is_convex=True)
+        self._bounds = prog.AddBoundingBoxConstraint(-np.ones(n), np.ones(n), self._qd)
+        self._rows = prog.AddLinearConstraint(np.zeros((max_rows, n)), np.full(max_rows, -np.inf),
+                                              np.full(max_rows, np.inf), self._qd)
+        self._prog = prog
+        self._solver = ClarabelSolver() if solver == "clarabel" else OsqpSolver()
+        self._options = SolverOptions()
+        if solver != "clarabel":
+            sid = self._solver.solver_id()
+            for name, value in (("eps_abs", 1e-7), ("eps_rel", 1e-7), ("polishing", 0),
+                                ("verbose", 0), ("max_iter", 4000)):
+                self._options.SetOption(sid, name, value)
+
+    def solve(self, P: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+        """The minimiser, or None where the program fails (e.g. infeasible)."""
+        self._cost.evaluator().UpdateCoefficients(P, g, 0.0, is_convex=True)
+        self._bounds.evaluator().set_bounds(lower, upper)
+        self._rows.evaluator().UpdateCoefficients(A, b, np.full(len(b), np.inf))
+        result = self._solver.Solve(self._prog, None, self._options)
+        return result.GetSolution(self._qd) if result.is_success() else None

@@ -24,7 +24,7 @@ EXECUTORS = ("metric-ik", "metric-ik-sweep", "value-ik", "jac-ik", "pybullet-ik"
 #: The executors that follow the learned metric (the method and its sweep).
 METRIC_EXECUTORS = ("metric-ik", "metric-ik-sweep")
 #: The executors that keep their distance to a cell's obstacles when given its clearance.
-COLLISION_AWARE = METRIC_EXECUTORS
+COLLISION_AWARE = (*METRIC_EXECUTORS, "value-ik")
 
 Executor = Callable[[np.ndarray, np.ndarray], list[np.ndarray]]
 
@@ -54,7 +54,8 @@ def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = N
         # value-ik's own network (its q* picks each target's IK branch and warm-starts the exact
         # correction), loaded now so that a missing one fails before any work
         cost_to_go = get_cost_to_go(robot.name)
-        return lambda q0, targets: value_ik(robot, q0, targets, settings, cost_to_go)
+        return lambda q0, targets: value_ik(robot, q0, targets, settings, cost_to_go,
+                                            clearance=clearance)
     function = {"jac-ik": reactive.jac_ik, "pybullet-ik": reactive.pybullet_ik,
                 "multi-ik": ik_based.multi_ik, "robotsp": ik_based.robotsp,
                 "oracle": ik_based.oracle}[name]

@@ -44,7 +44,7 @@ import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
 from drake_base.robots import Robot
-from drake_pickplace.execution.clearance import ClearanceRows, damper_rows
+from drake_pickplace.execution.clearance import ClearanceRows, DampedQp, damper_rows
 from drake_pickplace.execution.legs import ExecutorSettings
 from drake_pickplace.ik.joint_space import nearest_solution
 
@@ -106,11 +106,8 @@ class MetricIkStep:
         self._qd = prog.NewContinuousVariables(n, "qdot")
         self._cost = prog.AddQuadraticCost(np.eye(n), np.zeros(n), self._qd, is_convex=True)
         self._bounds = prog.AddBoundingBoxConstraint(-np.ones(n), np.ones(n), self._qd)
-        self._dampers = None
-        if clearance is not None:
-            rows = clearance.max_rows
-            self._dampers = prog.AddLinearConstraint(np.zeros((rows, n)), np.full(rows, -np.inf),
-                                                     np.full(rows, np.inf), self._qd)
+        #: the program with the dampers, solved only where the step without them breaks one
+        self._damped = None if clearance is None else DampedQp(n, clearance.max_rows)
         self._prog = prog
         self._solver = OsqpSolver()
         self._solver_options = SolverOptions()
@@ -156,13 +153,22 @@ class MetricIkStep:
         self._cost.evaluator().UpdateCoefficients(hessian, g, 0.0, is_convex=True)
         lower, upper = self.bounds(q, qd_prev)
         self._bounds.evaluator().set_bounds(lower, upper)
-        if self._dampers is not None:
-            A, b = damper_rows(*self.clearance(q), dt, self.clearance.max_rows)
-            self._dampers.evaluator().UpdateCoefficients(A, b, np.full(len(b), np.inf))
         result = self._solver.Solve(self._prog, None, self._solver_options)
-        if not result.is_success():
-            return np.zeros_like(q)
-        return np.clip(result.GetSolution(self._qd), lower, upper)
+        qd = (np.clip(result.GetSolution(self._qd), lower, upper) if result.is_success()
+              else np.zeros_like(q))
+        return self._keep_dampers(q, qd, hessian, g, lower, upper)
+
+    def _keep_dampers(self, q: np.ndarray, qd: np.ndarray, hessian: np.ndarray, g: np.ndarray,
+                      lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """``qd`` where it keeps every damper (or there are none); else the minimiser of the
+        same cost with the dampers (zero where that program fails)."""
+        if self._damped is None:
+            return qd
+        A, b = damper_rows(*self.clearance(q), self.options.dt, self.clearance.max_rows)
+        if np.all(A @ qd >= b - 1e-12):
+            return qd
+        damped = self._damped.solve(hessian, g, lower, upper, A, b)
+        return np.zeros_like(q) if damped is None else np.clip(damped, lower, upper)
 
     def joint_step(self, q: np.ndarray, qd_prev: np.ndarray, q_target: np.ndarray) -> np.ndarray:
         """The joint velocity along the straight line to ``q_target``: the fastest speed the
@@ -177,7 +183,16 @@ class MetricIkStep:
         speed = min(distance / dt, float(np.min(r.velocity_limit / direction)),
                     float(np.min(np.sqrt(r.acceleration_limit * distance / direction))))
         lower, upper = self.bounds(q, qd_prev)
-        return line_velocity(error / distance, speed, lower, upper)
+        return self.safe_velocity(q, line_velocity(error / distance, speed, lower, upper),
+                                  lower, upper)
+
+    def safe_velocity(self, q: np.ndarray, qd: np.ndarray, lower: np.ndarray,
+                      upper: np.ndarray) -> np.ndarray:
+        """``qd`` itself without ``clearance``; with it, the velocity nearest ``qd`` within
+        [lower, upper] that keeps the dampers (it slides along an obstacle instead of into
+        it; zero where the program fails)."""
+        n = len(q)
+        return self._keep_dampers(q, qd, 2.0 * np.eye(n), -2.0 * np.asarray(qd), lower, upper)
 
 
 def line_velocity(direction: np.ndarray, speed: float, lower: np.ndarray,
@@ -228,6 +243,7 @@ class MetricIkLeg:
         self._distances: list[float] = []
         self.q_target = None  # the IK solution a stalled leg heads for
         self.recovery_steps = 0
+        self._line_best, self._line_since = np.inf, 0  # the recovery line's progress
         self._travelled, self._from_start_distance = 0.0, None  # for give_up_above
         self._limit = give_up_above * (1 + 1e-9) + 1e-9  # a margin over the running sum's rounding
         #: the finished leg (None while it runs)
@@ -315,6 +331,17 @@ class MetricIkLeg:
                                    else self._qd_start.copy())
             else:  # no recovery available: lean towards the Gauss-Newton step
                 self.w_rel = max(self.w_rel * 0.3, 1e-3)
+        if self.q_target is not None and self.step.clearance is not None:
+            # the dampers may hold the recovery line at an obstacle: a line that stops
+            # closing in on its target ends the leg, unreached
+            gap = float(np.linalg.norm(self.q_target - q))
+            if gap < 0.99 * self._line_best:
+                self._line_best, self._line_since = gap, 0
+            else:
+                self._line_since += 1
+                if self._line_since >= STALL_STEPS:
+                    self._finish(False, k)
+                    return None
         start = time.perf_counter()
         if self.q_target is None:
             qd = self.step.solve(q, self.qd, x_goal, metric(x), self.w_rel,

@@ -76,9 +76,10 @@ def _refiner(robot: Robot):
 
 
 def exact_solution(robot: Robot, q: np.ndarray, x_goal: np.ndarray, q_init: np.ndarray,
-                   settings: ExecutorSettings) -> tuple[np.ndarray, bool]:
+                   settings: ExecutorSettings, accept=None) -> tuple[np.ndarray, bool]:
     """The nearest configuration to ``q`` that reaches ``x_goal`` (the refine program from
-    ``q_init``), or, if that fails, the nearest IK solution; (solution, fell back)."""
+    ``q_init``), or, if that fails, the nearest IK solution; (solution, fell back). With
+    ``accept`` (e.g. collision-free), only configurations it takes."""
     refiner = _refiner(robot)
     best, best_value = None, np.inf
     # From the prediction (the network's branch) and from q moved onto x_goal; the nearer wins.
@@ -87,9 +88,12 @@ def exact_solution(robot: Robot, q: np.ndarray, x_goal: np.ndarray, q_init: np.n
         value = float(np.linalg.norm(q_exact - q))
         if ok and value < best_value:
             best, best_value = q_exact, value
-    if best is not None and np.linalg.norm(robot.fk(best) - x_goal) <= settings.tolerance:
+    if (best is not None and np.linalg.norm(robot.fk(best) - x_goal) <= settings.tolerance
+            and (accept is None or accept(best))):
         return best, False
     solutions = ik_solutions_for(robot, x_goal, settings)
+    if accept is not None and len(solutions):
+        solutions = solutions[[accept(s) for s in solutions]]
     if len(solutions) == 0:
         raise ExecutionError(-1, f"no IK solution for {np.round(x_goal, 4).tolist()}")
     return nearest_solution(solutions, q, robot.position_lower, robot.position_upper), True
@@ -208,6 +212,7 @@ class ValueIkLeg:
         self._budget_spent = False
         self._main_steps, self._finish_steps = 0, 0
         self._best, self._since_best = np.inf, 0
+        self._line_best, self._line_since = np.inf, 0  # the line to the held solution
         self.done = False
 
     def __deepcopy__(self, memo):
@@ -221,6 +226,23 @@ class ValueIkLeg:
     def counts(self) -> dict:
         return {"steps": self.steps, "step_times": self.step_times, "fallback": self.fallback,
                 "lookahead": self.lookahead}
+
+    @property
+    def _accept(self):
+        clearance = self.step.clearance
+        return None if clearance is None else clearance.collision_free
+
+    def _line_stalled(self, q: np.ndarray) -> bool:
+        """With the step's dampers (collision-aware), whether the line to the held solution
+        has stopped closing in (held at an obstacle) for ``STALL_STEPS`` steps."""
+        if self.step.clearance is None:
+            return False
+        gap = float(np.linalg.norm(self.q_target - q))
+        if gap < 0.99 * self._line_best:
+            self._line_best, self._line_since = gap, 0
+        else:
+            self._line_since += 1
+        return self._line_since >= STALL_STEPS
 
     def _arrived(self, q: np.ndarray) -> bool:
         return self.q_target is not None and np.linalg.norm(self.q_target - q) <= ARRIVED
@@ -252,24 +274,32 @@ class ValueIkLeg:
                     else:
                         self._since_best += 1
                     if ahead <= self.handover or self._since_best >= STALL_STEPS:
-                        self.q_target, self.fallback = exact_solution(robot, q, x_goal, q_star,
-                                                                      settings)
+                        self.q_target, self.fallback = exact_solution(
+                            robot, q, x_goal, q_star, settings, self._accept)
                         ahead_targets = self.next_targets
                         if ahead_targets is not None and len(ahead_targets) and not self.fallback:
-                            self.q_target, self.lookahead = lookahead_solution(
+                            moved, self.lookahead = lookahead_solution(
                                 robot, self.cost_to_go, q, np.vstack([x_goal, ahead_targets]),
                                 self.q_target, settings)
+                            if self._accept is None or self._accept(moved):
+                                self.q_target = moved
+                            else:
+                                self.lookahead = False
                         self.qd = step.joint_step(q, self.qd, self.q_target)  # from the last
                     else:
                         self.qd = qd_star
                 else:
+                    if self._line_stalled(q):
+                        self.done = True
+                        return None
                     self.qd = step.joint_step(q, self.qd, self.q_target)
                 return self.qd
             # Budget spent: finish on the straight line to the exact nearest solution.
             self._budget_spent, self.fallback = True, True
             if self.q_target is None:
-                self.q_target, _ = exact_solution(robot, q, x_goal, q, settings)
-        if self._finish_steps >= settings.max_steps or self._arrived(q):
+                self.q_target, _ = exact_solution(robot, q, x_goal, q, settings, self._accept)
+        if (self._finish_steps >= settings.max_steps or self._arrived(q)
+                or self._line_stalled(q)):
             self.done = True
             return None
         self._finish_steps += 1
@@ -293,16 +323,19 @@ def run_value_leg(step: MetricIkStep, cost_to_go, q_start: np.ndarray, x_goal: n
 
 
 def value_ik(robot: Robot, q0, targets, settings: ExecutorSettings, cost_to_go=None,
-             handover: float = HANDOVER, lookahead: int = LOOKAHEAD) -> Legs:
+             handover: float = HANDOVER, lookahead: int = LOOKAHEAD,
+             clearance=None) -> Legs:
     """Every target in turn, each leg's end chosen ``lookahead`` targets ahead (0: greedy);
-    ``cost_to_go`` defaults to the network shipped for ``robot``."""
+    ``cost_to_go`` defaults to the network shipped for ``robot``. With ``clearance`` (a cell's
+    :class:`~drake_pickplace.execution.clearance.ClearanceRows`) the steps keep the dampers, the
+    held solutions are collision-free and a line held at an obstacle ends its leg."""
     if lookahead < 0:
         raise ValueError(f"lookahead must be at least 0, got {lookahead}")
     if cost_to_go is None:
         from drake_pickplace.learning.cost_to_go import get_cost_to_go
 
         cost_to_go = get_cost_to_go(robot.name)
-    step = MetricIkStep(robot, MetricIkOptions.from_settings(settings))
+    step = MetricIkStep(robot, MetricIkOptions.from_settings(settings), clearance)
     legs = Legs(stats={"steps": 0, "fallback_legs": 0, "lookahead_legs": 0})
     q = np.asarray(q0, float)
     targets = np.asarray(targets, float)
@@ -316,6 +349,7 @@ def value_ik(robot: Robot, q0, targets, settings: ExecutorSettings, cost_to_go=N
             raise ExecutionError(k, f"value-ik ended {np.linalg.norm(robot.fk(path[-1]) - x):.4f}"
                                     f" m from {np.round(x, 4).tolist()}")
         legs.append(path)
+        legs.step_times += counts["step_times"]
         legs.stats["steps"] += counts["steps"]
         legs.stats["fallback_legs"] += int(counts["fallback"])
         legs.stats["lookahead_legs"] += int(counts["lookahead"])
