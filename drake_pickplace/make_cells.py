@@ -25,8 +25,6 @@ from drake_pickplace.cells import (
 
 TABLE = ShapeConfig(box=[1.4, 1.6, 0.04], xyz=[0.35, 0.0, -0.02])
 OBJECT = [0.04, 0.04, 0.08]
-#: The pre-grasp's height above the grasp (m): the approach and the retreat.
-APPROACH = 0.1
 
 
 def _objects(picks, places, yaw_pick=0.0, yaw_place=90.0, z_pick=0.0, z_place=0.0):
@@ -100,7 +98,7 @@ def check_cell(cell, model=None) -> list[str]:
     before it moves: the earlier ones placed)."""
     from drake_base.robots import get_robot
     from drake_pickplace.cell_collisions import CellCollisionModel
-    from drake_pickplace.ik.grasps import above, grasp_pose, tcp_configuration
+    from drake_pickplace.ik.grasps import APPROACH_HEIGHT, above, grasp_pose, tcp_configuration
 
     robot = get_robot(cell.robot)
     model = model or CellCollisionModel(cell)
@@ -114,7 +112,7 @@ def check_cell(cell, model=None) -> list[str]:
             model.set_state(placed, None, absent=obj.index)
             grasp = tcp_configuration(robot, X_WT, seeds, model.collision_free)
             model.set_state(placed, obj.index)
-            pre = tcp_configuration(robot, above(X_WT, APPROACH),
+            pre = tcp_configuration(robot, above(X_WT, APPROACH_HEIGHT),
                                     seeds if grasp is None else np.vstack([grasp, seeds]),
                                     model.collision_free)
             for what, q in (("grasp", grasp), ("pre-grasp", pre)):

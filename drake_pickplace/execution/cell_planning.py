@@ -52,11 +52,15 @@ from drake_pickplace.execution.legs import (
 )
 from drake_pickplace.execution.planning import Plan, layout_order
 from drake_pickplace.execution.retiming import RetimingError, retime_leg_report
-from drake_pickplace.ik.grasps import above, grasp_pose, tcp_configuration, tcp_pose
+from drake_pickplace.ik.grasps import (
+    APPROACH_HEIGHT,
+    above,
+    grasp_pose,
+    tcp_configuration,
+    tcp_pose,
+)
 from drake_pickplace.tasks import Layout
 
-#: The hand approaches and leaves every pick and place from this far above it (m).
-APPROACH_HEIGHT = 0.10
 #: The approach line is solved by IK at most this far apart (m).
 APPROACH_STEP = 0.01
 #: Top-down configurations sought for each grasp yaw

@@ -9,6 +9,8 @@ import numpy as np
 
 from drake_base.robots import Robot
 
+#: The hand approaches and leaves every grasp from this far above it, along its axis (m).
+APPROACH_HEIGHT = 0.10
 #: Tolerances of a grasp configuration: TCP position (m) and orientation (rad).
 GRASP_TOLERANCE = (1e-4, 1e-3)
 
