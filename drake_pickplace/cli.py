@@ -178,6 +178,7 @@ def _cmd_sequence_benchmark(args: argparse.Namespace) -> int:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
+    from drake_pickplace.execution.executors import EXECUTORS
     from drake_pickplace.execution.legs import ExecutorSettings
     from drake_pickplace.execution.planning import plan_layout
     from drake_pickplace.tasks import load_layout
@@ -200,6 +201,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     else:
         if args.robot is None:
             raise ValueError("--robot: required with --objects (a cell names its robot)")
+        if args.executor not in EXECUTORS:
+            raise ValueError(f"--executor {args.executor}: only with --cell")
         robot = get_robot(args.robot)
         layout = load_layout(args.objects, robot)
         plan = plan_layout(robot, layout, args.sequencer, args.executor, settings,
@@ -260,7 +263,19 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from drake_pickplace.reports.benchmark import BenchmarkConfig, run_benchmark
 
-    run_benchmark(from_args(BenchmarkConfig, args), args.out_dir)  # a bad engine fails first
+    config = from_args(BenchmarkConfig, args)
+    if config.cells:
+        import dataclasses
+
+        from drake_pickplace.reports.cell_benchmark import CellBenchmarkConfig, run_cell_benchmark
+
+        given = {f.name: getattr(config, f.name) for f in dataclasses.fields(CellBenchmarkConfig)
+                 if hasattr(args, f.name)}  # the flags given (the cell benchmark's defaults else)
+        given = {k: tuple(v) if isinstance(v, list) and k != "cells" else v
+                 for k, v in given.items()}
+        run_cell_benchmark(CellBenchmarkConfig(**given), args.out_dir)
+        return 0
+    run_benchmark(config, args.out_dir)  # a bad engine fails first
     return 0
 
 
@@ -302,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_base.cli_support import ModelSources
     from drake_base.parallel import ENGINES
     from drake_base.robots import known_robots
-    from drake_pickplace.execution.executors import EXECUTORS
+    from drake_pickplace.execution.executors import CELL_EXECUTORS
     from drake_pickplace.execution.legs import ExecutorSettings
     from drake_pickplace.execution.planning import SEQUENCERS
     from drake_pickplace.fit_robot import FitConfig
@@ -473,8 +488,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sequencer", choices=SEQUENCERS, default="delan",
                    help="edge cost of the routing, or value (the cost-to-go rolled along the "
                         "chain)")
-    p.add_argument("--executor", choices=EXECUTORS, default="metric-ik",
-                   help="how each leg is executed")
+    p.add_argument("--executor", choices=CELL_EXECUTORS, default="metric-ik",
+                   help="how each leg is executed (rrt-connect, the planning baseline, only "
+                        "with --cell)")
     out_option(p, "PLAN.npz to write")
     p.add_argument("--html", default=None, help="also write a Meshcat replay (StaticHtml)")
 

@@ -43,7 +43,12 @@ from drake_base.robots import Robot
 from drake_base.versions import package_versions
 from drake_pickplace.cell_collisions import CellClearance, CellCollisionModel
 from drake_pickplace.cells import Cell
-from drake_pickplace.execution.executors import COLLISION_AWARE, make_executor
+from drake_pickplace.execution.executors import (
+    CELL_EXECUTORS,
+    COLLISION_AWARE,
+    JOINT_PLANNER,
+    make_executor,
+)
 from drake_pickplace.execution.legs import (
     ExecutionError,
     ExecutorSettings,
@@ -123,9 +128,13 @@ class CellPlanner:
         # a cell's transits keep the hand pointing down (the grasps are top-down)
         self.settings = replace(settings or ExecutorSettings(), keep_pointing_down=True)
         self.model = model or CellCollisionModel(cell)
-        self.collision_aware = executor in COLLISION_AWARE
+        if executor not in CELL_EXECUTORS:
+            raise ValueError(f"unknown executor {executor!r}; choose one of "
+                             f"{', '.join(CELL_EXECUTORS)}")
+        self.collision_aware = executor in (*COLLISION_AWARE, JOINT_PLANNER)
         self.clearance = CellClearance(self.model) if self.collision_aware else None
-        self._run = make_executor(self.robot, executor, self.settings, clearance=self.clearance)
+        self._run = None if executor == JOINT_PLANNER else make_executor(
+            self.robot, executor, self.settings, clearance=self.clearance)
 
     def grasp_configurations(self, X_WO: np.ndarray, q_near: np.ndarray, height: float
                              ) -> list[np.ndarray]:
@@ -241,6 +250,14 @@ class CellPlanner:
         collides or does not arrive, the joint planner's path to the first it connects of
         ``goals(q)`` (the top-down configurations above the target, nearest first) instead."""
         self.model.set_state(placed, held)
+        if self._run is None:  # the planning baseline
+            path = self._planned_path(q, goals(q)[:3])
+            if path is None:
+                raise CellPlanError(len(segments), target, "the joint planner found no "
+                                    "collision-free path")
+            self._add(segments, Segment("transit", target, path, placed, held, None,
+                                        planned=True))
+            return path[-1]
         try:
             legs = self._run(q, flange[None])
             (leg,) = legs

@@ -33,7 +33,12 @@ from drake_base.parallel import ENGINES, check_engine, run_resumable
 from drake_base.robots import known_robots
 from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
-from drake_pickplace.execution.executors import EXECUTORS, METRIC_EXECUTORS, make_executor
+from drake_pickplace.execution.executors import (
+    CELL_EXECUTORS,
+    EXECUTORS,
+    METRIC_EXECUTORS,
+    make_executor,
+)
 from drake_pickplace.execution.legs import ExecutorSettings, path_arc_length
 from drake_pickplace.tasks import BOXES, ROBOT_BOX
 
@@ -78,8 +83,15 @@ class BenchmarkConfig:
     sequencers: list[str] = option(
         help="edge costs of the routing, or value (the cost-to-go rolled along the chain)",
         choices=_sequencers, default_factory=lambda: ["euclidean", "mlp", "delan", "exact"])
-    executors: list[str] = option(help="executors to compare", choices=EXECUTORS,
+    executors: list[str] = option(help="executors to compare (with --cells default: metric-ik "
+                                       "value-ik jac-ik rrt-connect; rrt-connect, the planning "
+                                       "baseline, only there)", choices=CELL_EXECUTORS,
                                   default_factory=lambda: list(EXECUTORS))
+    #: the work-cell benchmark instead (:mod:`~drake_pickplace.reports.cell_benchmark`)
+    cells: list[str] = option(help="work cells (shipped names or YAML files): the work-cell "
+                                   "benchmark instead, with --layouts, --sizes (default 4 6 10 "
+                                   "20 there), --executors, --seed and the engine flags",
+                              default_factory=list)
     boxes: list[str] = option(help="task-space boxes of the layouts", choices=BOX_NAMES,
                               default_factory=lambda: [b for b in BOX_NAMES if b != ROBOT_BOX])
     seed: int = option(0, help="seed of the layouts and pairs")
@@ -205,6 +217,9 @@ def run_benchmark(config: BenchmarkConfig, out_dir) -> dict:
     """Runs the jobs of ``config`` not yet finished in ``out_dir`` (see the module's doc) and
     writes each robot and box's tables as soon as its jobs are done; the rows by robot and box."""
     check_engine(config.engine)  # before any work
+    for executor in config.executors:
+        if executor not in EXECUTORS:
+            raise ValueError(f"--executors {executor}: only with --cells")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     parts = claim_parts(out / PARTS, config.settings())

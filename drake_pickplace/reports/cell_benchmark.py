@@ -1,0 +1,177 @@
+"""The work-cell benchmark (``drake-pickplace benchmark --cells ...``): per cell, seeded random
+layouts at several sizes (:mod:`~drake_pickplace.cell_layouts`), every executor on each, every
+plan audited (:mod:`~drake_pickplace.execution.cell_planning`).
+
+Layout ``k`` of size ``m`` is drawn from the generator seeded with ``(seed, m, k)``, so every
+executor sees the same layouts; a size the cell cannot hold is recorded as ``no layout``. A
+failed plan (a collision, a target not reached) counts as failed, never dropped.
+
+Resumable as the other benchmarks: each finished layout's rows are stored in
+``OUT_DIR/cell_benchmark.parts/`` beside the run's settings; a rerun with the same settings runs
+only the missing layouts, one with other settings is refused; the folder is removed once the
+tables are written. Tables: ``cells_runs`` (every plan), ``cells_summary`` (per cell and
+executor: arrived, collisions, joint arc length and its ratio to the planning baseline
+``rrt-connect`` on the layouts both arrived on, Toppra execution time, planning time per leg,
+minimum clearance, step time), ``cells_sizes`` (per size and executor); the figure
+``cells_arrival.png``.
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drake_base.atomic_io import save_json
+from drake_base.chunked_output import claim_parts
+from drake_base.parallel import check_engine, run_resumable
+from drake_base.tables import finite_mean, to_markdown, write_table
+
+#: The folder of the finished layouts of an unfinished run, inside the output folder.
+PARTS = "cell_benchmark.parts"
+#: The arc-length reference of the summary.
+REFERENCE = "rrt-connect"
+
+
+@dataclass
+class CellBenchmarkConfig:
+    """What a cell benchmark runs (from ``benchmark``'s flags with ``--cells``)."""
+
+    cells: list[str]
+    layouts: int = 10
+    sizes: tuple[int, ...] = (4, 6, 10, 20)
+    executors: tuple[str, ...] = ("metric-ik", "value-ik", "jac-ik", REFERENCE)
+    seed: int = 0
+    workers: int | None = None
+    engine: str = "local"
+    scheduler: str | None = None
+
+    def settings(self) -> dict:
+        return {k: v for k, v in asdict(self).items()
+                if k not in ("workers", "engine", "scheduler")}
+
+
+def layout_job(cell_name: str, size: int, index: int, seed: int, executors) -> list[dict]:
+    """The rows of one layout: every executor's plan of it."""
+    from drake_pickplace.cache import CACHE
+    from drake_pickplace.cell_layouts import CellLayouts
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner
+
+    base = load_cell(cell_name)
+    layouts = CACHE.get("cell_layouts", str(base.path), lambda: CellLayouts(base))
+    common = {"cell": base.name, "robot": base.robot, "objects": size, "layout": index}
+    try:
+        cell = layouts.layout(size, [seed, size, index])
+    except ValueError as e:
+        return [{**common, "executor": executor, "status": "no layout", "reason": str(e)}
+                for executor in executors]
+    rows = []
+    for executor in executors:
+        plan = CellPlanner(cell, executor).plan()
+        meta, failure = plan.meta, plan.meta.get("failure") or {}
+        transits = sum(s["kind"] == "transit" for s in meta.get("segments", []))
+        rows.append({**common, "executor": executor, "status": plan.status,
+                     "reason": failure.get("reason", ""),
+                     "arc_length": plan.arc_length if plan.status == "arrived" else np.nan,
+                     "duration": meta.get("duration_s", np.nan) or np.nan,
+                     "execute_time_s": meta.get("execute_time_s", np.nan),
+                     "plan_time_per_leg_s": meta.get("execute_time_s", np.nan) / max(transits, 1),
+                     "planned_transits": meta.get("planned_transits", np.nan),
+                     "min_clearance_m": meta.get("min_clearance_m", np.nan),
+                     "step_ms_p99": (meta.get("step_ms") or {}).get("p99", np.nan)})
+    return rows
+
+
+def run_cell_benchmark(config: CellBenchmarkConfig, out_dir) -> list[dict]:
+    """Runs the layouts of ``config`` not yet finished in ``out_dir`` and writes the tables and
+    the figure; the rows."""
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.executors import CELL_EXECUTORS
+
+    check_engine(config.engine)
+    for executor in config.executors:
+        if executor not in CELL_EXECUTORS:
+            raise ValueError(f"--executors: unknown {executor!r} "
+                             f"(choose from {', '.join(CELL_EXECUTORS)})")
+    cells = [load_cell(c) for c in config.cells]  # bad names fail before any work
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    parts = claim_parts(out / PARTS, config.settings())
+    jobs = {parts / f"{cell.name}_{size}_{k:04d}.json":
+            (layout_job, (str(cell.path), size, k, config.seed, tuple(config.executors)))
+            for cell in cells for size in config.sizes for k in range(config.layouts)}
+    run_resumable(jobs, save_json, config.workers, config.engine, config.scheduler,
+                  "cell benchmark layouts")
+    import json
+
+    rows = [row for path in jobs for row in json.loads(path.read_text())]
+    write_outputs(rows, config, out)
+    shutil.rmtree(parts)
+    return rows
+
+
+def _summary_row(rows: list[dict], reference: dict) -> list:
+    drawn = [r for r in rows if r["status"] != "no layout"]
+    arrived = [r for r in drawn if r["status"] == "arrived"]
+    collisions = sum("collision" in r["reason"] for r in drawn)
+    ratios = [r["arc_length"] / reference[key] for r in arrived
+              if (key := (r["cell"], r["objects"], r["layout"])) in reference]
+    return [len(drawn), len(arrived),
+            f"{100 * len(arrived) / len(drawn):.1f}" if drawn else "n/a", collisions,
+            finite_mean([r["arc_length"] for r in arrived]), finite_mean(ratios), len(ratios),
+            finite_mean([r["duration"] for r in arrived]),
+            finite_mean([r["plan_time_per_leg_s"] for r in arrived]),
+            min((r["min_clearance_m"] for r in arrived), default=np.nan),
+            max((r["step_ms_p99"] for r in arrived if np.isfinite(r["step_ms_p99"])),
+                default=np.nan)]
+
+
+SUMMARY_HEADER = ["plans", "arrived", "arrived %", "collisions", "arc length (rad)",
+                  f"arc / {REFERENCE}", "layouts compared", "execution (s, Toppra)",
+                  "planning per leg (s)", "min clearance (m)", "step p99 (ms, max over plans)"]
+
+
+def write_outputs(rows: list[dict], config: CellBenchmarkConfig, out: Path) -> None:
+    """The runs, the summaries per cell and per size, and the arrival figure."""
+    from drake_base.figures import new_figure, save_figure
+
+    reference = {(r["cell"], r["objects"], r["layout"]): r["arc_length"] for r in rows
+                 if r["executor"] == REFERENCE and r["status"] == "arrived"}
+    names = list(dict.fromkeys(r["cell"] for r in rows))
+    summary = [[cell, executor, *_summary_row(
+        [r for r in rows if r["cell"] == cell and r["executor"] == executor], reference)]
+        for cell in names for executor in config.executors]
+    sizes = [[size, executor, *_summary_row(
+        [r for r in rows if r["objects"] == size and r["executor"] == executor], reference)]
+        for size in config.sizes for executor in config.executors]
+    header = list(rows[0]) if rows else []
+    write_table(out / "cells_runs", header, [[r.get(k, "") for k in header] for r in rows],
+                "Every cell plan")
+    title = (f"{config.layouts} layouts at {', '.join(map(str, config.sizes))} objects, "
+             f"seed {config.seed}; every plan audited")
+    write_table(out / "cells_summary", ["cell", "executor", *SUMMARY_HEADER], summary,
+                f"Work cells, per cell: {title}")
+    write_table(out / "cells_sizes", ["objects", "executor", *SUMMARY_HEADER], sizes,
+                f"Work cells, per size: {title}")
+    fig, ax = new_figure(figsize=(max(6.0, 1.2 * len(names)), 3.6))
+    width = 0.8 / max(len(config.executors), 1)
+    rates = np.full((len(names), len(config.executors)), np.nan)
+    for i, executor in enumerate(config.executors):
+        for c, cell in enumerate(names):
+            drawn = [r for r in rows if r["cell"] == cell and r["executor"] == executor
+                     and r["status"] != "no layout"]
+            if drawn:
+                rates[c, i] = 100 * np.mean([r["status"] == "arrived" for r in drawn])
+        ax.bar(np.arange(len(names)) + (i - (len(config.executors) - 1) / 2) * width,
+               rates[:, i], width, label=executor)
+    ax.set_xticks(np.arange(len(names)), names, rotation=30, ha="right")
+    ax.set_ylabel("plans arrived, collision-free (%)")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=7, ncols=min(4, len(config.executors)))
+    save_figure(fig, out / "cells_arrival", ["cell", *config.executors],
+                [[cell, *rates[c]] for c, cell in enumerate(names)],
+                f"Plans arrived collision-free (%): {title}")
+    print(to_markdown(["cell", "executor", *SUMMARY_HEADER], summary))
