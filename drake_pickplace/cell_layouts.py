@@ -22,8 +22,9 @@ GAP = 0.03
 DEFAULT_SIZE = (0.04, 0.04, 0.08)
 #: Draws per pick or place before the layout counts as impossible.
 MAX_DRAWS = 300
-#: Objects lie between these fractions of the arm's horizontal reach from its base axis.
-REACH_FRACTIONS = (0.25, 0.9)
+#: Objects lie between these fractions of the arm's horizontal reach from its base axis (nearer
+#: the arm folds over its base, farther it stretches out: both near-singular top-down).
+REACH_FRACTIONS = (0.4, 0.85)
 
 
 @dataclasses.dataclass(frozen=True)

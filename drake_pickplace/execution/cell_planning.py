@@ -285,21 +285,28 @@ class CellPlanner:
     def _approach_line(self, X_WO: np.ndarray, q: np.ndarray, placed: frozenset,
                        held: int | None, k: int, segment: int, target: str
                        ) -> tuple[np.ndarray, np.ndarray]:
-        """(q_top, the line down the hand's axis) of the first grasp yaw, nearest ``q`` first,
-        whose top configuration is collision-free with the object ``held`` and whose line is
-        without object ``k``."""
+        """(q_top, the line down the hand's axis) among the grasp configurations above X_WO
+        whose top is collision-free with the object ``held`` and whose line is without object
+        ``k``: the one with the shortest align from ``q`` and way down and back up."""
         self.model.set_state(placed, held)
         tops = self.grasp_configurations(X_WO, q, APPROACH_HEIGHT)
         if not tops:
             raise CellPlanError(segment, target, "no collision-free top-down configuration "
                                 f"{APPROACH_HEIGHT} m above it")
         self.model.set_state(placed, None, k)
+        best, best_length = None, np.inf
         for q_top in tops:
             line = self.axis_line(q_top)
-            if line is not None and self.model.audit(line).collision_free:
-                return q_top, line
-        raise CellPlanError(segment, target, "no collision-free approach down the hand's axis "
-                            "(either grasp yaw)")
+            if line is None or not self.model.audit(line).collision_free:
+                continue
+            # the align to it and the way down and back up
+            length = float(np.linalg.norm(q_top - q)) + 2 * path_arc_length([line])
+            if length < best_length:
+                best, best_length = (q_top, line), length
+        if best is None:
+            raise CellPlanError(segment, target, "no collision-free approach down the hand's "
+                                "axis (either grasp yaw)")
+        return best
 
     def _connect(self, kind: str, target: str, q_a: np.ndarray, q_b: np.ndarray,
                  placed: frozenset, held: int | None) -> Segment:
