@@ -160,3 +160,48 @@ def test_plan_cell_flags_are_checked_first(tmp_path, capsys, argv, message):
     assert error.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "p.npz").exists()
+
+
+def test_random_cell_layouts_stand_free_and_reachable(tmp_path):
+    from drake_pickplace.cell_layouts import GAP, CellLayouts, aabb, surfaces
+    from drake_pickplace.cells import load_cell
+
+    path = tmp_path / "post.yaml"
+    path.write_text(POST_CELL)
+    cell = load_cell(path)
+    assert [s.xyz[2] for s in surfaces(cell)] == pytest.approx([0.0, 0.3])  # table, post top
+    layouts = CellLayouts(cell)
+    a, b = layouts.layout(3, 5), layouts.layout(3, 5)
+    np.testing.assert_array_equal(a.picks, b.picks)  # seeded
+    assert a.name == "post_3_5" and len(a.objects) == 3 and len(a.config.objects) == 3
+    poses = [X for o in a.objects for X in (o.X_W_pick, o.X_W_place)]
+    lower, upper = aabb(cell.fixed[1])  # the post
+    for i, X in enumerate(poses):
+        centre = X[:3, 3]
+        assert centre[2] == pytest.approx(0.04) or centre[2] == pytest.approx(0.34)
+        inside = np.all(centre[:2] > lower[:2] - GAP) and np.all(centre[:2] < upper[:2] + GAP)
+        assert not inside or centre[2] > upper[2]  # on the post's top, never in it
+        for Y in poses[i + 1:]:
+            assert np.hypot(*(X[:2, 3] - Y[:2, 3])) > 0.05
+    small = POST_CELL.replace("{box: [1.4, 1.6, 0.04], xyz: [0.35, 0, -0.02]}",
+                              "{box: [0.2, 0.2, 0.04], xyz: [0.5, -0.3, -0.02]}")
+    path.write_text(small)
+    with pytest.raises(ValueError, match="found no free, reachable spot"):
+        CellLayouts(load_cell(path)).layout(6, 0)
+
+
+def test_cell_benchmark_tables(tmp_path):
+    from drake_pickplace.cli import main
+
+    path = tmp_path / "post.yaml"
+    path.write_text(POST_CELL)
+    out = tmp_path / "bench"
+    assert main(["benchmark", "--cells", str(path), "--layouts", "1", "--sizes", "1",
+                 "--executors", "jac-ik", "rrt-connect", "--workers", "1",
+                 "--out-dir", str(out)]) == 0
+    runs = (out / "cells_runs.csv").read_text().splitlines()
+    assert len(runs) == 3 and runs[0].startswith("cell,robot,objects,layout,executor,status")
+    summary = (out / "cells_summary.md").read_text()
+    assert "| post | rrt-connect | 1 | 1 | 100.0 | 0 |" in summary
+    assert (out / "cells_arrival.png").stat().st_size > 0
+    assert not (out / "cell_benchmark.parts").exists()
