@@ -194,8 +194,6 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         cell = load_cell(args.cell)
         if args.robot is not None and args.robot != cell.robot:
             raise ValueError(f"--robot {args.robot}: the cell {args.cell!r} is {cell.robot}'s")
-        if args.html:
-            raise ValueError("--html: replays of a cell plan are not built yet; plan without it")
         robot = get_robot(cell.robot)
         plan = CellPlanner(cell, args.executor, settings).plan(args.sequencer)
     else:
@@ -210,7 +208,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if plan.status != "arrived":  # nothing is written
         print(f"drake-pickplace plan: {plan.describe_status()}", file=sys.stderr)
         return 1
-    if args.html:
+    if args.html and args.cell is not None:
+        from drake_pickplace.reports.cell_replay import write_cell_plan_html
+
+        write_cell_plan_html(cell, plan, args.html)
+    elif args.html:
         from drake_pickplace.reports.replay import write_plan_html
 
         write_plan_html(robot, plan, args.html)

@@ -132,6 +132,19 @@ def test_cell_plan_carries_an_object_past_a_post_without_collision(tmp_path):
     assert len(lifted) > 10
     assert all(model.collision_free(c) for c in lifted)
     assert max(tcp_pose(robot, c)[2, 3] for c in lifted) >= APPROACH_HEIGHT
+    # the replay's objects: at the pick, carried by the hand, left at the place
+    from types import SimpleNamespace
+
+    from drake_pickplace.reports.cell_replay import object_poses
+
+    with np.load(out) as f:
+        saved = SimpleNamespace(q=f["q"], target_index=f["target_index"], order=f["order"])
+    poses = object_poses(cell, saved)
+    np.testing.assert_allclose(poses[0][0], cell.objects[0].X_W_pick)
+    np.testing.assert_allclose(poses[-1][0], cell.objects[0].X_W_place)
+    middle = (index[0] + index[1]) // 2
+    np.testing.assert_allclose(poses[middle][0][:3, 3], tcp_pose(robot, q[middle])[:3, 3],
+                               atol=2e-3)
 
 
 def test_a_baseline_that_collides_fails_its_plan(tmp_path):

@@ -91,3 +91,21 @@ def test_eye_in_hand_replay_shows_the_arm(tmp_path):
     assert saturated_fraction(image) > 0.03
     with pytest.raises(ValueError, match="needs the run's q"):
         write_run_html(scene, X, html, 0.1)
+
+
+@pytest.mark.slow
+def test_cell_replay_shows_the_arm_the_cell_and_the_objects(tmp_path):
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner
+    from drake_pickplace.reports.cell_replay import held_objects, write_cell_plan_html
+
+    cell = load_cell("ur5e_two_bins")
+    plan = CellPlanner(cell, "rrt-connect").plan()
+    assert plan.status == "arrived"
+    held = held_objects(plan, len(plan.q))
+    assert sorted({k for k in held if k is not None}) == list(range(len(cell.objects)))
+    html = tmp_path / "cell.html"
+    write_cell_plan_html(cell, plan, html)
+    image = screenshot(html, tmp_path / "cell.png", tmp_path)
+    assert content_fraction(image) > 0.05  # the arm, the table and the bins
+    assert saturated_fraction(image) > 0.002  # the orange objects and the arm's blue joints
