@@ -11,6 +11,8 @@ Public API (stable; each name loads its module on first use)::
         get_cost_to_go, CostToGoSolver, ValueIkController,   # V(q, x): beyond the thesis
         build_value_ik_diagram,
         write_plan_html,     # Meshcat replay of a plan
+        load_cell, CellPlanner, CellLayouts,  # work cells: plans audited for collisions
+        build_cell_metric_ik_diagram, write_cell_plan_html,
     )
 """
 
@@ -37,6 +39,11 @@ _API = {
     "get_cost_to_go": "drake_pickplace.learning.cost_to_go",
     "CostToGoSolver": "drake_pickplace.ik.refine",
     "ValueIkController": "drake_pickplace.execution.systems",
+    "load_cell": "drake_pickplace.cells",
+    "CellPlanner": "drake_pickplace.execution.cell_planning",
+    "CellLayouts": "drake_pickplace.cell_layouts",
+    "build_cell_metric_ik_diagram": "drake_pickplace.execution.systems",
+    "write_cell_plan_html": "drake_pickplace.reports.cell_replay",
 }
 __all__ = sorted(_API)
 __getattr__, __dir__ = lazy_api(__name__, _API)

@@ -218,3 +218,33 @@ def test_cell_benchmark_tables(tmp_path):
     assert "| post | rrt-connect | 1 | 1 | 100.0 | 0 |" in summary
     assert (out / "cells_arrival.png").stat().st_size > 0
     assert not (out / "cell_benchmark.parts").exists()
+
+
+@pytest.mark.slow
+def test_cell_diagram_steers_around_the_post_without_collision(tmp_path):
+    from pydrake.systems.analysis import Simulator
+
+    from drake_pickplace import build_cell_metric_ik_diagram, load_cell
+    from drake_pickplace.cell_collisions import CellCollisionModel
+    from drake_pickplace.execution.cell_planning import CellPlanner, cell_layout
+
+    path = tmp_path / "post.yaml"
+    path.write_text(POST_CELL)
+    cell = load_cell(path)
+    planner = CellPlanner(cell, "metric-ik")
+    layout = cell_layout(planner.robot, cell)
+    q0 = planner.grasp_configurations(cell.objects[0].X_W_pick, cell.start_q, 0.1)[0]
+    goal = layout.places[0]  # above the place, the post between
+    diagram = build_cell_metric_ik_diagram(cell, goal, q0=q0)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    simulator.AdvanceTo(8.0)
+    q_end = diagram.GetOutputPort("q").Eval(context)
+    controller = diagram.GetSubsystemByName("controller")
+    leg = controller.leg(controller.GetMyContextFromRoot(context))
+    path_q = np.array(leg.path)
+    model = CellCollisionModel(cell)
+    audit = model.audit(path_q)
+    assert audit.collision_free and audit.min_clearance > 0
+    start_gap = np.linalg.norm(planner.robot.fk(q0) - goal)
+    assert np.linalg.norm(planner.robot.fk(q_end) - goal) < 0.5 * start_gap

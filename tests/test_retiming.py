@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_pickplace.execution.retiming import LIMIT_MARGIN, retime_leg
+from drake_pickplace.execution.retiming import LIMIT_MARGIN, retime_leg, retime_leg_report
 
 DATA = Path(__file__).parent / "data"
 
@@ -49,3 +49,11 @@ def test_retiming_report_says_which_knots_retimed_a_leg(panda, caplog):
     _, _, straight = retime_leg_report(panda, np.linspace(panda.nominal_q,
                                                           panda.nominal_q + 0.4, 30))
     assert straight["failed_tries"] == 0
+
+
+def test_a_leg_too_short_for_toppra_takes_one_sample_period(panda):
+    q = panda.nominal_q
+    t, samples, report = retime_leg_report(panda, np.array([q, q + 1e-8, q + 3e-8]))
+    np.testing.assert_array_equal(t, [0.0, 0.02])
+    np.testing.assert_array_equal(samples[-1], q + 3e-8)
+    assert report["failed_tries"] == 0

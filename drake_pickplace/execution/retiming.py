@@ -19,6 +19,8 @@ from drake_base.robots import Robot
 
 #: Toppra enforces the limits at grid points; this margin keeps the samples in between inside.
 LIMIT_MARGIN = 0.98
+#: A leg shorter than this (rad) takes one sample period, not a Toppra solve.
+MIN_LENGTH = 1e-6
 #: Knot spacings (rad along the path) tried in turn until Toppra finds a parameterisation; the
 #: first three were the whole ladder before, so every leg they retime keeps its samples.
 KNOT_SPACINGS = (0.01, 0.05, 0.15, 0.1, 0.25, 0.4)
@@ -69,6 +71,9 @@ def retime_leg_report(robot: Robot, waypoints: np.ndarray, sample_dt: float = 0.
     s, q = path_parameter(waypoints)
     if len(s) < 2:
         return np.zeros(1), q[:1], {"knot_spacing": KNOT_SPACINGS[0], "failed_tries": 0}
+    if s[-1] < MIN_LENGTH:  # (Toppra aborts on so short a path): one sample period
+        return (np.array([0.0, sample_dt]), q[[0, -1]],
+                {"knot_spacing": KNOT_SPACINGS[0], "failed_tries": 0})
     # A dense, kinked path can defeat Toppra's acceleration bound at a knot (e.g. where a joint
     # stops at its position limit and the others go on): retry on coarser knots (the path keeps
     # every waypoint's neighbourhood within the spacing).

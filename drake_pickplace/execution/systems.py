@@ -88,10 +88,14 @@ class MetricIKController(LeafSystem):
 
     ``options`` (:class:`~drake_pickplace.execution.metric_ik.MetricIkOptions`) default to those
     of ``settings`` (:class:`~drake_pickplace.execution.legs.ExecutorSettings`, whose
-    ``ik_starts`` and ``seed`` also seed the recovery's IK solutions).
+    ``ik_starts`` and ``seed`` also seed the recovery's IK solutions). With ``clearance`` (a
+    cell's :class:`~drake_pickplace.cell_collisions.CellClearance`) every step keeps the
+    velocity dampers and the recovery heads only for collision-free IK solutions: the
+    collision-aware executor of a cell plan.
     """
 
-    def __init__(self, robot, options=None, *, settings=None, recovery: bool = True):
+    def __init__(self, robot, options=None, *, settings=None, recovery: bool = True,
+                 clearance=None):
         from drake_pickplace.execution.legs import ExecutorSettings
         from drake_pickplace.execution.metric_ik import MetricIkOptions, MetricIkStep
         from drake_pickplace.ik.solutions import ik_solutions_for
@@ -99,9 +103,16 @@ class MetricIKController(LeafSystem):
         super().__init__()
         settings = settings or ExecutorSettings()
         self._robot = robot
-        self._step = MetricIkStep(robot, options or MetricIkOptions.from_settings(settings))
-        self._ik_solutions = ((lambda goal: ik_solutions_for(robot, goal, settings))
-                              if recovery else None)
+        self._step = MetricIkStep(robot, options or MetricIkOptions.from_settings(settings),
+                                  clearance)
+
+        def solutions(goal):
+            found = ik_solutions_for(robot, goal, settings)
+            if clearance is None or not len(found):
+                return found
+            return found[[clearance.collision_free(q) for q in found]]
+
+        self._ik_solutions = solutions if recovery else None
         n = robot.num_positions
         self._q = self.DeclareVectorInputPort("measured_position", n)
         self._goal = self.DeclareVectorInputPort("goal", 3)
@@ -279,6 +290,72 @@ def build_metric_ik_diagram(robot, cost, goal: np.ndarray, *, q0: np.ndarray | N
     if meshcat is not None:
         _add_visualizer(builder, robot, integrator, meshcat)
     return builder.Build()
+
+
+def build_cell_metric_ik_diagram(cell, goal: np.ndarray, *, q0: np.ndarray | None = None,
+                                 settings=None, meshcat=None):
+    """The collision-aware metric-IK loop in a work cell, as a Diagram: ``controller`` (a
+    :class:`MetricIKController` keeping its distance to the cell's table, obstacles and
+    standing objects), ``value`` (the DeLaN metric of the cell's robot), ``joint_integrator``
+    (from ``q0``, the cell's start by default) and ``goal`` (a flange position); with
+    ``meshcat``, the cell's plant (the arm, its gripper, the table, the obstacles, the objects
+    at their picks) and a visualiser. Exported outputs: ``q`` and ``flange_position``."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_base.robots import get_robot
+    from drake_pickplace.cell_collisions import CellClearance, CellCollisionModel
+    from drake_pickplace.learning.value_functions import get_cost
+
+    robot = get_robot(cell.robot)
+    builder = DiagramBuilder()
+    clearance = CellClearance(CellCollisionModel(cell))
+    controller = builder.AddNamedSystem(
+        "controller", MetricIKController(robot, settings=settings, clearance=clearance))
+    value = builder.AddNamedSystem("value", ValueFunction(get_cost(robot.name, "delan")))
+    integrator, goal_source = _arm_loop(builder, robot, controller, goal,
+                                        cell.start_q if q0 is None else q0)
+    builder.Connect(goal_source.get_output_port(), value.GetInputPort("goal"))
+    builder.Connect(controller.GetOutputPort("flange_position"), value.GetInputPort("position"))
+    builder.Connect(value.GetOutputPort("metric"), controller.GetInputPort("metric"))
+    builder.Connect(value.GetOutputPort("error"), controller.GetInputPort("error"))
+    builder.ExportOutput(controller.GetOutputPort("flange_position"), "flange_position")
+    if meshcat is not None:
+        _add_cell_visualizer(builder, cell, integrator, meshcat)
+    return builder.Build()
+
+
+def _add_cell_visualizer(builder, cell, integrator, meshcat) -> None:
+    """The cell's plant, its arm's joints from ``integrator``, the rest (the gripper open, the
+    objects at their picks) held, drawn in ``meshcat``."""
+    from pydrake.geometry import MeshcatVisualizer, SceneGraph
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
+    from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+    from drake_base.robots import get_robot
+    from drake_pickplace.cell_scene import add_cell_to_plant, set_cell_state
+
+    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    plant = MultibodyPlant(0.0)
+    plant.set_name("plant")
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    parts = add_cell_to_plant(cell, plant, scene_graph)
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    robot = get_robot(cell.robot)
+    set_cell_state(cell, plant, context, parts, cell.start_q, robot.config.gripper.open_positions,
+                   [o.X_W_pick for o in cell.objects])
+    n = robot.num_positions
+    rest = plant.GetPositions(context)[n:]
+    held = builder.AddNamedSystem("held_positions", ConstantVectorSource(rest))
+    positions = builder.AddNamedSystem("cell_positions", Multiplexer([n, len(rest)]))
+    builder.Connect(integrator.get_output_port(), positions.get_input_port(0))
+    builder.Connect(held.get_output_port(), positions.get_input_port(1))
+    to_pose = builder.AddNamedSystem("cell_pose", MultibodyPositionToGeometryPose(plant))
+    builder.Connect(positions.get_output_port(), to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(),
+                    scene_graph.get_source_pose_port(plant.get_source_id()))
+    MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
 
 
 def build_value_ik_diagram(robot, goal: np.ndarray, *, next_goal: np.ndarray | None = None,

@@ -10,10 +10,6 @@ from drake_base.robots import get_robot
 from drake_pickplace.cells import Cell
 from drake_pickplace.ik.grasps import tcp_pose
 
-#: Colours of the fixed shapes and the objects (RGBA).
-FIXED_COLOR = (0.62, 0.58, 0.52, 1.0)
-OBJECT_COLOR = (0.9, 0.45, 0.1, 1.0)
-
 
 def held_objects(plan, rows: int) -> list[int | None]:
     """The object in the hand at each plan row (None: none): from the row where the hand
@@ -56,10 +52,8 @@ def write_cell_plan_html(cell: Cell, plan, path, frame_rate: float = 30.0) -> No
 
 
 def _write(cell: Cell, robot, plan, path, frame_rate: float, packages) -> None:
-    from pydrake.geometry import Box, MeshcatVisualizer, MeshcatVisualizerParams, Rgba, Role
-    from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import CoulombFriction
-    from pydrake.multibody.tree import SpatialInertia
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Rgba, Role
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
     from drake_base.meshcat_replay import (
@@ -69,26 +63,12 @@ def _write(cell: Cell, robot, plan, path, frame_rate: float, packages) -> None:
         resample,
         write_static_html,
     )
+    from drake_pickplace.cell_scene import add_cell_to_plant, set_cell_state
 
     meshcat = make_meshcat()
     builder = DiagramBuilder()
-    plant, scene_graph, arm = robot.add_to_builder(builder, packages=packages)
-    hand = robot.add_gripper_to_plant(plant, scene_graph, packages)
-    world = plant.world_body()
-    for shape in cell.fixed:
-        X = RigidTransform(shape.X_WS)
-        plant.RegisterVisualGeometry(world, X, shape.drake_shape(), shape.name,
-                                     np.asarray(FIXED_COLOR))
-        plant.RegisterCollisionGeometry(world, X, shape.drake_shape(), shape.name,
-                                        CoulombFriction(0.5, 0.5))
-    bodies = []
-    for obj in cell.objects:
-        instance = plant.AddModelInstance(f"object_{obj.index}")
-        body = plant.AddRigidBody(f"object_{obj.index}", instance,
-                                  SpatialInertia.SolidBoxWithMass(0.1, *obj.size))
-        plant.RegisterVisualGeometry(body, RigidTransform(), Box(*obj.size), "box",
-                                     np.asarray(OBJECT_COLOR))
-        bodies.append(body)
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    parts = add_cell_to_plant(cell, plant, scene_graph, packages)
     plant.Finalize()
     MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
                                    MeshcatVisualizerParams(delete_on_initialization_event=False))
@@ -107,14 +87,10 @@ def _write(cell: Cell, robot, plan, path, frame_rate: float, packages) -> None:
                                      np.zeros((1, 3))]))
 
     def set_frame(ctx, row: int) -> None:
-        plant.SetPositions(plant_context, arm, plan.q[row])
-        if len(opened):  # open, or closed on the held object (each finger half its width)
-            k = held[row]
-            plant.SetPositions(plant_context, hand, opened if k is None else np.clip(
-                cell.objects[k].size[1] / 2, np.minimum(opened, closed),
-                np.maximum(opened, closed)))
-        for body, X in zip(bodies, poses[row]):
-            plant.SetFreeBodyPose(plant_context, body, RigidTransform(X))
+        k = held[row]  # the fingers open, or closed on the held object (each half its width)
+        fingers = opened if k is None else np.clip(
+            cell.objects[k].size[1] / 2, np.minimum(opened, closed), np.maximum(opened, closed))
+        set_cell_state(cell, plant, plant_context, parts, plan.q[row], fingers, poses[row])
 
     record_frames(meshcat, diagram, context,
                   resample(plan.t, np.arange(len(plan.q)), frame_rate), set_frame)
