@@ -160,6 +160,20 @@ def test_a_baseline_that_collides_fails_its_plan(tmp_path):
     assert "collision" in plan.describe_status()
 
 
+@pytest.mark.parametrize("executor", ["rrt-connect", "ompl-rrtconnect"])
+def test_planning_baselines_carry_the_object_past_the_post(tmp_path, executor):
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner
+
+    path = tmp_path / "post.yaml"
+    path.write_text(POST_CELL)
+    plan = CellPlanner(load_cell(path), executor).plan()
+    assert plan.status == "arrived", plan.meta["failure"]
+    assert plan.meta["min_clearance_m"] > 0
+    transits = [s for s in plan.meta["segments"] if s["kind"] == "transit"]
+    assert len(transits) == 3 and all(s["planned"] for s in transits)
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--cell", "panda_open_table", "--robot", "ur5e"], "is panda's"),
     (["--objects", "x.yaml"], "--robot: required with --objects"),
@@ -210,12 +224,12 @@ def test_cell_benchmark_tables(tmp_path):
     path.write_text(POST_CELL)
     out = tmp_path / "bench"
     assert main(["benchmark", "--cells", str(path), "--layouts", "1", "--sizes", "1",
-                 "--executors", "jac-ik", "rrt-connect", "--workers", "1",
+                 "--executors", "jac-ik", "ompl-rrtconnect", "--workers", "1",
                  "--out-dir", str(out)]) == 0
     runs = (out / "cells_runs.csv").read_text().splitlines()
     assert len(runs) == 3 and runs[0].startswith("cell,robot,objects,layout,executor,status")
     summary = (out / "cells_summary.md").read_text()
-    assert "| post | rrt-connect | 1 | 1 | 100.0 | 0 |" in summary
+    assert "| post | ompl-rrtconnect | 1 | 1 | 100.0 | 0 |" in summary
     assert (out / "cells_arrival.png").stat().st_size > 0
     assert not (out / "cell_benchmark.parts").exists()
 

@@ -20,8 +20,9 @@ The learned value knows no obstacles: where a collision-aware executor's transit
 dampers held it at an obstacle, and its stall recovery's joint line crossed one) or does not
 arrive, that transit is planned instead, by RRT-Connect on the same collision model to the
 nearest collision-free IK solution (:mod:`~drake_pickplace.execution.joint_planner`;
-``meta["planned_transits"]`` counts them). The other executors are baselines: their collisions
-fail the plan.
+``meta["planned_transits"]`` counts them). The planning baselines ``rrt-connect`` and
+``ompl-rrtconnect`` plan every transit; the other executors are baselines too, whose
+collisions fail the plan.
 
 While the hand descends to an object, grasps or releases it and rises again, that object is left
 out of the model: it rests on its support, in contact with it. Every segment is audited
@@ -46,7 +47,8 @@ from drake_pickplace.cells import Cell
 from drake_pickplace.execution.executors import (
     CELL_EXECUTORS,
     COLLISION_AWARE,
-    JOINT_PLANNER,
+    OMPL_PLANNER,
+    PLANNERS,
     make_executor,
 )
 from drake_pickplace.execution.legs import (
@@ -131,9 +133,9 @@ class CellPlanner:
         if executor not in CELL_EXECUTORS:
             raise ValueError(f"unknown executor {executor!r}; choose one of "
                              f"{', '.join(CELL_EXECUTORS)}")
-        self.collision_aware = executor in (*COLLISION_AWARE, JOINT_PLANNER)
+        self.collision_aware = executor in (*COLLISION_AWARE, *PLANNERS)
         self.clearance = CellClearance(self.model) if self.collision_aware else None
-        self._run = None if executor == JOINT_PLANNER else make_executor(
+        self._run = None if executor in PLANNERS else make_executor(
             self.robot, executor, self.settings, clearance=self.clearance)
 
     def grasp_configurations(self, X_WO: np.ndarray, q_near: np.ndarray, height: float
@@ -250,8 +252,9 @@ class CellPlanner:
         collides or does not arrive, the joint planner's path to the first it connects of
         ``goals(q)`` (the top-down configurations above the target, nearest first) instead."""
         self.model.set_state(placed, held)
-        if self._run is None:  # the planning baseline
-            path = self._planned_path(q, goals(q)[:3])
+        if self._run is None:  # a planning baseline
+            path = (self._ompl_path(q, goals(q)[:3]) if self.executor == OMPL_PLANNER
+                    else self._planned_path(q, goals(q)[:3]))
             if path is None:
                 raise CellPlanError(len(segments), target, "the joint planner found no "
                                     "collision-free path")
@@ -319,6 +322,21 @@ class CellPlanner:
         if path is None:
             raise CellPlanError(None, target, f"no collision-free path for the {kind}")
         return Segment(kind, target, path, placed, held, None, planned=True)
+
+    def _ompl_path(self, q: np.ndarray, goals) -> np.ndarray | None:
+        """OMPL's RRT-Connect from ``q`` to any of ``goals``, simplified, its straight pieces
+        discretised; None if it connects none."""
+        from drake_pickplace.execution.ompl_planner import ompl_rrt_connect
+
+        robot = self.robot
+        if not goals:
+            return None
+        path = ompl_rrt_connect(q, goals, robot.position_lower, robot.position_upper,
+                                self.model.collision_free)
+        if path is None:
+            return None
+        return np.vstack([joint_line(a, b)[:-1] for a, b in zip(path[:-1], path[1:])]
+                         + [path[-1:]])
 
     def _planned_path(self, q: np.ndarray, goals) -> np.ndarray | None:
         """The joint planner's path from ``q`` to the first of ``goals`` it connects, its

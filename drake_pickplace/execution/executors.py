@@ -23,11 +23,15 @@ EXECUTORS = ("metric-ik", "metric-ik-sweep", "value-ik", "jac-ik", "pybullet-ik"
              "robotsp", "oracle")
 #: The executors that follow the learned metric (the method and its sweep).
 METRIC_EXECUTORS = ("metric-ik", "metric-ik-sweep")
-#: The planning baseline of a work cell: every transit planned by the joint planner
-#: (RRT-Connect and shortcutting, :mod:`~drake_pickplace.execution.joint_planner`).
+#: The planning baselines of a work cell, every transit planned: the project's joint planner
+#: (RRT-Connect and shortcutting, :mod:`~drake_pickplace.execution.joint_planner`, also the
+#: collision-aware executors' fallback) and OMPL's RRT-Connect with its simplification
+#: (:mod:`~drake_pickplace.execution.ompl_planner`).
 JOINT_PLANNER = "rrt-connect"
-#: What a cell plan can run: every executor and the planning baseline.
-CELL_EXECUTORS = (*EXECUTORS, JOINT_PLANNER)
+OMPL_PLANNER = "ompl-rrtconnect"
+PLANNERS = (JOINT_PLANNER, OMPL_PLANNER)
+#: What a cell plan can run: every executor and the planning baselines.
+CELL_EXECUTORS = (*EXECUTORS, *PLANNERS)
 #: The executors that keep their distance to a cell's obstacles when given its clearance.
 COLLISION_AWARE = (*METRIC_EXECUTORS, "value-ik")
 

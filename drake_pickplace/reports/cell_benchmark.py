@@ -11,7 +11,7 @@ Resumable as the other benchmarks: each finished layout's rows are stored in
 only the missing layouts, one with other settings is refused; the folder is removed once the
 tables are written. Tables: ``cells_runs`` (every plan), ``cells_summary`` (per cell and
 executor: arrived, collisions, joint arc length and its ratio to the planning baseline
-``rrt-connect`` on the layouts both arrived on, Toppra execution time, planning time per leg,
+``ompl-rrtconnect`` on the layouts both arrived on, Toppra execution time, planning time per leg,
 minimum clearance, step time), ``cells_sizes`` (per size and executor); the figure
 ``cells_arrival.png``.
 """
@@ -31,8 +31,8 @@ from drake_base.tables import finite_mean, to_markdown, write_table
 
 #: The folder of the finished layouts of an unfinished run, inside the output folder.
 PARTS = "cell_benchmark.parts"
-#: The arc-length reference of the summary.
-REFERENCE = "rrt-connect"
+#: The arc-length reference of the summary: OMPL's RRT-Connect with its simplification.
+REFERENCE = "ompl-rrtconnect"
 
 
 @dataclass
@@ -42,7 +42,7 @@ class CellBenchmarkConfig:
     cells: list[str]
     layouts: int = 10
     sizes: tuple[int, ...] = (4, 6, 10, 20)
-    executors: tuple[str, ...] = ("metric-ik", "value-ik", "jac-ik", REFERENCE)
+    executors: tuple[str, ...] = ("metric-ik", "value-ik", "jac-ik", "rrt-connect", REFERENCE)
     seed: int = 0
     workers: int | None = None
     engine: str = "local"
