@@ -134,7 +134,7 @@ class CellPlanner:
             raise ValueError(f"unknown executor {executor!r}; choose one of "
                              f"{', '.join(CELL_EXECUTORS)}")
         self.collision_aware = executor in (*COLLISION_AWARE, *PLANNERS)
-        self.clearance = CellClearance(self.model) if self.collision_aware else None
+        self.clearance = CellClearance(self.model)
         self._run = None if executor in PLANNERS else make_executor(
             self.robot, executor, self.settings, clearance=self.clearance)
 

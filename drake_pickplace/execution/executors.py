@@ -43,7 +43,8 @@ def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = N
     """``executor(q0, targets) -> legs`` for ``name``; ``metric_cost`` (a cost with
     ``.metric`` and optionally ``.error``) feeds metric IK, the shipped DeLaN of ``robot`` by
     default. ``clearance`` (a cell's signed distances) makes the executors of
-    :data:`COLLISION_AWARE` avoid collisions; the others ignore it (their paths are audited)."""
+    :data:`COLLISION_AWARE` avoid collisions, and multi-ik, robotsp and the oracle take only
+    collision-free IK samples; their lines, jac-ik's and pybullet-ik's paths are audited."""
     settings = settings or ExecutorSettings()
     if name not in EXECUTORS:
         raise ValueError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")
@@ -65,7 +66,10 @@ def make_executor(robot: Robot, name: str, settings: ExecutorSettings | None = N
         cost_to_go = get_cost_to_go(robot.name)
         return lambda q0, targets: value_ik(robot, q0, targets, settings, cost_to_go,
                                             clearance=clearance)
-    function = {"jac-ik": reactive.jac_ik, "pybullet-ik": reactive.pybullet_ik,
-                "multi-ik": ik_based.multi_ik, "robotsp": ik_based.robotsp,
-                "oracle": ik_based.oracle}[name]
+    if name in ("multi-ik", "robotsp", "oracle"):  # (a cell's IK samples collision-free)
+        function = {"multi-ik": ik_based.multi_ik, "robotsp": ik_based.robotsp,
+                    "oracle": ik_based.oracle}[name]
+        accept = None if clearance is None else clearance.collision_free
+        return lambda q0, targets: function(robot, q0, targets, settings, accept)
+    function = {"jac-ik": reactive.jac_ik, "pybullet-ik": reactive.pybullet_ik}[name]
     return lambda q0, targets: function(robot, q0, targets, settings)

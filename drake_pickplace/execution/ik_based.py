@@ -21,19 +21,25 @@ from drake_pickplace.ik.joint_space import nearest_solution, periodic_equivalent
 from drake_pickplace.ik.solutions import ik_solutions_for
 
 
-def _solutions(robot, targets, settings) -> list[np.ndarray]:
+def _solutions(robot, targets, settings, accept=None) -> list[np.ndarray]:
+    """Each target's IK solutions (only those ``accept`` takes, e.g. collision-free)."""
     layers = []
     for k, x in enumerate(targets):
         sols = ik_solutions_for(robot, x, settings)
+        if accept is not None and len(sols):
+            sols = sols[[accept(q) for q in sols]]
         if len(sols) == 0:
-            raise ExecutionError(k, f"no IK solution for {np.round(x, 4).tolist()}")
+            what = "collision-free " if accept is not None else ""
+            raise ExecutionError(k, f"no {what}IK solution for {np.round(x, 4).tolist()}")
         layers.append(sols)
     return layers
 
 
-def multi_ik(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
+def multi_ik(robot: Robot, q0, targets, settings: ExecutorSettings,
+             accept=None) -> list[np.ndarray]:
+    """``accept`` (optional, e.g. collision-free) filters the IK samples."""
     legs, q = [], np.asarray(q0, float)
-    for sols in _solutions(robot, targets, settings):
+    for sols in _solutions(robot, targets, settings, accept):
         best = nearest_solution(sols, q, robot.position_lower, robot.position_upper)
         legs.append(joint_line(q, best))
         q = best
@@ -66,23 +72,29 @@ def _with_equivalents(robot, layers):
             for sols in layers]
 
 
-def robotsp(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
+def robotsp(robot: Robot, q0, targets, settings: ExecutorSettings,
+            accept=None) -> list[np.ndarray]:
+    """``accept`` (optional, e.g. collision-free) filters the IK samples."""
     q0 = np.asarray(q0, float)
-    configs = shortest_layered_path(q0, _with_equivalents(robot,
-                                                          _solutions(robot, targets, settings)))
+    # (a 2 pi equivalent is the same pose of the arm: accepted with its solution)
+    configs = shortest_layered_path(q0, _with_equivalents(
+        robot, _solutions(robot, targets, settings, accept)))
     return [joint_line(a, b) for a, b in zip([q0] + configs[:-1], configs)]
 
 
-def oracle(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.ndarray]:
+def oracle(robot: Robot, q0, targets, settings: ExecutorSettings,
+           accept=None) -> list[np.ndarray]:
     """min sum_k ||q_k - q_{k-1}|| (smoothed) over one configuration per target, FK(q_k) = x_k,
-    from the RoboTSP path: the lower bound the executors are measured against."""
+    from the RoboTSP path: the lower bound the executors are measured against. ``accept``
+    (optional, e.g. collision-free) filters the IK samples of its start, and its solution
+    falls back to that start where ``accept`` refuses a configuration of it."""
     from pydrake.multibody.inverse_kinematics import PositionConstraint
     from pydrake.solvers import MathematicalProgram, SnoptSolver
     from pydrake.symbolic import sqrt
 
     q0 = np.asarray(q0, float)
     init = np.array(shortest_layered_path(
-        q0, _with_equivalents(robot, _solutions(robot, targets, settings))))
+        q0, _with_equivalents(robot, _solutions(robot, targets, settings, accept))))
     K, n = init.shape
     plant = robot.plant
     prog = MathematicalProgram()
@@ -113,6 +125,8 @@ def oracle(robot: Robot, q0, targets, settings: ExecutorSettings) -> list[np.nda
     elif (path_arc_length([np.vstack([q0[None], best])])
           > path_arc_length([np.vstack([q0[None], init])])):
         fallback = "snopt solution longer than its start"
+    elif accept is not None and not all(accept(q) for q in best):
+        fallback = "snopt solution not accepted (in collision)"
     if fallback is not None:
         best = init
     legs = [joint_line(a, b) for a, b in zip(np.vstack([q0[None], best[:-1]]), best)]
