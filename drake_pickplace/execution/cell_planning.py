@@ -195,14 +195,15 @@ class CellPlanner:
                 "sequence_time_s": time.perf_counter() - start,
                 "approach_height_m": APPROACH_HEIGHT}
         segments: list[Segment] = []
-        self._step_times: list[float] = []
+        #: the executor's step durations (s) over the last plan, where it steps
+        self.step_times: list[float] = []
         start = time.perf_counter()
         try:
             self._execute(layout, order, segments)
             meta["execute_time_s"] = time.perf_counter() - start
             meta["planned_transits"] = sum(s.planned for s in segments)
-            if self._step_times:
-                ms = 1e3 * np.asarray(self._step_times)
+            if self.step_times:
+                ms = 1e3 * np.asarray(self.step_times)
                 meta["step_ms"] = {"median": float(np.median(ms)),
                                    "p99": float(np.percentile(ms, 99)), "max": float(ms.max()),
                                    "steps": len(ms)}
@@ -264,7 +265,7 @@ class CellPlanner:
         try:
             legs = self._run(q, flange[None])
             (leg,) = legs
-            self._step_times += getattr(legs, "step_times", [])
+            self.step_times += getattr(legs, "step_times", [])
             segment = Segment("transit", target, np.asarray(leg), placed, held, None)
             failure = None
         except ExecutionError as e:
