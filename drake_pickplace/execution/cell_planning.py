@@ -359,8 +359,12 @@ class CellPlanner:
         audit = self.model.audit(segment.q)
         segment.min_clearance = audit.min_clearance
         if not audit.collision_free:
+            padding = float(self.model.checker.GetPaddingMatrix().max())
+            inside = (f", inside the {1e3 * padding:.0f} mm padding"
+                      if audit.min_clearance >= 0 else "")
             raise CellPlanError(len(segments), segment.target, f"collision on the "
-                                f"{segment.kind} (clearance {1e3 * audit.min_clearance:.1f} mm)")
+                                f"{segment.kind} (clearance {1e3 * audit.min_clearance:.1f} mm"
+                                f"{inside})")
         segments.append(segment)
 
     def _assemble(self, segments: list[Segment], order: list[int], meta: dict) -> Plan:
