@@ -4,8 +4,9 @@ The surfaces are the top faces of the cell's upright boxes (the table, platforms
 bin's floor is the table inside it). An object's pick and place are drawn on them, area-weighted,
 its yaw uniform; a draw is kept when the object's footprint (with :data:`GAP`) meets no obstacle
 and no other object's pick or place, it lies within the arm's horizontal reach, and the hand
-reaches it top-down, at the grasp and :data:`~drake_pickplace.ik.grasps.APPROACH_HEIGHT` above
-it, collision-free with everything else standing (either grasp yaw). Seeded and deterministic.
+reaches it top-down: a grasp :data:`~drake_pickplace.ik.grasps.APPROACH_HEIGHT` above it and the
+line down the hand's axis collision-free with every other pick and place standing (either grasp
+yaw), and the earlier poses near it keep theirs. Seeded and deterministic.
 """
 
 from __future__ import annotations
@@ -22,6 +23,9 @@ GAP = 0.03
 DEFAULT_SIZE = (0.04, 0.04, 0.08)
 #: Draws per pick or place before the layout counts as impossible.
 MAX_DRAWS = 300
+#: A new pose re-checks the approaches of the earlier ones this near it (m, horizontally): the
+#: hand is wider than the objects.
+NEIGHBOUR_RADIUS = 0.3
 #: Objects lie between these fractions of the arm's horizontal reach from its base axis (nearer
 #: the arm folds over its base, farther it stretches out: both near-singular top-down).
 REACH_FRACTIONS = (0.4, 0.85)
@@ -138,19 +142,25 @@ class CellLayouts:
         return all(np.hypot(*(p[:2, 3] - centre[:2])) >= 2 * radius + GAP for p in poses)
 
     def _graspable(self, X: np.ndarray, poses: list[np.ndarray]) -> bool:
-        from drake_pickplace.ik.grasps import APPROACH_HEIGHT
-
-        planner, model = self.planner, self.planner.model
-        others = tuple(CellObject(i, tuple(self.size), p, p) for i, p in enumerate(poses))
-        model.cell = dataclasses.replace(self.cell, objects=others)
-        model.set_state(frozenset(), None)
-        q_near = self.cell.start_q
-        for height in (0.0, APPROACH_HEIGHT):
-            tops = planner.grasp_configurations(X, q_near, height)
-            if not tops:
-                return False
-            q_near = tops[0]
+        """Whether the hand reaches X top-down (an approach down its axis, the others
+        standing), and every earlier pose within :data:`NEIGHBOUR_RADIUS` still does with X's
+        object there too."""
+        if not self._approachable(X, poses):
+            return False
+        for i, P in enumerate(poses):
+            if np.hypot(*(P[:2, 3] - X[:2, 3])) <= NEIGHBOUR_RADIUS:
+                if not self._approachable(P, [*poses[:i], *poses[i + 1:], X]):
+                    return False
         return True
+
+    def _approachable(self, X: np.ndarray, others: list[np.ndarray]) -> bool:
+        planner, model = self.planner, self.planner.model
+        standing = tuple(CellObject(i, tuple(self.size), p, p) for i, p in enumerate(others))
+        model.cell = dataclasses.replace(self.cell, objects=standing)
+        everyone = (frozenset(), None)
+        return bool(planner.approach_lines(X, self.cell.start_q, everyone, everyone)
+                    or planner.approach_lines(X, self.cell.start_q, everyone, everyone,
+                                              candidates=None))
 
 
 def _placement(X: np.ndarray) -> PlacementConfig:

@@ -138,13 +138,13 @@ class CellPlanner:
         self._run = None if executor in PLANNERS else make_executor(
             self.robot, executor, self.settings, clearance=self.clearance)
 
-    def grasp_configurations(self, X_WO: np.ndarray, q_near: np.ndarray, height: float
-                             ) -> list[np.ndarray]:
+    def grasp_configurations(self, X_WO: np.ndarray, q_near: np.ndarray, height: float,
+                             candidates: int | None = GRASP_CANDIDATES) -> list[np.ndarray]:
         """Configurations with the hand top-down on X_WO, ``height`` above it, at either of
         the gripper's two symmetric yaws, collision-free in the model's current state: IK from
         ``q_near``, the nominal configuration and the flange position's IK solutions, nearest
-        ``q_near`` first, until :data:`GRASP_CANDIDATES` distinct ones are found a yaw;
-        nearest ``q_near`` first."""
+        ``q_near`` first, until ``candidates`` distinct ones are found a yaw (None: from every
+        seed); nearest ``q_near`` first."""
         from drake_pickplace.ik.solutions import ik_solutions_for
 
         robot = self.robot
@@ -162,7 +162,7 @@ class CellPlanner:
                 if q is not None and all(np.linalg.norm(q - f) > 1e-3 for f in found):
                     found.append(q)
                     count += 1
-                    if count == GRASP_CANDIDATES:
+                    if count == candidates:
                         break
         return sorted(found, key=lambda q: float(np.linalg.norm(q - q_near)))
 
@@ -286,31 +286,39 @@ class CellPlanner:
         self._add(segments, Segment("transit", target, path, placed, held, None, planned=True))
         return path[-1]
 
+    def approach_lines(self, X_WO: np.ndarray, q_near: np.ndarray, top_state: tuple,
+                       line_state: tuple, candidates: int | None = GRASP_CANDIDATES
+                       ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The top-down approaches of X_WO: (q_top, the line down the hand's axis) for each
+        of :meth:`grasp_configurations` (``candidates``, from ``q_near``) collision-free with
+        the model in ``top_state`` whose line is collision-free in ``line_state`` (both
+        ``set_state`` arguments)."""
+        self.model.set_state(*top_state)
+        tops = self.grasp_configurations(X_WO, q_near, APPROACH_HEIGHT, candidates)
+        self.model.set_state(*line_state)
+        lines = []
+        for q_top in tops:
+            line = self.axis_line(q_top)
+            if line is not None and self.model.audit(line).collision_free:
+                lines.append((q_top, line))
+        return lines
+
     def _approach_line(self, X_WO: np.ndarray, q: np.ndarray, placed: frozenset,
                        held: int | None, k: int, segment: int, target: str
                        ) -> tuple[np.ndarray, np.ndarray]:
-        """(q_top, the line down the hand's axis) among the grasp configurations above X_WO
-        whose top is collision-free with the object ``held`` and whose line is without object
-        ``k``: the one with the shortest align from ``q`` and way down and back up."""
-        self.model.set_state(placed, held)
-        tops = self.grasp_configurations(X_WO, q, APPROACH_HEIGHT)
-        if not tops:
-            raise CellPlanError(segment, target, "no collision-free top-down configuration "
-                                f"{APPROACH_HEIGHT} m above it")
-        self.model.set_state(placed, None, k)
-        best, best_length = None, np.inf
-        for q_top in tops:
-            line = self.axis_line(q_top)
-            if line is None or not self.model.audit(line).collision_free:
-                continue
-            # the align to it and the way down and back up
-            length = float(np.linalg.norm(q_top - q)) + 2 * path_arc_length([line])
-            if length < best_length:
-                best, best_length = (q_top, line), length
-        if best is None:
-            raise CellPlanError(segment, target, "no collision-free approach down the hand's "
-                                "axis (either grasp yaw)")
-        return best
+        """(q_top, the line down the hand's axis) among the approaches of X_WO whose top is
+        collision-free with the object ``held`` and whose line is without object ``k``: the
+        one with the shortest align from ``q`` and way down and back up (from the first
+        candidates a yaw, else from every IK seed)."""
+        states = ((placed, held), (placed, None, k))
+        lines = (self.approach_lines(X_WO, q, *states)
+                 or self.approach_lines(X_WO, q, *states, candidates=None))
+        if not lines:
+            raise CellPlanError(segment, target, "no collision-free top-down approach "
+                                f"({APPROACH_HEIGHT} m down the hand's axis, either grasp yaw)")
+        # the align to it and the way down and back up
+        return min(lines, key=lambda pair: float(np.linalg.norm(pair[0] - q))
+                   + 2 * path_arc_length([pair[1]]))
 
     def _connect(self, kind: str, target: str, q_a: np.ndarray, q_b: np.ndarray,
                  placed: frozenset, held: int | None) -> Segment:

@@ -116,7 +116,7 @@ def run_cell_benchmark(config: CellBenchmarkConfig, out_dir) -> list[dict]:
 def _summary_row(rows: list[dict], reference: dict) -> list:
     drawn = [r for r in rows if r["status"] != "no layout"]
     arrived = [r for r in drawn if r["status"] == "arrived"]
-    collisions = sum("collision" in r["reason"] for r in drawn)
+    collisions = sum(r["reason"].startswith("collision on") for r in drawn)
     ratios = [r["arc_length"] / reference[key] for r in arrived
               if (key := (r["cell"], r["objects"], r["layout"])) in reference]
     return [len(drawn), len(arrived),
