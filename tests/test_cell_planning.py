@@ -174,6 +174,32 @@ def test_planning_baselines_carry_the_object_past_the_post(tmp_path, executor):
     assert len(transits) == 3 and all(s["planned"] for s in transits)
 
 
+def test_resample_keeps_the_ends_at_equal_arc_length():
+    from drake_pickplace.execution.shortest_path import resample
+
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    points = resample(path, 7)
+    np.testing.assert_allclose(points[[0, -1]], path[[0, -1]])
+    np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=0), axis=1), 0.5)
+    np.testing.assert_allclose(resample(path[:1].repeat(2, 0), 3), np.zeros((3, 2)))
+
+
+def test_the_oracle_carries_past_the_post_shorter_than_the_joint_planner(tmp_path):
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner
+
+    path = tmp_path / "post.yaml"
+    path.write_text(POST_CELL)
+    cell = load_cell(path)
+    oracle = CellPlanner(cell, "oracle").plan()
+    assert oracle.status == "arrived", oracle.meta["failure"]
+    assert oracle.meta["collision_aware"] and oracle.meta["min_clearance_m"] > 0
+    aligns = [s for s in oracle.meta["segments"] if s["kind"] == "align"]
+    assert all(s["arc_length_rad"] == 0 for s in aligns)  # its transits end on the approach
+    planned = CellPlanner(cell, "rrt-connect").plan()
+    assert oracle.arc_length < planned.arc_length
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--cell", "panda_open_table", "--robot", "ur5e"], "is panda's"),
     (["--objects", "x.yaml"], "--robot: required with --objects"),

@@ -21,8 +21,13 @@ dampers held it at an obstacle, and its stall recovery's joint line crossed one)
 arrive, that transit is planned instead, by RRT-Connect on the same collision model to the
 nearest collision-free IK solution (:mod:`~drake_pickplace.execution.joint_planner`;
 ``meta["planned_transits"]`` counts them). The planning baselines ``rrt-connect`` and
-``ompl-rrtconnect`` plan every transit; the other executors are baselines too, whose
-collisions fail the plan.
+``ompl-rrtconnect`` plan every transit. The collision-aware ``oracle`` goes from each approach's
+top straight to the next one's (or back to the start) by the shortest collision-free joint path
+it finds (:mod:`~drake_pickplace.execution.shortest_path`: the straight line where it is free,
+else the joint planner's path shortened by SNOPT under Drake's
+``MinimumDistanceLowerBoundConstraint``), over every approach top of the target: the reference
+the learned executors' arc lengths are measured against. The other executors are baselines
+too, whose collisions fail the plan.
 
 While the hand descends to an object, grasps or releases it and rises again, that object is left
 out of the model: it rests on its support, in contact with it. Every segment is audited
@@ -48,6 +53,7 @@ from drake_pickplace.execution.executors import (
     CELL_EXECUTORS,
     COLLISION_AWARE,
     OMPL_PLANNER,
+    ORACLE,
     PLANNERS,
     make_executor,
 )
@@ -133,9 +139,14 @@ class CellPlanner:
         if executor not in CELL_EXECUTORS:
             raise ValueError(f"unknown executor {executor!r}; choose one of "
                              f"{', '.join(CELL_EXECUTORS)}")
-        self.collision_aware = executor in (*COLLISION_AWARE, *PLANNERS)
+        self.collision_aware = executor in (*COLLISION_AWARE, *PLANNERS, ORACLE)
         self.clearance = CellClearance(self.model)
-        self._run = None if executor in PLANNERS else make_executor(
+        self._shortest = None
+        if executor == ORACLE:
+            from drake_pickplace.execution.shortest_path import ShortestPathProgram
+
+            self._shortest = ShortestPathProgram(self.model)
+        self._run = None if executor in (*PLANNERS, ORACLE) else make_executor(
             self.robot, executor, self.settings, clearance=self.clearance)
 
     def grasp_configurations(self, X_WO: np.ndarray, q_near: np.ndarray, height: float,
@@ -231,11 +242,16 @@ class CellPlanner:
                                         ("place", obj.X_W_place, layout.places[k])):
                 held = k if where == "place" else None
                 target = f"object {k} {where}"
-                q = self._transit(q, flange, target, placed, held, segments,
-                                  lambda q, X_WO=X_WO: self.grasp_configurations(
-                                      X_WO, q, APPROACH_HEIGHT))
-                q_top, line = self._approach_line(X_WO, q, placed, held, k, len(segments),
-                                                  target)
+                if self._shortest is not None:
+                    q_top, line = self._oracle_transit(q, X_WO, placed, held, k, target,
+                                                       segments)
+                    q = q_top
+                else:
+                    q = self._transit(q, flange, target, placed, held, segments,
+                                      lambda q, X_WO=X_WO: self.grasp_configurations(
+                                          X_WO, q, APPROACH_HEIGHT))
+                    q_top, line = self._approach_line(X_WO, q, placed, held, k,
+                                                      len(segments), target)
                 self._add(segments, self._connect("align", target, q, q_top, placed, held))
                 self._add(segments, Segment("approach", target, line, placed, None, k))
                 self._add(segments, Segment("retreat", target, line[::-1].copy(), placed, None,
@@ -243,8 +259,59 @@ class CellPlanner:
                 q = line[0]
                 if where == "place":
                     placed = placed | {k}
-        self._transit(q, layout.depot, "start", placed, None, segments,
-                      lambda q: [cell.start_q])
+        if self._shortest is not None:
+            self.model.set_state(placed, None)
+            path = self._shortest_path(q, cell.start_q)
+            if path is None:
+                raise CellPlanError(len(segments), "start", "no collision-free path back")
+            self._add(segments, Segment("transit", "start", path, placed, None, None))
+        else:
+            self._transit(q, layout.depot, "start", placed, None, segments,
+                          lambda q: [cell.start_q])
+
+    def _oracle_transit(self, q: np.ndarray, X_WO: np.ndarray, placed: frozenset,
+                        held: int | None, k: int, target: str, segments: list[Segment]
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """The oracle's transit from ``q`` to the approach of X_WO (among the approaches the
+        other executors choose from, :meth:`approach_lines`) with the shortest transit and way
+        down and back up; returns that approach's (q_top, line)."""
+        states = ((placed, held), (placed, None, k))
+        lines = (self.approach_lines(X_WO, q, *states)
+                 or self.approach_lines(X_WO, q, *states, candidates=None))
+        if not lines:
+            raise CellPlanError(len(segments), target, "no collision-free top-down approach "
+                                f"({APPROACH_HEIGHT} m down the hand's axis, either grasp yaw)")
+        self.model.set_state(placed, held)
+        # the nearest tops first: a straight transit no farther tops can beat ends the search
+        lines.sort(key=lambda pair: float(np.linalg.norm(pair[0] - q))
+                   + 2 * path_arc_length([pair[1]]))
+        best = None
+        for q_top, line in lines:
+            down = 2 * path_arc_length([line])
+            if best is not None and np.linalg.norm(q_top - q) + down >= best[0]:
+                continue
+            path = self._shortest_path(q, q_top)
+            if path is not None and (best is None or path_arc_length([path]) + down < best[0]):
+                best = (path_arc_length([path]) + down, path, q_top, line)
+        if best is None:
+            raise CellPlanError(len(segments), target, "the joint planner found no "
+                                "collision-free path to any approach")
+        self._add(segments, Segment("transit", target, best[1], placed, held, None))
+        return best[2], best[3]
+
+    def _shortest_path(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+        """The oracle's path from ``q`` to ``goal`` in the model's current state (the straight
+        line, or the joint planner's path shortened), discretised; None if none is found."""
+        from drake_pickplace.execution.joint_planner import rrt_connect
+
+        robot = self.robot
+        path = rrt_connect(q, goal, robot.position_lower, robot.position_upper,
+                           self.model.edge_free, seed=self.settings.seed)
+        if path is None:
+            return None
+        path, _ = self._shortest.shorten(path)
+        return np.vstack([joint_line(a, b)[:-1] for a, b in zip(path[:-1], path[1:])]
+                         + [path[-1:]])
 
     def _transit(self, q: np.ndarray, flange: np.ndarray, target: str, placed: frozenset,
                  held: int | None, segments: list[Segment],

@@ -30,6 +30,9 @@ METRIC_EXECUTORS = ("metric-ik", "metric-ik-sweep")
 JOINT_PLANNER = "rrt-connect"
 OMPL_PLANNER = "ompl-rrtconnect"
 PLANNERS = (JOINT_PLANNER, OMPL_PLANNER)
+#: The whole-sequence lower bound the executors' arc lengths are measured against; in a cell,
+#: collision-aware (:mod:`~drake_pickplace.execution.cell_planning`).
+ORACLE = "oracle"
 #: What a cell plan can run: every executor and the planning baselines.
 CELL_EXECUTORS = (*EXECUTORS, *PLANNERS)
 #: The executors that keep their distance to a cell's obstacles when given its clearance.

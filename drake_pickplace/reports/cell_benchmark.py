@@ -10,9 +10,10 @@ Resumable as the other benchmarks: each finished layout's rows are stored in
 ``OUT_DIR/cell_benchmark.parts/`` beside the run's settings; a rerun with the same settings runs
 only the missing layouts, one with other settings is refused; the folder is removed once the
 tables are written. Tables: ``cells_runs`` (every plan), ``cells_summary`` (per cell and
-executor: arrived, collisions, joint arc length and its ratio to the planning baseline
-``ompl-rrtconnect`` on the layouts both arrived on, Toppra execution time, planning time per leg,
-minimum clearance, step time), ``cells_sizes`` (per size and executor); the figure
+executor: arrived, collisions, joint arc length and its ratios to the collision-aware ``oracle``
+and to the planning baseline ``ompl-rrtconnect``, each on the layouts both arrived on, Toppra
+execution time, planning time per leg, minimum clearance, step time), ``cells_sizes`` (per size
+and executor); the figure
 ``cells_arrival.png``.
 """
 
@@ -31,8 +32,11 @@ from drake_base.tables import finite_mean, to_markdown, write_table
 
 #: The folder of the finished layouts of an unfinished run, inside the output folder.
 PARTS = "cell_benchmark.parts"
-#: The arc-length reference of the summary: OMPL's RRT-Connect with its simplification.
+#: The arc-length references of the summary: the collision-aware oracle (the shortest
+#: collision-free transits it finds) and OMPL's RRT-Connect with its simplification.
+ORACLE_REFERENCE = "oracle"
 REFERENCE = "ompl-rrtconnect"
+REFERENCES = (ORACLE_REFERENCE, REFERENCE)
 
 
 @dataclass
@@ -42,7 +46,8 @@ class CellBenchmarkConfig:
     cells: list[str]
     layouts: int = 10
     sizes: tuple[int, ...] = (4, 6, 10, 20)
-    executors: tuple[str, ...] = ("metric-ik", "value-ik", "jac-ik", "rrt-connect", REFERENCE)
+    executors: tuple[str, ...] = ("metric-ik", "value-ik", "jac-ik", "rrt-connect",
+                                  *REFERENCES)
     seed: int = 0
     workers: int | None = None
     engine: str = "local"
@@ -113,15 +118,18 @@ def run_cell_benchmark(config: CellBenchmarkConfig, out_dir) -> list[dict]:
     return rows
 
 
-def _summary_row(rows: list[dict], reference: dict) -> list:
+def _summary_row(rows: list[dict], references: list[dict]) -> list:
     drawn = [r for r in rows if r["status"] != "no layout"]
     arrived = [r for r in drawn if r["status"] == "arrived"]
     collisions = sum(r["reason"].startswith("collision on") for r in drawn)
-    ratios = [r["arc_length"] / reference[key] for r in arrived
-              if (key := (r["cell"], r["objects"], r["layout"])) in reference]
+    compared = []
+    for reference in references:
+        ratios = [r["arc_length"] / reference[key] for r in arrived
+                  if (key := (r["cell"], r["objects"], r["layout"])) in reference]
+        compared += [finite_mean(ratios), len(ratios)]
     return [len(drawn), len(arrived),
             f"{100 * len(arrived) / len(drawn):.1f}" if drawn else "n/a", collisions,
-            finite_mean([r["arc_length"] for r in arrived]), finite_mean(ratios), len(ratios),
+            finite_mean([r["arc_length"] for r in arrived]), *compared,
             finite_mean([r["duration"] for r in arrived]),
             finite_mean([r["plan_time_per_leg_s"] for r in arrived]),
             min((r["min_clearance_m"] for r in arrived), default=np.nan),
@@ -130,7 +138,8 @@ def _summary_row(rows: list[dict], reference: dict) -> list:
 
 
 SUMMARY_HEADER = ["plans", "arrived", "arrived %", "collisions", "arc length (rad)",
-                  f"arc / {REFERENCE}", "layouts compared", "execution (s, Toppra)",
+                  *[h for name in REFERENCES for h in (f"arc / {name}", "layouts compared")],
+                  "execution (s, Toppra)",
                   "planning per leg (s)", "min clearance (m)", "step p99 (ms, max over plans)"]
 
 
@@ -138,8 +147,8 @@ def write_outputs(rows: list[dict], config: CellBenchmarkConfig, out: Path) -> N
     """The runs, the summaries per cell and per size, and the arrival figure."""
     from drake_base.figures import new_figure, save_figure
 
-    reference = {(r["cell"], r["objects"], r["layout"]): r["arc_length"] for r in rows
-                 if r["executor"] == REFERENCE and r["status"] == "arrived"}
+    reference = [{(r["cell"], r["objects"], r["layout"]): r["arc_length"] for r in rows
+                  if r["executor"] == name and r["status"] == "arrived"} for name in REFERENCES]
     names = list(dict.fromkeys(r["cell"] for r in rows))
     summary = [[cell, executor, *_summary_row(
         [r for r in rows if r["cell"] == cell and r["executor"] == executor], reference)]
