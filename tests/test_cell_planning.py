@@ -160,7 +160,7 @@ def test_a_baseline_that_collides_fails_its_plan(tmp_path):
     assert "collision" in plan.describe_status()
 
 
-@pytest.mark.parametrize("executor", ["rrt-connect", "ompl-rrtconnect"])
+@pytest.mark.parametrize("executor", ["rrt-connect", "ompl-rrtconnect", "ompl-aorrtc"])
 def test_planning_baselines_carry_the_object_past_the_post(tmp_path, executor):
     from drake_pickplace.cells import load_cell
     from drake_pickplace.execution.cell_planning import CellPlanner

@@ -20,13 +20,13 @@ The learned value knows no obstacles: where a collision-aware executor's transit
 dampers held it at an obstacle, and its stall recovery's joint line crossed one) or does not
 arrive, that transit is planned instead, by RRT-Connect on the same collision model to the
 nearest collision-free IK solution (:mod:`~drake_pickplace.execution.joint_planner`;
-``meta["planned_transits"]`` counts them). The planning baselines ``rrt-connect`` and
-``ompl-rrtconnect`` plan every transit. The collision-aware ``oracle`` goes from each approach's
-top straight to the next one's (or back to the start) by the shortest collision-free joint path
-it finds (:mod:`~drake_pickplace.execution.shortest_path`: the straight line where it is free,
-else the joint planner's path shortened by SNOPT under Drake's
-``MinimumDistanceLowerBoundConstraint``), over every approach top of the target: the reference
-the learned executors' arc lengths are measured against. The other executors are baselines
+``meta["planned_transits"]`` counts them). The planning baselines ``rrt-connect``,
+``ompl-rrtconnect`` and ``ompl-aorrtc`` plan every transit. The collision-aware ``oracle`` goes
+from each approach's top straight to the next one's (or back to the start) by the shortest
+collision-free joint path it finds (:mod:`~drake_pickplace.execution.shortest_path`: the straight
+line where it is free, else OMPL's AORRTC path shortened by SNOPT under Drake's
+``MinimumDistanceLowerBoundConstraint``), over the approach tops of the target: the reference the
+learned executors' arc lengths are measured against. The other executors are baselines
 too, whose collisions fail the plan.
 
 While the hand descends to an object, grasps or releases it and rises again, that object is left
@@ -52,7 +52,7 @@ from drake_pickplace.cells import Cell
 from drake_pickplace.execution.executors import (
     CELL_EXECUTORS,
     COLLISION_AWARE,
-    OMPL_PLANNER,
+    OMPL_PLANNERS,
     ORACLE,
     PLANNERS,
     make_executor,
@@ -301,12 +301,17 @@ class CellPlanner:
 
     def _shortest_path(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
         """The oracle's path from ``q`` to ``goal`` in the model's current state (the straight
-        line, or the joint planner's path shortened), discretised; None if none is found."""
+        line, or AORRTC's path, else the joint planner's, shortened), discretised; None if none
+        is found."""
         from drake_pickplace.execution.joint_planner import rrt_connect
+        from drake_pickplace.execution.ompl_planner import ompl_plan
 
         robot = self.robot
-        path = rrt_connect(q, goal, robot.position_lower, robot.position_upper,
-                           self.model.edge_free, seed=self.settings.seed)
+        path = ompl_plan("aorrtc", q, [goal], robot.position_lower, robot.position_upper,
+                         self.model.collision_free)
+        if path is None:
+            path = rrt_connect(q, goal, robot.position_lower, robot.position_upper,
+                               self.model.edge_free, seed=self.settings.seed)
         if path is None:
             return None
         path, _ = self._shortest.shorten(path)
@@ -321,7 +326,7 @@ class CellPlanner:
         ``goals(q)`` (the top-down configurations above the target, nearest first) instead."""
         self.model.set_state(placed, held)
         if self._run is None:  # a planning baseline
-            path = (self._ompl_path(q, goals(q)[:3]) if self.executor == OMPL_PLANNER
+            path = (self._ompl_path(q, goals(q)[:3]) if self.executor in OMPL_PLANNERS
                     else self._planned_path(q, goals(q)[:3]))
             if path is None:
                 raise CellPlanError(len(segments), target, "the joint planner found no "
@@ -400,15 +405,15 @@ class CellPlanner:
         return Segment(kind, target, path, placed, held, None, planned=True)
 
     def _ompl_path(self, q: np.ndarray, goals) -> np.ndarray | None:
-        """OMPL's RRT-Connect from ``q`` to any of ``goals``, simplified, its straight pieces
-        discretised; None if it connects none."""
-        from drake_pickplace.execution.ompl_planner import ompl_rrt_connect
+        """The executor's OMPL planner from ``q`` to any of ``goals``, simplified, its straight
+        pieces discretised; None if it connects none."""
+        from drake_pickplace.execution.ompl_planner import ompl_plan
 
         robot = self.robot
         if not goals:
             return None
-        path = ompl_rrt_connect(q, goals, robot.position_lower, robot.position_upper,
-                                self.model.collision_free)
+        path = ompl_plan(OMPL_PLANNERS[self.executor], q, goals, robot.position_lower,
+                         robot.position_upper, self.model.collision_free)
         if path is None:
             return None
         return np.vstack([joint_line(a, b)[:-1] for a, b in zip(path[:-1], path[1:])]
@@ -429,7 +434,12 @@ class CellPlanner:
         return None
 
     def _add(self, segments: list[Segment], segment: Segment) -> None:
-        """Audits ``segment`` in its object state and appends it; a collision raises."""
+        """Audits ``segment`` in its object state and appends it; a collision, or a segment
+        that does not start where the one before ends, raises."""
+        start = segments[-1].q[-1] if segments else self.cell.start_q
+        if np.max(np.abs(segment.q[0] - start)) > 1e-6:
+            raise CellPlanError(len(segments), segment.target, f"the {segment.kind} does not "
+                                "start where the plan is (a discontinuous path)")
         self.model.set_state(segment.placed, segment.held, segment.absent)
         audit = self.model.audit(segment.q)
         segment.min_clearance = audit.min_clearance

@@ -25,11 +25,14 @@ EXECUTORS = ("metric-ik", "metric-ik-sweep", "value-ik", "jac-ik", "pybullet-ik"
 METRIC_EXECUTORS = ("metric-ik", "metric-ik-sweep")
 #: The planning baselines of a work cell, every transit planned: the project's joint planner
 #: (RRT-Connect and shortcutting, :mod:`~drake_pickplace.execution.joint_planner`, also the
-#: collision-aware executors' fallback) and OMPL's RRT-Connect with its simplification
+#: collision-aware executors' fallback), OMPL's RRT-Connect and AORRTC with its simplification
 #: (:mod:`~drake_pickplace.execution.ompl_planner`).
 JOINT_PLANNER = "rrt-connect"
 OMPL_PLANNER = "ompl-rrtconnect"
-PLANNERS = (JOINT_PLANNER, OMPL_PLANNER)
+#: OMPL's AORRTC (asymptotically optimal RRT-Connect) with the same simplification.
+OMPL_OPTIMAL_PLANNER = "ompl-aorrtc"
+OMPL_PLANNERS = {OMPL_PLANNER: "rrtconnect", OMPL_OPTIMAL_PLANNER: "aorrtc"}
+PLANNERS = (JOINT_PLANNER, *OMPL_PLANNERS)
 #: The whole-sequence lower bound the executors' arc lengths are measured against; in a cell,
 #: collision-aware (:mod:`~drake_pickplace.execution.cell_planning`).
 ORACLE = "oracle"

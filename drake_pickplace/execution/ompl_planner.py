@@ -1,10 +1,13 @@
-"""OMPL's RRT-Connect and its path simplification on a cell's collision model: the planning
-baseline ``ompl-rrtconnect`` of the work-cell benchmark (OMPL 2, the ``ompl`` wheel).
+"""OMPL's planners and its path simplification on a cell's collision model: the planning
+baselines of the work-cell benchmark (OMPL 2, the ``ompl`` wheel), ``ompl-rrtconnect``
+(RRT-Connect, ended at its first solution) and ``ompl-aorrtc`` (AORRTC, the asymptotically optimal
+RRT-Connect of Wilson et al. 2025, minimising path length until its check budget
+:data:`ANYTIME_CHECKS` is spent).
 
 The joint space is a ``RealVectorStateSpace`` within the joint limits; a state is valid when the
 cell's ``SceneGraphCollisionChecker`` finds it collision-free, motions are checked every
 :data:`~drake_pickplace.cell_collisions.AUDIT_STEP` rad. A query ends at its first exact solution
-or after :data:`MAX_CHECKS` validity checks (a budget in work, not in time), and the path is
+(RRT-Connect) or after its validity-check budget (a budget in work, not in time), and the path is
 simplified by ``PathSimplifier.simplifyMax`` (shortcuts until no more help, also untimed). OMPL
 draws from one process-wide generator, seeded at first use (:data:`SEED`): a fresh process
 repeats its queries exactly; within one, each query continues the sequence.
@@ -20,6 +23,10 @@ import numpy as np
 SEED = 1
 #: Validity checks after which a query counts as failed.
 MAX_CHECKS = 200_000
+#: Validity checks AORRTC spends improving its path (its first solution comes within them).
+ANYTIME_CHECKS = 50_000
+#: The OMPL planners by baseline name, and whether each refines its path until its budget ends.
+PLANNERS = {"rrtconnect": ("RRTConnect", False), "aorrtc": ("AORRTC", True)}
 #: Wall-clock backstop of one query (s): the check budget ends a query long before.
 BACKSTOP_S = 120.0
 
@@ -45,6 +52,24 @@ def ompl_rrt_connect(q_start: np.ndarray, goals: Sequence[np.ndarray], lower: np
                      ) -> np.ndarray | None:
     """A collision-free path (K, n) from ``q_start`` to one of ``goals`` by OMPL's
     RRT-Connect, simplified; None where the budget ends first."""
+    return ompl_plan("rrtconnect", q_start, goals, lower, upper, collision_free, resolution,
+                     max_checks)
+
+
+def ompl_plan(planner: str, q_start: np.ndarray, goals: Sequence[np.ndarray],
+              lower: np.ndarray, upper: np.ndarray,
+              collision_free: Callable[[np.ndarray], bool], resolution: float = 0.01,
+              max_checks: int | None = None) -> np.ndarray | None:
+    """A collision-free path (K, n) from ``q_start`` to one of ``goals`` by the OMPL planner
+    ``planner`` (a key of :data:`PLANNERS`), minimising path length, simplified; None where
+    its budget (:data:`MAX_CHECKS`, or :data:`ANYTIME_CHECKS` for a refining planner) ends
+    without a solution."""
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown OMPL planner {planner!r}; choose one of "
+                         f"{', '.join(PLANNERS)}")
+    name, anytime = PLANNERS[planner]
+    if max_checks is None:
+        max_checks = ANYTIME_CHECKS if anytime else MAX_CHECKS
     ob, og = _ompl()
     n = len(q_start)
     space = ob.RealVectorStateSpace(n)
@@ -75,17 +100,28 @@ def ompl_rrt_connect(q_start: np.ndarray, goals: Sequence[np.ndarray], lower: np
     for goal in goals:
         goal_states.addState(state(goal))
     setup.setGoal(goal_states)
-    setup.setPlanner(og.RRTConnect(info))
+    setup.setOptimizationObjective(ob.PathLengthOptimizationObjective(info))
+    setup.setPlanner(getattr(og, name)(info))
     setup.setup()
+    q_start = np.asarray(q_start, float)
+    for goal in goals:
+        # the straight motion, where free, is the shortest (and AORRTC fails on it: its
+        # simplified first path has zero length, OMPL 2.0)
+        if info.checkMotion(state(q_start), state(goal)):
+            return np.array([q_start, np.asarray(goal, float)])
     budget = ob.PlannerTerminationCondition(lambda: checks[0] >= max_checks)
-    stop = ob.plannerOrTerminationCondition(
-        ob.plannerOrTerminationCondition(
-            ob.exactSolnPlannerTerminationCondition(setup.getProblemDefinition()), budget),
-        ob.timedPlannerTerminationCondition(BACKSTOP_S))
+    if not anytime:
+        budget = ob.plannerOrTerminationCondition(
+            ob.exactSolnPlannerTerminationCondition(setup.getProblemDefinition()), budget)
+    stop = ob.plannerOrTerminationCondition(budget,
+                                            ob.timedPlannerTerminationCondition(BACKSTOP_S))
     setup.solve(stop)
     if not setup.haveExactSolutionPath():
         return None
     path = setup.getSolutionPath()
     og.PathSimplifier(info).simplifyMax(path)
-    return np.array([[path.getState(k)[i] for i in range(n)]
-                     for k in range(path.getStateCount())])
+    out = np.array([[path.getState(k)[i] for i in range(n)]
+                    for k in range(path.getStateCount())])
+    ends = (np.allclose(out[0], q_start, atol=1e-9)
+            and any(np.allclose(out[-1], goal, atol=1e-9) for goal in goals))
+    return out if ends else None  # (a path that does not join the query is no path)

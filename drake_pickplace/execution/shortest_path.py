@@ -1,14 +1,15 @@
 """The shortest collision-free joint path between two configurations of a cell, locally: the
 collision-aware oracle's transits.
 
-A path found collision-free (the straight line where it is free, else the joint planner's
-shortcut path) is resampled into waypoints at equal arc length, and one SNOPT program shortens
-it: minimise sum_i ||q_i - q_(i-1)|| over the interior waypoints inside the joint limits, with
-Drake's ``MinimumDistanceLowerBoundConstraint`` on the cell's ``SceneGraphCollisionChecker``
-(its padding, the objects' state and the held object included) at every waypoint. The result is
-kept only where the audit of the straight pieces between the waypoints passes and it is
-shorter; otherwise the path it started from is returned. Joint arc length is Euclidean, as
-everywhere in the project (:func:`~drake_pickplace.execution.legs.path_arc_length`).
+A path found collision-free (the straight line where it is free, else a planner's path: OMPL's
+AORRTC in the oracle) is resampled into waypoints at equal arc length, and one SNOPT program
+shortens it: minimise sum_i ||q_i - q_(i-1)|| over the interior waypoints inside the joint
+limits, with Drake's ``MinimumDistanceLowerBoundConstraint`` on the cell's
+``SceneGraphCollisionChecker`` (its padding, the objects' state and the held object included) at
+every waypoint. The result is kept only where the audit of the straight pieces between the
+waypoints passes and it is shorter; otherwise the path it started from is returned. Joint arc
+length is Euclidean, as everywhere in the project
+(:func:`~drake_pickplace.execution.legs.path_arc_length`).
 """
 
 from __future__ import annotations

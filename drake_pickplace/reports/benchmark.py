@@ -84,9 +84,9 @@ class BenchmarkConfig:
         help="edge costs of the routing, or value (the cost-to-go rolled along the chain)",
         choices=_sequencers, default_factory=lambda: ["euclidean", "mlp", "delan", "exact"])
     executors: list[str] = option(help="executors to compare (with --cells default: metric-ik "
-                                       "value-ik jac-ik rrt-connect ompl-rrtconnect; the "
-                                       "planning baselines rrt-connect and ompl-rrtconnect only "
-                                       "there)", choices=CELL_EXECUTORS,
+                                       "value-ik jac-ik rrt-connect oracle ompl-rrtconnect; "
+                                       "the planning baselines rrt-connect, ompl-rrtconnect "
+                                       "and ompl-aorrtc only there)", choices=CELL_EXECUTORS,
                                   default_factory=lambda: list(EXECUTORS))
     #: the work-cell benchmark instead (:mod:`~drake_pickplace.reports.cell_benchmark`)
     cells: list[str] = option(help="work cells (shipped names or YAML files): the work-cell "
