@@ -252,10 +252,16 @@ def _cmd_fit_robot(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from drake_pickplace.reports.demo import run_demo
+    from drake_pickplace.reports.demo import DEMO_CELL, run_demo
 
-    result = run_demo(args.out_dir, objects=args.objects, seed=args.seed)
-    failed = [row for row in result["rows"] if row[-1] != "ok"]
+    cell = DEMO_CELL if args.cell is None else None if args.cell == "none" else args.cell
+    if cell is not None:
+        from drake_pickplace.cells import load_cell
+
+        load_cell(cell)  # a bad cell fails before any work
+    result = run_demo(args.out_dir, objects=args.objects, seed=args.seed, cell=cell)
+    failed = ([row for row in result["rows"] if row[-1] != "ok"]
+              + [row for row in result.get("cell_rows", []) if row[-1] != "arrived"])
     if failed:
         print(f"drake-pickplace demo: {len(failed)} plan(s) failed", file=sys.stderr)
         return 1
@@ -496,10 +502,15 @@ def build_parser() -> argparse.ArgumentParser:
     out_option(p, "PLAN.npz to write")
     p.add_argument("--html", default=None, help="also write a Meshcat replay (StaticHtml)")
 
-    p = command("demo", "10-object Panda task: tables and a replay (the main demo)", _cmd_demo,
+    p = command("demo", "10-object Panda task, then a work cell: tables and replays (the main "
+                "demo)", _cmd_demo,
                 networks=True)
     p.add_argument("--objects", type=positive_int, default=10, help="objects in the layout")
     p.add_argument("--seed", type=int, default=0, help="seed of the layout")
+    p.add_argument("--cell",
+                   help="the work cell of the demo's second part (metric IK against the "
+                        "collision-aware oracle, audited, replayed): a shipped name or a cell "
+                        "YAML file; none skips it (default: a shipped Panda cell with posts)")
     out_dir_option(p, "out/demo")
 
     p = command("figures", "Figs. 4.4 and 4.8 (and 4.7 from benchmark runs)", _cmd_figures,

@@ -5,6 +5,7 @@ import csv
 import re
 
 import pytest
+from test_cell_planning import POST_CELL
 
 from drake_pickplace.execution.executors import EXECUTORS
 
@@ -14,7 +15,9 @@ def test_demo_writes_tables_and_replay_and_every_row_is_ok(tmp_path):
     from drake_pickplace.cli import main
 
     out = tmp_path / "demo"
-    assert main(["demo", "--out-dir", str(out)]) == 0
+    cell = tmp_path / "post.yaml"  # one object past a post: the demo's cell part, quickly
+    cell.write_text(POST_CELL)
+    assert main(["demo", "--out-dir", str(out), "--cell", str(cell)]) == 0
     for name in ("demo_table.csv", "demo_table.md", "layout.yaml", "plan_delan_metric_ik.npz"):
         assert (out / name).is_file(), name
     html = (out / "replay_delan_metric_ik.html").read_text()
@@ -29,3 +32,11 @@ def test_demo_writes_tables_and_replay_and_every_row_is_ok(tmp_path):
     assert len(rows) == 2 * len(EXECUTORS)  # 2 sequencers x every executor
     assert all(row["status"] == "ok" for row in rows), [r for r in rows if r["status"] != "ok"]
     assert all(float(row["joint_arc_rad"]) > 0 for row in rows)
+    # the second part: the method in a shipped cell against the collision-aware oracle
+    with open(out / "cell_table.csv", newline="") as f:
+        cell_rows = {row["executor"]: row for row in csv.DictReader(f)}
+    assert set(cell_rows) == {"metric-ik", "oracle"}
+    assert all(row["status"] == "arrived" for row in cell_rows.values())
+    assert all(float(row["min_clearance_mm"]) > 0 for row in cell_rows.values())
+    assert float(cell_rows["oracle"]["vs_oracle"]) == 1.0
+    assert "<html" in (out / "replay_cell_metric_ik.html").read_text().lower()

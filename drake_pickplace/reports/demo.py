@@ -1,4 +1,6 @@
-"""The README's main demo: a 10-object Panda task, every sequencer and executor, one replay."""
+"""The README's main demo: a 10-object Panda task, every sequencer and executor, one replay;
+then the same method in a shipped work cell (table, obstacles, the hand, the objects carried),
+against the collision-aware oracle, audited, with the cell's replay."""
 
 from __future__ import annotations
 
@@ -18,10 +20,18 @@ from drake_pickplace.reports.replay import write_plan_html
 from drake_pickplace.sequencing.sequence import sequence_layout
 from drake_pickplace.tasks import SEED_BOX, random_layout
 
+#: The shipped cell of the demo's second part.
+DEMO_CELL = "panda_posts"
+#: The executors of the demo's cell table: the method and its collision-aware reference.
+CELL_EXECUTORS = ("metric-ik", "oracle")
 
-def run_demo(out_dir, objects: int = 10, seed: int = 0, robot_name: str = "panda") -> dict:
+
+def run_demo(out_dir, objects: int = 10, seed: int = 0, robot_name: str = "panda",
+             cell: str | None = DEMO_CELL) -> dict:
     """Writes the table (status last: ``ok`` or why the plan failed) and, when the headline row
-    (DeLaN order, metric IK) succeeds, its plan and replay; returns the rows and plans."""
+    (DeLaN order, metric IK) succeeds, its plan and replay; then, unless ``cell`` is None, the
+    cell table and the cell replay (:func:`run_cell_demo`); returns the rows and plans (and the
+    cell rows under ``cell_rows``)."""
     start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -61,5 +71,43 @@ def run_demo(out_dir, objects: int = 10, seed: int = 0, robot_name: str = "panda
         best.save(out / "plan_delan_metric_ik.npz")
         write_plan_html(robot, best, out / "replay_delan_metric_ik.html")
         print(f"replay: {out / 'replay_delan_metric_ik.html'}")
+    result = {"rows": rows, "plans": plans}
+    if cell is not None:
+        result["cell_rows"] = run_cell_demo(out, cell)
     print(f"demo finished in {time.perf_counter() - start:.1f} s; outputs in {out}")
-    return {"rows": rows, "plans": plans}
+    return result
+
+
+def run_cell_demo(out: Path, cell_name: str = DEMO_CELL) -> list[list]:
+    """Plans ``cell_name`` with each of :data:`CELL_EXECUTORS` (the DeLaN order), every plan
+    audited; writes ``cell_table`` (status last: ``arrived`` or why it failed), the metric-IK
+    plan and its replay ``replay_cell_metric_ik.html``; returns the rows."""
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner
+    from drake_pickplace.reports.cell_replay import write_cell_plan_html
+
+    cell = load_cell(cell_name)
+    header = ["executor", "joint_arc_rad", "vs_oracle", "execution_s", "min_clearance_mm",
+              "planned_transits", "status"]
+    plans = {executor: CellPlanner(cell, executor).plan() for executor in CELL_EXECUTORS}
+    reference = plans["oracle"].arc_length if plans["oracle"].status == "arrived" else np.nan
+    rows = []
+    for executor, plan in plans.items():
+        meta = plan.meta
+        if plan.status == "arrived":
+            rows.append([executor, plan.arc_length, plan.arc_length / reference,
+                         plan.duration, 1e3 * meta["min_clearance_m"],
+                         meta.get("planned_transits", 0), "arrived"])
+        else:
+            rows.append([executor, np.nan, np.nan, np.nan, np.nan, np.nan,
+                         f"failed: {plan.describe_status()}"])
+    write_table(out / "cell_table", header, rows,
+                f"The cell {cell.name} ({len(cell.objects)} objects, {cell.robot}), the DeLaN "
+                "order, every plan audited for collisions")
+    print(to_markdown(header, rows))
+    best = plans["metric-ik"]
+    if best.status == "arrived":
+        best.save(out / "plan_cell_metric_ik.npz")
+        write_cell_plan_html(cell, best, out / "replay_cell_metric_ik.html")
+        print(f"cell replay: {out / 'replay_cell_metric_ik.html'}")
+    return rows
