@@ -93,6 +93,26 @@ def test_joint_planner_goes_around_a_wall_deterministically():
     assert boxed is None  # the wall closes the box: no path
 
 
+@pytest.mark.parametrize("planner", ["rrtconnect", "aorrtc"])
+def test_ompl_planners_go_around_the_wall_and_take_a_free_line_straight(planner):
+    from drake_pickplace.execution.ompl_planner import ompl_plan
+
+    def point_free(q):
+        return not (abs(q[0] - 0.5) < 0.05 and abs(q[1]) < 0.6)
+
+    lower, upper = np.array([-1.0, -1.0]), np.array([2.0, 1.0])
+    start, goal = np.array([0.0, 0.0]), np.array([1.0, 0.0])
+    path = ompl_plan(planner, start, [goal], lower, upper, point_free, max_checks=20_000)
+    assert path is not None
+    np.testing.assert_allclose(path[[0, -1]], [start, goal])
+    assert all(_wall_edge_free(a, b) for a, b in zip(path[:-1], path[1:]))
+    above = np.array([0.0, 0.8])  # the straight motion is free: the line itself
+    np.testing.assert_allclose(ompl_plan(planner, above, [above + [1.0, 0.0]], lower, upper,
+                                         point_free), [above, above + [1.0, 0.0]])
+    with pytest.raises(ValueError, match="unknown OMPL planner"):
+        ompl_plan("prm", start, [goal], lower, upper, point_free)
+
+
 @pytest.mark.slow
 def test_cell_plan_carries_an_object_past_a_post_without_collision(tmp_path):
     from drake_pickplace.cell_collisions import CellCollisionModel
