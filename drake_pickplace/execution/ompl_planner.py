@@ -23,12 +23,14 @@ import numpy as np
 SEED = 1
 #: Validity checks after which a query counts as failed.
 MAX_CHECKS = 200_000
-#: Validity checks AORRTC spends improving its path (its first solution comes within them).
-ANYTIME_CHECKS = 50_000
+#: Validity checks AORRTC spends improving its path (its first solution comes within them; a
+#: check of the cell's checker takes 0.1-1 ms here, so a query a few seconds).
+ANYTIME_CHECKS = 10_000
 #: The OMPL planners by baseline name, and whether each refines its path until its budget ends.
 PLANNERS = {"rrtconnect": ("RRTConnect", False), "aorrtc": ("AORRTC", True)}
-#: Wall-clock backstop of one query (s): the check budget ends a query long before.
-BACKSTOP_S = 120.0
+#: Wall-clock backstop of one query (s), against a hang only: the check budget ends a query
+#: long before (at 1 ms a check, 200 s for the largest budget).
+BACKSTOP_S = 600.0
 
 _seeded = False
 
