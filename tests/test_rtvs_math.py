@@ -250,11 +250,10 @@ def test_settling_and_divergence_status():
 
     reference, stall = np.nan, 0
     stalls = []
-    for error in (900, 450, 420, 350, 340, 520, 1400, 330, 320):
+    for error in (900, 450, 420, 350, 340, 520, 330):
         reference, stall = settle_update(error, reference, stall)
         stalls.append(stall)
-    # from the first crossing on, 10% gains reset it; steps above the threshold hold it
-    assert stalls == [0, 0, 1, 0, 1, 1, 1, 2, 3]
+    assert stalls == [0, 0, 1, 0, 1, 2, 3]  # from the first crossing on, 10% gains reset it
     assert run_status(330, 9e3, 50, 100, stall=3, settle_steps=5) == ServoStatus.RUNNING
     assert run_status(330, 9e3, 50, 100, stall=5, settle_steps=5) == ServoStatus.CONVERGED
     assert run_status(330, 9e3, 50, 100) == ServoStatus.CONVERGED  # the thesis: first crossing

@@ -52,17 +52,13 @@ def photometric_error(image: np.ndarray, goal: np.ndarray) -> float:
 def settle_update(error: float, reference: float, stall: int, gain: float = SETTLE_GAIN,
                   threshold: float = CONVERGED) -> tuple[float, int]:
     """(reference, stall) after ``error``: from the first error below ``threshold`` on, the
-    error at the latest improvement by ``gain`` (a fraction) and the steps below ``threshold``
-    since it. A step above the threshold holds the count: a run whose error rises again after
-    its first crossing has not settled, and it needs as many settled steps once it is back as
-    one that never left; before the first crossing, (nan, 0)."""
+    error at the latest improvement by ``gain`` (a fraction) and the steps since it (the count
+    goes on while noise lifts the error above the threshold again); before it, (nan, 0)."""
     started = np.isfinite(reference)
     if not started and error >= threshold:
         return float("nan"), 0
     if not started or error < (1.0 - gain) * reference:
         return float(error), 0
-    if not error < threshold:  # (nan: no measurement, which settles nothing either)
-        return float(reference), stall
     return float(reference), stall + 1
 
 
