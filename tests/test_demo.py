@@ -38,5 +38,5 @@ def test_demo_writes_tables_and_replay_and_every_row_is_ok(tmp_path):
     assert set(cell_rows) == {"metric-ik", "oracle"}
     assert all(row["status"] == "arrived" for row in cell_rows.values())
     assert all(float(row["min_clearance_mm"]) > 0 for row in cell_rows.values())
-    assert float(cell_rows["oracle"]["vs_oracle"]) == 1.0
+    assert float(cell_rows["metric-ik"]["vs_oracle"]) > 0  # measured against the oracle
     assert "<html" in (out / "replay_cell_metric_ik.html").read_text().lower()

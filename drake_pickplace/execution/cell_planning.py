@@ -291,8 +291,11 @@ class CellPlanner:
             if best is not None and np.linalg.norm(q_top - q) + down >= best[0]:
                 continue
             path = self._shortest_path(q, q_top)
-            if path is not None and (best is None or path_arc_length([path]) + down < best[0]):
-                best = (path_arc_length([path]) + down, path, q_top, line)
+            if path is None:
+                continue
+            cost = path_arc_length([path]) + down
+            if best is None or cost < best[0]:
+                best = (cost, path, q_top, line)
         if best is None:
             raise CellPlanError(len(segments), target, "the joint planner found no "
                                 "collision-free path to any approach")
@@ -314,9 +317,9 @@ class CellPlanner:
                                self.model.edge_free, seed=self.settings.seed)
         if path is None:
             return None
-        path, _ = self._shortest.shorten(path)
-        return np.vstack([joint_line(a, b)[:-1] for a, b in zip(path[:-1], path[1:])]
-                         + [path[-1:]])
+        if len(path) > 2:  # (a straight line is already the shortest)
+            path, _ = self._shortest.shorten(path)
+        return discretised(path)
 
     def _transit(self, q: np.ndarray, flange: np.ndarray, target: str, placed: frozenset,
                  held: int | None, segments: list[Segment],
@@ -414,10 +417,7 @@ class CellPlanner:
             return None
         path = ompl_plan(OMPL_PLANNERS[self.executor], q, goals, robot.position_lower,
                          robot.position_upper, self.model.collision_free)
-        if path is None:
-            return None
-        return np.vstack([joint_line(a, b)[:-1] for a, b in zip(path[:-1], path[1:])]
-                         + [path[-1:]])
+        return None if path is None else discretised(path)
 
     def _planned_path(self, q: np.ndarray, goals) -> np.ndarray | None:
         """The joint planner's path from ``q`` to the first of ``goals`` it connects, its
@@ -429,8 +429,7 @@ class CellPlanner:
             path = rrt_connect(q, goal, robot.position_lower, robot.position_upper,
                                self.model.edge_free, seed=self.settings.seed)
             if path is not None:
-                return np.vstack([joint_line(a, b)[:-1] for a, b in zip(path[:-1], path[1:])]
-                                 + [path[-1:]])
+                return discretised(path)
         return None
 
     def _add(self, segments: list[Segment], segment: Segment) -> None:
@@ -478,6 +477,13 @@ class CellPlanner:
                      "segments": [_describe(s) for s in segments],
                      "retiming": {"retried_legs": retried}, "versions": package_versions()})
         return Plan(q_all, t_all, np.array(targets), np.array(index), list(order), arc, meta)
+
+
+def discretised(path: np.ndarray) -> np.ndarray:
+    """The piecewise-linear joint path ``path`` with its straight pieces sampled as
+    :func:`~drake_pickplace.execution.legs.joint_line` samples a line."""
+    return np.vstack([joint_line(a, b)[:-1] for a, b in zip(path[:-1], path[1:])]
+                     + [path[-1:]])
 
 
 def _describe(segment: Segment) -> dict:

@@ -33,8 +33,9 @@ OMPL_PLANNER = "ompl-rrtconnect"
 OMPL_OPTIMAL_PLANNER = "ompl-aorrtc"
 OMPL_PLANNERS = {OMPL_PLANNER: "rrtconnect", OMPL_OPTIMAL_PLANNER: "aorrtc"}
 PLANNERS = (JOINT_PLANNER, *OMPL_PLANNERS)
-#: The whole-sequence lower bound the executors' arc lengths are measured against; in a cell,
-#: collision-aware (:mod:`~drake_pickplace.execution.cell_planning`).
+#: The reference the executors' arc lengths are measured against: the whole-sequence program
+#: in free space; in a cell, the shortest collision-free transits it finds, one at a time
+#: (:mod:`~drake_pickplace.execution.cell_planning`).
 ORACLE = "oracle"
 #: What a cell plan can run: every executor and the planning baselines.
 CELL_EXECUTORS = (*EXECUTORS, *PLANNERS)

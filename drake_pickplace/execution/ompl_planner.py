@@ -48,16 +48,6 @@ def _ompl():
     return ob, og
 
 
-def ompl_rrt_connect(q_start: np.ndarray, goals: Sequence[np.ndarray], lower: np.ndarray,
-                     upper: np.ndarray, collision_free: Callable[[np.ndarray], bool],
-                     resolution: float = 0.01, max_checks: int = MAX_CHECKS
-                     ) -> np.ndarray | None:
-    """A collision-free path (K, n) from ``q_start`` to one of ``goals`` by OMPL's
-    RRT-Connect, simplified; None where the budget ends first."""
-    return ompl_plan("rrtconnect", q_start, goals, lower, upper, collision_free, resolution,
-                     max_checks)
-
-
 def ompl_plan(planner: str, q_start: np.ndarray, goals: Sequence[np.ndarray],
               lower: np.ndarray, upper: np.ndarray,
               collision_free: Callable[[np.ndarray], bool], resolution: float = 0.01,
