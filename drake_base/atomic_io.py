@@ -31,7 +31,7 @@ def atomic_path(path: str | os.PathLike, suffix: str = ""):
             os.unlink(tmp)
 
 
-def save_npz(path: str | os.PathLike, compressed: bool = True, **arrays) -> None:
+def save_npz(path: str | os.PathLike, /, compressed: bool = True, **arrays) -> None:
     """``np.savez(_compressed)`` that never leaves a partial file behind."""
     writer: Callable = np.savez_compressed if compressed else np.savez
     with atomic_path(path, suffix=".npz") as tmp:

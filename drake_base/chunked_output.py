@@ -84,6 +84,11 @@ class ChunkedOutput:
     def desc(self) -> str:
         return f"{getattr(self.config, 'robot', '')} chunks".strip()
 
+    @classmethod
+    def for_config(cls, config, out: str | os.PathLike) -> ChunkedOutput:
+        """The writer of ``config`` (this class; a subclass may pick one by the settings)."""
+        return cls(config, out)
+
     def __init__(self, config, out: str | os.PathLike):
         config.validate()
         self.config = config

@@ -127,6 +127,12 @@ class CellCollisionModel:
                 RigidTransform(self._X_HT))
         self.held, self.placed, self.absent = held, placed, absent
 
+    def set_fixed_only(self) -> None:
+        """No object anywhere: the table and the obstacles alone (the state a cell's
+        ground-truth arc lengths are computed in)."""
+        self.checker.RemoveAllAddedCollisionShapes()
+        self.held, self.placed, self.absent = None, frozenset(), None
+
     def collision_free(self, q) -> bool:
         return bool(self.checker.CheckConfigCollisionFree(self.full(q)))
 

@@ -81,7 +81,7 @@ def _cmd_make_cells(args: argparse.Namespace) -> int:
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
     """``dataset`` and ``cost-to-go-dataset`` (``args.writer``: the ChunkedOutput class)."""
-    writer = args.writer(from_args(args.writer.config_type, args), args.out)  # validates
+    writer = args.writer.for_config(from_args(args.writer.config_type, args), args.out)
     path = writer.run(workers=args.workers, engine=args.engine, scheduler=args.scheduler)
     print(*writer.summary(), sep="\n")
     print(f"wrote {path}")

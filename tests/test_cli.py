@@ -116,9 +116,11 @@ def test_flags_default_to_the_dataclass(argv, config_type):
     module, name = config_type.split(":")
     cls = getattr(importlib.import_module(module), name)
     required = {"robot": "panda", "pairs": 3}
-    expected = cls(**{f.name: required[f.name] for f in dataclasses.fields(cls)
-                      if f.default is dataclasses.MISSING
-                      and f.default_factory is dataclasses.MISSING})
+    given = {f.name: required[f.name] for f in dataclasses.fields(cls)
+             if f.name in required and f"--{f.name}" in argv}
+    assert all(f.name in given for f in dataclasses.fields(cls)
+               if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING)
+    expected = cls(**given)
     assert from_args(cls, _parse(argv)) == expected
     parser = dict(_subcommands(importlib.import_module("drake_pickplace.cli").build_parser()))
     flags = parser[argv[0]]._option_string_actions

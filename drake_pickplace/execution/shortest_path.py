@@ -29,6 +29,11 @@ REPAIR_ITERATIONS = 500
 MAJOR_ITERATIONS = 200
 #: How far beyond MARGIN the distance constraint looks (m).
 INFLUENCE_OFFSET = 0.05
+#: The clearance (m) free end configurations keep beyond the checker's padding.
+END_MARGIN = 0.001
+#: Free ends: the tool centre point within this of its position (m), the hand's axis within
+#: this of straight down (rad); the checks after solving allow ten times as much.
+END_TOLERANCE = (1e-4, 1e-3)
 
 
 def resample(path: np.ndarray, count: int) -> np.ndarray:
@@ -42,6 +47,42 @@ def resample(path: np.ndarray, count: int) -> np.ndarray:
     return np.column_stack([np.interp(s, arc, path[:, j]) for j in range(path.shape[1])])
 
 
+class HandDownEnds:
+    """The constraints that free end configurations of a path keep: ``robot``'s tool centre
+    point at ``x_start`` / ``x_goal`` (m, world), its z axis pointing down, any yaw."""
+
+    def __init__(self, robot, x_start, x_goal):
+        self.robot = robot
+        self.x_start, self.x_goal = np.asarray(x_start, float), np.asarray(x_goal, float)
+        self._context = robot.plant.CreateDefaultContext()
+
+    def constrain(self, prog, q, x: np.ndarray) -> None:
+        """Adds to ``prog`` the TCP at ``x`` with the hand down, on the variables ``q``."""
+        from pydrake.multibody.inverse_kinematics import (
+            AngleBetweenVectorsConstraint,
+            PositionConstraint,
+        )
+
+        robot, plant = self.robot, self.robot.plant
+        X_ET = robot.X_ET
+        tol_p, tol_r = END_TOLERANCE
+        frame = robot.end_effector_frame()
+        prog.AddConstraint(PositionConstraint(plant, plant.world_frame(), x - tol_p, x + tol_p,
+                                              frame, X_ET[:3, 3], self._context), q)
+        prog.AddConstraint(AngleBetweenVectorsConstraint(
+            plant, plant.world_frame(), np.array([0.0, 0.0, -1.0]), frame, X_ET[:3, 2], 0.0,
+            tol_r, self._context), q)
+
+    def reaches(self, q: np.ndarray, x: np.ndarray) -> bool:
+        """Whether ``q`` puts the TCP at ``x`` with the hand down (10x the tolerances)."""
+        from drake_pickplace.ik.grasps import tcp_pose
+
+        X = tcp_pose(self.robot, q)
+        tol_p, tol_r = END_TOLERANCE
+        down = float(np.arccos(np.clip(-X[2, 2], -1.0, 1.0)))
+        return bool(np.linalg.norm(X[:3, 3] - x) <= 10 * tol_p and down <= 10 * tol_r)
+
+
 class ShortestPathProgram:
     """Shortens collision-free joint paths in ``model`` (a
     :class:`~drake_pickplace.cell_collisions.CellCollisionModel`), in the model's current object
@@ -53,9 +94,13 @@ class ShortestPathProgram:
         self.model, self.waypoints, self.margin = model, waypoints, margin
         self._context = model.checker.MakeStandaloneModelContext()
 
-    def shorten(self, path: np.ndarray) -> tuple[np.ndarray, str]:
+    def shorten(self, path: np.ndarray, ends: HandDownEnds | None = None
+                ) -> tuple[np.ndarray, str]:
         """(the shortened path, what happened: ``shortened``, ``straight`` where the straight
-        line is free, or why the given path was kept)."""
+        line is free, or why the given path was kept). With ``ends`` the path's end
+        configurations are free too, each on its tool centre point position with the hand
+        pointing down (``path`` starts and ends there): the shortest path between any grasp
+        configurations at the two positions, near the given ones."""
         from pydrake.multibody.inverse_kinematics import MinimumDistanceLowerBoundConstraint
         from pydrake.solvers import MathematicalProgram, SnoptSolver, SolverOptions
         from pydrake.symbolic import sqrt
@@ -63,14 +108,20 @@ class ShortestPathProgram:
         model = self.model
         path = np.atleast_2d(np.asarray(path, float))
         q_a, q_b = path[0], path[-1]
-        if model.edge_free(q_a, q_b):
+        if ends is None and model.edge_free(q_a, q_b):
             return np.array([q_a, q_b]), "straight"
         robot = model.robot
         init = resample(path, self.waypoints)
         n = init.shape[1]
         prog = MathematicalProgram()
         inner = prog.NewContinuousVariables(self.waypoints - 2, n, "q")
-        fingers = model.full(q_a)[n:]
+        if ends is not None:
+            q_a, q_b = (prog.NewContinuousVariables(n, name) for name in ("q_start", "q_goal"))
+            for q_end, x, guess in ((q_a, ends.x_start, path[0]), (q_b, ends.x_goal, path[-1])):
+                prog.AddBoundingBoxConstraint(robot.position_lower, robot.position_upper, q_end)
+                ends.constrain(prog, q_end, x)
+                prog.SetInitialGuess(q_end, guess)
+        fingers = model.full(path[0])[n:]
         f = prog.NewContinuousVariables(len(fingers), "fingers")
         if len(fingers):
             prog.AddBoundingBoxConstraint(fingers, fingers, f)
@@ -79,6 +130,11 @@ class ShortestPathProgram:
         for k in range(len(inner)):
             prog.AddBoundingBoxConstraint(robot.position_lower, robot.position_upper, inner[k])
             prog.AddConstraint(distance, np.r_[inner[k], f])
+        if ends is not None:  # the ends themselves keep the checker's padding
+            end_distance = MinimumDistanceLowerBoundConstraint(
+                model.checker, END_MARGIN, self._context, None, INFLUENCE_OFFSET)
+            for q_end in (q_a, q_b):
+                prog.AddConstraint(end_distance, np.r_[q_end, f])
         eps = 1e-8  # smooths the norm at zero
         points = [q_a, *inner, q_b]
         # Symbolic object arrays trip numpy's floating-point flags without any float being wrong.
@@ -94,7 +150,12 @@ class ShortestPathProgram:
         result = SnoptSolver().Solve(prog, None, options)
         # SNOPT often stops short of its optimality test on the nonsmooth distance constraint
         # (a point it cannot improve): its point counts where the checks below pass.
-        best = np.vstack([q_a, result.GetSolution(inner), q_b])
+        best = np.vstack([result.GetSolution(q_a) if ends is not None else q_a,
+                          result.GetSolution(inner),
+                          result.GetSolution(q_b) if ends is not None else q_b])
+        if ends is not None and not (ends.reaches(best[0], ends.x_start)
+                                     and ends.reaches(best[-1], ends.x_goal)):
+            return path, "kept: the shortened path's ends leave their positions"
         if not robot.within_limits(best):
             return path, "kept: the shortened path leaves the limits"
         if path_length(best) >= path_length(path):

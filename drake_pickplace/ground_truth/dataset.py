@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -40,8 +40,10 @@ ARRAYS = ("x_start", "x_goal", "q_start", "q_goal", "arc_length", "success", "st
 class DatasetConfig:
     """The settings of an arc-length dataset (the ``dataset`` command's flags)."""
 
-    robot: str = option(help="a robot from models/robots.yaml", choices=known_robots)
-    pairs: int = option(help="number of start-goal pairs to solve", type=positive_int)
+    robot: str = option("", help="a robot from models/robots.yaml (with --cell: the cell's)",
+                        choices=known_robots)
+    pairs: int = option(1, help="number of start-goal pairs to solve", type=positive_int,
+                        cli_required=True)
     box: str = option("seed", help="task-space box the end points are drawn from",
                       choices=lambda: list(BOXES))
     starts: int = option(4, help="solver starts per pair", type=positive_int)
@@ -50,9 +52,18 @@ class DatasetConfig:
     solver: str = option("snopt", help="nonlinear solver", choices=SOLVERS)
     seed: int = option(0, help="seed of the sampled points and starts")
     chunk_size: int = option(50, help="pairs per resumable unit of work", type=positive_int)
+    cell: str | None = option(None, help="a work cell (a shipped cell's name or a YAML file): "
+                                         "collision-free arc lengths between hand-down tool "
+                                         "centre point positions in its free space, each with "
+                                         "its path (--starts: IK branches per end and "
+                                         "shortened starts)", metavar="CELL")
 
     def validate(self) -> None:
-        if self.robot not in known_robots():
+        if self.cell is not None:
+            self._validate_cell()
+        elif not self.robot:
+            raise ValueError("--robot is required (or --cell, whose robot is used)")
+        if self.robot and self.robot not in known_robots():
             raise ValueError(f"unknown robot {self.robot!r}; known robots: "
                              f"{', '.join(known_robots())}")
         if self.box not in BOXES:
@@ -62,6 +73,20 @@ class DatasetConfig:
         for name in ("pairs", "starts", "ik_seeds", "chunk_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+
+    def _validate_cell(self) -> None:
+        from drake_pickplace.cells import load_cell
+
+        cell = load_cell(self.cell)  # names the file and key of a bad cell
+        if self.robot and self.robot != cell.robot:
+            raise ValueError(f"--robot {self.robot} differs from cell {self.cell!r}'s robot "
+                             f"{cell.robot}; leave --robot out with --cell")
+        if self.box != "seed":
+            raise ValueError(f"--box {self.box} does not apply with --cell: the cell's points "
+                             "come from the box around its grasps")
+        if self.solver != "snopt":
+            raise ValueError(f"--solver {self.solver} does not apply with --cell: its programs "
+                             "run on SNOPT")
 
     @property
     def num_chunks(self) -> int:
@@ -128,7 +153,20 @@ def _run_chunk(config: DatasetConfig, chunk: int, path: str) -> int:
 
 
 class DatasetWriter(ChunkedOutput):
-    """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``."""
+    """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``
+    (:meth:`for_config`: a cell's dataset where ``config.cell`` is set)."""
+
+    @classmethod
+    def for_config(cls, config: DatasetConfig, out) -> DatasetWriter:
+        """The writer of ``config``: this one, or a cell's
+        (:class:`~drake_pickplace.ground_truth.cell_dataset.CellDatasetWriter`)."""
+        if config.cell is None:
+            return cls(config, out)
+        from drake_pickplace.cells import load_cell
+        from drake_pickplace.ground_truth.cell_dataset import CellDatasetWriter
+
+        config.validate()  # before the cell is read for its robot
+        return CellDatasetWriter(replace(config, robot=load_cell(config.cell).robot), out)
 
     config: DatasetConfig
     #: the settings' dataclass (the command line builds it from its flags)

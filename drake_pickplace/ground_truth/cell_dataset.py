@@ -1,0 +1,397 @@
+"""Collision-free arc-length ground truth in a work cell: for pairs of tool centre point positions
+in the cell's free space, the shortest collision-free joint path between any grasp configuration
+(the hand pointing down, any yaw) at one and any at the other.
+
+Per pair (:meth:`CellArcLengthSolver.solve_pair`):
+
+1. **Branches**: up to ``starts`` collision-free hand-down IK solutions at each end, at least
+   :data:`BRANCH_SEPARATION` apart (Drake ``InverseKinematics`` from the nominal configuration
+   and random ones); an end with none is unreachable and is drawn again.
+2. For every pair of branches, the **obstacle-free** pair program (min ||q_a - q_b||^2 with both
+   ends on their positions, hand down; SNOPT); where its straight line is collision-free it is
+   the path (no collision-free path is shorter near it). Otherwise a collision-free path
+   between the branches (the straight line where free, else the project's seeded RRT-Connect,
+   shortcut: OMPL draws from one process-wide generator, which would tie a pair's result to the
+   pairs solved before it in its process) is **shortened** by one SNOPT program over its knots
+   under Drake's ``MinimumDistanceLowerBoundConstraint``, its ends free on their positions
+   (:class:`~drake_pickplace.execution.shortest_path.ShortestPathProgram`), then shortcut. The
+   starts go shortest obstacle-free length first (it bounds the collision-free length near the
+   start), while they can still beat the best path, at most ``starts`` of them shortened; where
+   SNOPT stops short with the ends free (an end off its position), the ends stay fixed.
+3. The shortest path that passes the checks is kept: its ends within 1 mm of the positions with
+   the hand down, inside the limits, at most :data:`PATH_KNOTS` knots, and collision-free by the
+   cell model's audit (Drake signed distance every 0.01 rad per joint at most). ``arc_length`` is
+   its length, ``free_arc_length`` the obstacle-free pair program's best (the same problem
+   without the cell).
+
+The cell's objects are left out (the table and the obstacles alone): they move during a task.
+Points are drawn from :func:`cell_box`, the box around the cell's grasps and approaches.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_base.paths import path_length
+from drake_pickplace.cells import Cell
+from drake_pickplace.ground_truth.dataset import DatasetWriter
+from drake_pickplace.tasks import TaskBox
+
+#: Knots of each stored path (a shorter path is padded by repeating its last knot).
+PATH_KNOTS = 32
+#: Branches of one end are at least this far apart in joint space (rad, Euclidean).
+BRANCH_SEPARATION = 0.5
+#: How far the box of :func:`cell_box` extends beyond the cell's grasps and approaches (m).
+CELL_BOX_MARGIN = 0.15
+#: The checks of a stored path's ends: TCP position (m), hand axis from straight down (rad).
+END_CHECK = (1e-3, 1e-2)
+
+
+def cell_box(cell: Cell, height: float | None = None) -> TaskBox:
+    """The box a cell's dataset draws its TCP positions from: around its grasps (the objects'
+    centres at the picks and places) and the approach tops ``height`` above them (default
+    :data:`~drake_pickplace.ik.grasps.APPROACH_HEIGHT`), grown by :data:`CELL_BOX_MARGIN`
+    sideways and upwards, no lower than the lowest grasp."""
+    from drake_pickplace.ik.grasps import APPROACH_HEIGHT
+
+    height = APPROACH_HEIGHT if height is None else height
+    grasps = np.vstack([cell.picks, cell.places])
+    lower = grasps.min(axis=0) - [CELL_BOX_MARGIN, CELL_BOX_MARGIN, 0.0]
+    upper = grasps.max(axis=0) + [CELL_BOX_MARGIN, CELL_BOX_MARGIN, height + CELL_BOX_MARGIN]
+    return TaskBox(f"cell {cell.name}", tuple(map(float, lower)), tuple(map(float, upper)))
+
+
+@dataclass(frozen=True)
+class CellPairResult:
+    """One pair's result; ``path`` (K, n) from ``q_start`` to ``q_goal`` (NaN where unsolved)."""
+
+    q_start: np.ndarray
+    q_goal: np.ndarray
+    path: np.ndarray
+    arc_length: float
+    free_arc_length: float
+    success: bool
+    status: str
+    unreachable: tuple[bool, bool] = (False, False)
+
+    @property
+    def reachable(self) -> bool:
+        return not any(self.unreachable)
+
+
+class CellArcLengthSolver:
+    """Collision-free arc lengths in ``cell`` (see the module's docstring); its programs, its
+    collision model and its IK program are built once and reused for every pair."""
+
+    def __init__(self, cell: Cell, starts: int = 4, ik_seeds: int = 128, seed: int = 0,
+                 knots: int = PATH_KNOTS):
+        from pydrake.multibody.inverse_kinematics import InverseKinematics
+        from pydrake.solvers import SnoptSolver
+
+        from drake_base.robots import get_robot
+        from drake_pickplace.cell_collisions import CellCollisionModel
+        from drake_pickplace.execution.shortest_path import END_TOLERANCE, ShortestPathProgram
+
+        if starts < 1 or ik_seeds < 1 or knots < 2:
+            raise ValueError(f"starts and ik_seeds must be at least 1 and knots at least 2, got "
+                             f"{starts}, {ik_seeds} and {knots}")
+        self.cell, self.starts, self.ik_seeds, self.knots = cell, starts, ik_seeds, knots
+        self.robot = robot = get_robot(cell.robot)
+        self.model = CellCollisionModel(cell)
+        self.model.set_fixed_only()
+        self.shortest = ShortestPathProgram(self.model)
+        self._rng = np.random.default_rng(seed)
+        plant, frame, X_ET = robot.plant, robot.end_effector_frame(), robot.X_ET
+        tol_p, tol_r = END_TOLERANCE
+        self._ik = InverseKinematics(plant, with_joint_limits=True)
+        self._position = self._ik.AddPositionConstraint(
+            frame, X_ET[:3, 3], plant.world_frame(), np.zeros(3), np.zeros(3))
+        self._ik.AddAngleBetweenVectorsConstraint(
+            plant.world_frame(), np.array([0.0, 0.0, -1.0]), frame, X_ET[:3, 2], 0.0, tol_r)
+        self._tol_p = tol_p
+        self._solver = SnoptSolver()
+
+    def reseed(self, seed) -> None:
+        """Restarts the random IK seeds from ``seed`` (results independent of call order)."""
+        self._rng = np.random.default_rng(seed)
+
+    # --- the ends ---------------------------------------------------------------------------
+    def branches(self, x: np.ndarray) -> np.ndarray:
+        """Up to ``starts`` collision-free hand-down configurations (K, n) with the TCP at
+        ``x``, :data:`BRANCH_SEPARATION` apart: IK from the nominal configuration, then from
+        random ones, ``ik_seeds`` in all."""
+        robot = self.robot
+        x = np.asarray(x, float)
+        self._position.evaluator().set_bounds(x - self._tol_p, x + self._tol_p)
+        seeds = np.concatenate([robot.nominal_q[None],
+                                robot.random_configurations(self.ik_seeds - 1, self._rng)])
+        found: list[np.ndarray] = []
+        for q0 in seeds:
+            result = self._solver.Solve(self._ik.prog(), q0, None)
+            if not result.is_success():
+                continue
+            q = np.clip(result.GetSolution(self._ik.q()), robot.position_lower,
+                        robot.position_upper)
+            if (all(np.linalg.norm(q - f) >= BRANCH_SEPARATION for f in found)
+                    and self._at(q, x) and self.model.collision_free(q)):
+                found.append(q)
+                if len(found) == self.starts:
+                    break
+        return np.array(found).reshape(-1, robot.num_positions)
+
+    def _at(self, q: np.ndarray, x: np.ndarray) -> bool:
+        from drake_pickplace.ik.grasps import tcp_pose
+
+        X = tcp_pose(self.robot, q)
+        down = float(np.arccos(np.clip(-X[2, 2], -1.0, 1.0)))
+        return bool(np.linalg.norm(X[:3, 3] - x) <= END_CHECK[0] and down <= END_CHECK[1])
+
+    # --- one pair ---------------------------------------------------------------------------
+    def solve_pair(self, x_start, x_goal) -> CellPairResult:
+        """The shortest collision-free joint path found between hand-down grasp configurations
+        at ``x_start`` and ``x_goal`` (see the module's docstring)."""
+        from drake_pickplace.execution.shortest_path import HandDownEnds
+        from drake_pickplace.ik.joint_space import nearest_equivalent
+
+        robot = self.robot
+        x_start, x_goal = np.asarray(x_start, float), np.asarray(x_goal, float)
+        sa, sb = self.branches(x_start), self.branches(x_goal)
+        if len(sa) == 0 or len(sb) == 0:
+            return self._failed(np.nan, "Unreachable" + "Start" * (len(sa) == 0)
+                                + "Goal" * (len(sb) == 0), (len(sa) == 0, len(sb) == 0))
+        # revolute joints are 2 pi periodic: each goal branch as near each start branch as the
+        # limits allow (the same pose, so as collision-free)
+        sb_near = nearest_equivalent(sb[None, :, :], sa[:, None, :], robot.position_lower,
+                                     robot.position_upper)
+        distance = np.linalg.norm(sa[:, None, :] - sb_near, axis=2)
+        order = np.argsort(distance, axis=None)
+        ends, starts = HandDownEnds(robot, x_start, x_goal), []
+        for a, b in (np.unravel_index(k, distance.shape) for k in order):
+            starts.append((ends, sa[a], sb_near[a, b], self._pair_program(ends, sa[a],
+                                                                           sb_near[a, b])))
+        lengths = [np.inf if q is None else float(np.linalg.norm(q[1] - q[0]))
+                   for *_, q in starts]
+        free = min(lengths)
+        best: tuple[float, np.ndarray, str] | None = None
+        status = "NoPathFound"
+        # the obstacle-free length from a start bounds the collision-free one near it: the
+        # starts in its order, each only while it can still beat the best path, and at most
+        # ``starts`` of them shortened
+        shortened = 0
+        for k in np.argsort(lengths, kind="stable"):
+            if (best is not None and lengths[k] >= best[0]) or shortened == self.starts:
+                break
+            path, status_k = self._solve_from(*starts[k])
+            shortened += status_k != "straight"
+            if path is None:
+                status = status_k
+                continue
+            length = path_length(path)
+            if best is None or length < best[0]:
+                best = (length, path, status_k)
+        if best is None:
+            return self._failed(free, status)
+        length, path, status = best
+        padded = np.vstack([path, np.repeat(path[-1:], self.knots - len(path), axis=0)])
+        return CellPairResult(path[0], path[-1], padded, float(length), float(free), True, status)
+
+    def _failed(self, free: float, status: str, unreachable=(False, False)) -> CellPairResult:
+        n = self.robot.num_positions
+        return CellPairResult(np.full(n, np.nan), np.full(n, np.nan),
+                              np.full((self.knots, n), np.nan), np.nan, float(free), False,
+                              status, tuple(bool(u) for u in unreachable))
+
+    def _solve_from(self, ends, q_a: np.ndarray, q_b: np.ndarray, free_q
+                    ) -> tuple[np.ndarray | None, str]:
+        """(a checked path between ``ends`` from the branches ``q_a``, ``q_b`` or None, what
+        happened); ``free_q``: the obstacle-free pair program's ends from them, or None."""
+        from drake_pickplace.execution.joint_planner import rrt_connect
+
+        robot, model = self.robot, self.model
+        x_start, x_goal = ends.x_start, ends.x_goal
+        if free_q is not None and self._check(np.array(free_q), x_start, x_goal):
+            return np.array(free_q), "straight"
+        if model.edge_free(q_a, q_b):
+            path = np.array([q_a, q_b])
+        else:
+            path = rrt_connect(q_a, q_b, robot.position_lower, robot.position_upper,
+                               model.edge_free, seed=int(self._rng.integers(2**31)))
+            if path is None:
+                return None, "NoPathFound"
+            path = shortcut(path, model.edge_free)
+        shortened, how = self.shortest.shorten(path, ends)
+        if how.startswith("kept"):  # SNOPT stopped short with the ends free: fixed ends
+            shortened, fixed = self.shortest.shorten(path)
+            how = f"{fixed} (ends fixed; free ends {how})"
+        path = shortened
+        path = shortcut(path, model.edge_free)
+        if len(path) > self.knots:
+            return None, f"TooManyKnots({len(path)})"
+        if not self._check(path, x_start, x_goal):
+            return None, "CheckFailed"
+        return path, how
+
+    def _pair_program(self, ends, q_a: np.ndarray, q_b: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray] | None:
+        """min ||q_a - q_b||^2 with both ends hand down on their positions, obstacles ignored;
+        None where SNOPT fails."""
+        from pydrake.solvers import MathematicalProgram
+
+        robot, n = self.robot, self.robot.num_positions
+        prog = MathematicalProgram()
+        qa, qb = prog.NewContinuousVariables(n, "qa"), prog.NewContinuousVariables(n, "qb")
+        for q, x in ((qa, ends.x_start), (qb, ends.x_goal)):
+            prog.AddBoundingBoxConstraint(robot.position_lower, robot.position_upper, q)
+            ends.constrain(prog, q, x)
+        prog.AddQuadraticCost(2 * np.block([[np.eye(n), -np.eye(n)], [-np.eye(n), np.eye(n)]]),
+                              np.zeros(2 * n), np.r_[qa, qb], is_convex=True)
+        result = self._solver.Solve(prog, np.r_[q_a, q_b], None)
+        if not result.is_success():
+            return None
+        return result.GetSolution(qa), result.GetSolution(qb)
+
+    def _check(self, path: np.ndarray, x_start, x_goal) -> bool:
+        """The stored path's checks: its ends, the limits, the audit."""
+        return bool(self._at(path[0], x_start) and self._at(path[-1], x_goal)
+                    and self.robot.within_limits(path) and self.model.audit(path).collision_free)
+
+
+def shortcut(path: np.ndarray, edge_free) -> np.ndarray:
+    """``path`` with knots dropped greedily: from each knot on, straight to the farthest later
+    one that ``edge_free`` connects (never longer, the ends kept)."""
+    path = np.atleast_2d(path)
+    out, i = [path[0]], 0
+    while i < len(path) - 1:
+        j = len(path) - 1
+        while j > i + 1 and not edge_free(path[i], path[j]):
+            j -= 1
+        out.append(path[j])
+        i = j
+    return np.array(out)
+
+
+# --- the dataset ------------------------------------------------------------------------------
+#: The arrays of a cell's dataset: those of the obstacle-free one, each pair's path and its
+#: obstacle-free arc length.
+CELL_ARRAYS = ("x_start", "x_goal", "q_start", "q_goal", "arc_length", "success", "status",
+               "path", "free_arc_length")
+
+
+def _cell_solver(config, chunk: int) -> CellArcLengthSolver:
+    from drake_pickplace.cache import CACHE
+    from drake_pickplace.cells import load_cell
+
+    key = (config.cell, config.starts, config.ik_seeds)
+    solver = CACHE.get("cell_arc_length_solvers", key, lambda: CellArcLengthSolver(
+        load_cell(config.cell), config.starts, config.ik_seeds))
+    solver.reseed([config.seed, chunk, 1])
+    return solver
+
+
+def generate_cell_chunk(config, chunk: int) -> dict[str, np.ndarray]:
+    """Solves chunk ``chunk`` of a cell's dataset (a
+    :class:`~drake_pickplace.ground_truth.dataset.DatasetConfig` with ``cell``): its pairs of
+    reachable points, with unreachable draws counted and the solving time (ms)."""
+    import time
+
+    solver = _cell_solver(config, chunk)
+    box = cell_box(solver.cell)
+    rng = np.random.default_rng([config.seed, chunk, 0])
+    n = solver.robot.num_positions
+    rows: dict[str, list] = {name: [] for name in CELL_ARRAYS}
+    unreachable = sampled = 0
+    start = time.perf_counter()
+    while len(rows["x_start"]) < config.chunk_pairs(chunk):
+        x_i, x_j = box.sample(2, rng)
+        sampled += 2
+        result = solver.solve_pair(x_i, x_j)
+        if not result.reachable:
+            unreachable += sum(result.unreachable)
+            continue
+        for name, value in (("x_start", x_i), ("x_goal", x_j), ("q_start", result.q_start),
+                            ("q_goal", result.q_goal), ("arc_length", result.arc_length),
+                            ("success", result.success), ("status", result.status),
+                            ("path", result.path), ("free_arc_length", result.free_arc_length)):
+            rows[name].append(value)
+    out = {name: np.asarray(values) for name, values in rows.items()}
+    out["q_start"] = out["q_start"].reshape(-1, n)
+    out["q_goal"] = out["q_goal"].reshape(-1, n)
+    out["path"] = out["path"].reshape(-1, solver.knots, n)
+    out["status"] = out["status"].astype("U96")
+    out["sampled_points"] = np.array(sampled)
+    out["unreachable_points"] = np.array(unreachable)
+    out["solve_ms"] = np.array(int(round(1e3 * (time.perf_counter() - start))))
+    return out
+
+
+def _run_cell_chunk(config, chunk: int, file: str) -> int:
+    from drake_base.atomic_io import save_npz
+
+    save_npz(file, **generate_cell_chunk(config, chunk))
+    return config.chunk_pairs(chunk)
+
+
+def detour_summary(data: dict[str, np.ndarray]) -> dict:
+    """How far the collision-free arc lengths of the solved pairs lie above the obstacle-free
+    ones: the ratio's median, mean, 90th percentile and maximum, the share of pairs more than
+    1% above."""
+    ok = data["success"].astype(bool) & (data["free_arc_length"] > 0)
+    ratio = data["arc_length"][ok] / data["free_arc_length"][ok]
+    if not len(ratio):
+        return {"pairs": 0}
+    return {"pairs": int(len(ratio)), "median": float(np.median(ratio)),
+            "mean": float(np.mean(ratio)), "p90": float(np.percentile(ratio, 90)),
+            "max": float(ratio.max()), "share_above_1pct": float(np.mean(ratio > 1.01))}
+
+
+class CellDatasetWriter(DatasetWriter):
+    """A cell's dataset (``dataset --cell``): the chunks of :func:`generate_cell_chunk`, merged
+    with the cell, its box, the detours (:func:`detour_summary`) and the pairs solved per second
+    per core in the metadata."""
+
+    arrays = CELL_ARRAYS
+    counts = ("sampled_points", "unreachable_points", "solve_ms")
+
+    @property
+    def desc(self) -> str:
+        return f"{self.config.cell} collision-free arc lengths"
+
+    def chunk_job(self, chunk: int):
+        return _run_cell_chunk, (self.config, chunk, str(self.chunk_path(chunk)))
+
+    def describe(self, data: dict[str, np.ndarray], counts: dict[str, int]) -> dict:
+        from drake_pickplace.cells import load_cell
+
+        cell = load_cell(self.config.cell)
+        box = cell_box(cell)
+        pairs = len(data["success"])
+        return dict(formulation="shortest collision-free joint path between hand-down grasp "
+                                "configurations (ends free), SNOPT under "
+                                "MinimumDistanceLowerBoundConstraint",
+                    frame="tool centre point", cell=cell.name, cell_file=str(cell.path),
+                    box_bounds=[list(box.lower), list(box.upper)], path_knots=PATH_KNOTS,
+                    objects="left out: the table and the obstacles alone", **counts,
+                    solved_pairs=int(data["success"].sum()), detour=detour_summary(data),
+                    pairs_per_s_per_core=(pairs / (counts["solve_ms"] / 1e3)
+                                          if counts["solve_ms"] else None))
+
+    def summary(self) -> list[str]:
+        from drake_pickplace.ground_truth.dataset import load_dataset
+
+        data, meta = load_dataset(self.out)
+        ok = data["success"].astype(bool)
+        d = meta["detour"]
+        lines = [f"{meta['cell']} ({meta['robot']}): {len(ok)} pairs, {ok.sum()} solved "
+                 f"({100 * ok.mean():.1f}%); {meta['unreachable_points']} of "
+                 f"{meta['sampled_points']} sampled points had no collision-free hand-down "
+                 "configuration"]
+        if d["pairs"]:
+            lines.append(f"collision-free / obstacle-free arc length: median {d['median']:.3f}, "
+                         f"mean {d['mean']:.3f}, 90th percentile {d['p90']:.3f}, max "
+                         f"{d['max']:.2f}; {100 * d['share_above_1pct']:.0f}% of pairs more "
+                         "than 1% longer")
+        if meta.get("pairs_per_s_per_core"):
+            lines.append(f"{meta['pairs_per_s_per_core']:.3f} pairs/s per core")
+        return lines
