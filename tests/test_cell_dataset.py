@@ -17,33 +17,9 @@ objects:
 """
 
 
-def _check_paths(cell, data: dict) -> None:
-    """Every solved pair's stored path: collision-free by a fresh model's audit (every 0.01 rad
-    per joint), its ends at the pair's positions within 1 mm with the hand down, its length the
-    stored arc length, never shorter than the obstacle-free one."""
-    from drake_base.paths import path_length
-    from drake_pickplace.cell_collisions import CellCollisionModel
-    from drake_pickplace.ik.grasps import tcp_pose
-
-    model = CellCollisionModel(cell)
-    model.set_fixed_only()
-    for k in np.flatnonzero(data["success"]):
-        path = data["path"][k]
-        assert model.audit(path).collision_free, f"pair {k} collides"
-        assert model.robot.within_limits(path)
-        for q, x in ((path[0], data["x_start"][k]), (path[-1], data["x_goal"][k])):
-            X = tcp_pose(model.robot, q)
-            assert np.linalg.norm(X[:3, 3] - x) <= 1e-3
-            assert X[2, 2] <= -np.cos(1e-2)  # the hand's axis within 0.01 rad of down
-        np.testing.assert_allclose(path[0], data["q_start"][k])
-        np.testing.assert_allclose(path[-1], data["q_goal"][k])
-        assert path_length(path) == pytest.approx(data["arc_length"][k], rel=1e-9)
-        assert data["arc_length"][k] >= data["free_arc_length"][k] - 1e-6
-
-
 def test_the_shortest_path_over_a_wall_is_collision_free_and_longer_than_free_space(tmp_path):
     from drake_pickplace.cells import load_cell
-    from drake_pickplace.ground_truth.cell_dataset import CellArcLengthSolver
+    from drake_pickplace.ground_truth.cell_dataset import CellArcLengthSolver, check_paths
 
     path = tmp_path / "wall.yaml"
     path.write_text(WALL_CELL)
@@ -54,11 +30,17 @@ def test_the_shortest_path_over_a_wall_is_collision_free_and_longer_than_free_sp
     assert result.success, result.status
     # the free-space straight line sweeps the hand through the wall: the path goes over it
     assert result.arc_length > 1.5 * result.free_arc_length
+    assert result.path.shape == (solver.knots, 7)
     data = {name: np.asarray(value)[None] for name, value in (
         ("path", result.path), ("x_start", x_a), ("x_goal", x_b), ("q_start", result.q_start),
         ("q_goal", result.q_goal), ("arc_length", result.arc_length),
         ("free_arc_length", result.free_arc_length), ("success", result.success))}
-    _check_paths(cell, data)
+    assert check_paths(cell, data) == []
+    # the checks catch a path through the wall and a path that ends elsewhere
+    bad = dict(data, path=np.array([[result.q_start] * 16 + [result.q_goal] * 16]))
+    assert "collides" in check_paths(cell, bad)[0]
+    bad = dict(data, x_goal=(x_b + [0.0, 0.0, 0.01])[None])
+    assert "goal is off its position" in check_paths(cell, bad)[0]
     # inside the wall there is no hand-down configuration: the point counts as unreachable
     inside = solver.solve_pair([0.45, 0.0, 0.2], x_b)
     assert not inside.success and inside.unreachable == (True, False)
@@ -67,6 +49,7 @@ def test_the_shortest_path_over_a_wall_is_collision_free_and_longer_than_free_sp
 def test_dataset_command_writes_a_cells_paths(tmp_path):
     from drake_pickplace.cells import load_cell
     from drake_pickplace.cli import main
+    from drake_pickplace.ground_truth.cell_dataset import check_paths
     from drake_pickplace.ground_truth.dataset import load_dataset
 
     out = tmp_path / "posts.npz"
@@ -80,7 +63,9 @@ def test_dataset_command_writes_a_cells_paths(tmp_path):
     assert meta["pairs_per_s_per_core"] > 0
     box = np.array(meta["box_bounds"])
     assert np.all(data["x_start"] >= box[0]) and np.all(data["x_start"] <= box[1])
-    _check_paths(load_cell("panda_posts"), data)
+    assert check_paths(load_cell("panda_posts"), data) == []
+    assert np.all(data["arc_length"][data["success"]]
+                  >= data["free_arc_length"][data["success"]] - 1e-6)
     json.dumps(meta)  # the metadata stays plain JSON
 
 

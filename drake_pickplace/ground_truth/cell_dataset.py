@@ -371,7 +371,8 @@ class CellDatasetWriter(DatasetWriter):
                                 "configurations (ends free), SNOPT under "
                                 "MinimumDistanceLowerBoundConstraint",
                     frame="tool centre point", cell=cell.name, cell_file=str(cell.path),
-                    box_bounds=[list(box.lower), list(box.upper)], path_knots=PATH_KNOTS,
+                    box=box.name, box_bounds=[list(box.lower), list(box.upper)],
+                    path_knots=PATH_KNOTS,
                     objects="left out: the table and the obstacles alone", **counts,
                     solved_pairs=int(data["success"].sum()), detour=detour_summary(data),
                     pairs_per_s_per_core=(pairs / (counts["solve_ms"] / 1e3)
@@ -395,3 +396,37 @@ class CellDatasetWriter(DatasetWriter):
         if meta.get("pairs_per_s_per_core"):
             lines.append(f"{meta['pairs_per_s_per_core']:.3f} pairs/s per core")
         return lines
+
+
+def check_paths(cell: Cell, data: dict[str, np.ndarray]) -> list[str]:
+    """Checks each solved pair's stored path in a fresh collision model of ``cell``: audited
+    collision-free (every 0.01 rad per joint at most), inside the limits, its ends at the pair's
+    positions within 1 mm with the hand down and at ``q_start`` / ``q_goal``, its length the
+    stored ``arc_length``; one line per failed pair (empty: all pass)."""
+    from drake_pickplace.cell_collisions import CellCollisionModel
+    from drake_pickplace.ik.grasps import tcp_pose
+
+    model = CellCollisionModel(cell)
+    model.set_fixed_only()
+    failures = []
+    for k in np.flatnonzero(data["success"]):
+        path = data["path"][k]
+        why = []
+        if not model.audit(path).collision_free:
+            why.append("collides")
+        if not model.robot.within_limits(path):
+            why.append("leaves the joint limits")
+        for end, q, x in (("start", path[0], data["x_start"][k]),
+                          ("goal", path[-1], data["x_goal"][k])):
+            X = tcp_pose(model.robot, q)
+            if np.linalg.norm(X[:3, 3] - x) > END_CHECK[0] or X[2, 2] > -np.cos(END_CHECK[1]):
+                why.append(f"its {end} is off its position or the hand is not down")
+        if not (np.allclose(path[0], data["q_start"][k])
+                and np.allclose(path[-1], data["q_goal"][k])):
+            why.append("its ends are not q_start and q_goal")
+        if not np.isclose(path_length(path), data["arc_length"][k], rtol=1e-9):
+            why.append(f"its length {path_length(path):.6f} is not arc_length "
+                       f"{data['arc_length'][k]:.6f}")
+        if why:
+            failures.append(f"pair {k}: {', '.join(why)}")
+    return failures
