@@ -22,7 +22,8 @@ Per pair (:meth:`CellArcLengthSolver.solve_pair`):
    the hand down, inside the limits, at most :data:`PATH_KNOTS` knots, and collision-free by the
    cell model's audit (Drake signed distance every 0.01 rad per joint at most). ``arc_length`` is
    its length, ``free_arc_length`` the obstacle-free pair program's best (the same problem
-   without the cell).
+   without the cell; inf where it failed from every start). ``path`` (N, K, n) holds each
+   pair's knots, padded by repeating the last (NaN where the pair is unsolved).
 
 The cell's objects are left out (the table and the obstacles alone): they move during a task.
 Points are drawn from :func:`cell_box`, the box around the cell's grasps and approaches.
@@ -337,8 +338,9 @@ def detour_summary(data: dict[str, np.ndarray]) -> dict:
     """How far the collision-free arc lengths of the solved pairs lie above the obstacle-free
     ones: the ratio's median, mean, 90th percentile and maximum, the share of pairs more than
     1% above."""
-    ok = data["success"].astype(bool) & (data["free_arc_length"] > 0)
-    ratio = data["arc_length"][ok] / data["free_arc_length"][ok]
+    free = data["free_arc_length"]
+    ok = data["success"].astype(bool) & np.isfinite(free) & (free > 0)
+    ratio = data["arc_length"][ok] / free[ok]
     if not len(ratio):
         return {"pairs": 0}
     return {"pairs": int(len(ratio)), "median": float(np.median(ratio)),
