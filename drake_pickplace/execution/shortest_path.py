@@ -75,12 +75,10 @@ class HandDownEnds:
 
     def reaches(self, q: np.ndarray, x: np.ndarray) -> bool:
         """Whether ``q`` puts the TCP at ``x`` with the hand down (10x the tolerances)."""
-        from drake_pickplace.ik.grasps import tcp_pose
+        from drake_pickplace.ik.grasps import hand_down_error
 
-        X = tcp_pose(self.robot, q)
-        tol_p, tol_r = END_TOLERANCE
-        down = float(np.arccos(np.clip(-X[2, 2], -1.0, 1.0)))
-        return bool(np.linalg.norm(X[:3, 3] - x) <= 10 * tol_p and down <= 10 * tol_r)
+        (position, angle), (tol_p, tol_r) = hand_down_error(self.robot, q, x), END_TOLERANCE
+        return position <= 10 * tol_p and angle <= 10 * tol_r
 
 
 class ShortestPathProgram:

@@ -64,6 +64,14 @@ def cell_box(cell: Cell, height: float | None = None) -> TaskBox:
     return TaskBox(f"cell {cell.name}", tuple(map(float, lower)), tuple(map(float, upper)))
 
 
+def _hand_down_at(robot, q: np.ndarray, x: np.ndarray) -> bool:
+    """Whether ``q`` grasps at ``x`` with the hand down within :data:`END_CHECK`."""
+    from drake_pickplace.ik.grasps import hand_down_error
+
+    position, angle = hand_down_error(robot, q, x)
+    return position <= END_CHECK[0] and angle <= END_CHECK[1]
+
+
 @dataclass(frozen=True)
 class CellPairResult:
     """One pair's result; ``path`` (K, n) from ``q_start`` to ``q_goal`` (NaN where unsolved)."""
@@ -143,11 +151,7 @@ class CellArcLengthSolver:
         return np.array(found).reshape(-1, robot.num_positions)
 
     def _at(self, q: np.ndarray, x: np.ndarray) -> bool:
-        from drake_pickplace.ik.grasps import tcp_pose
-
-        X = tcp_pose(self.robot, q)
-        down = float(np.arccos(np.clip(-X[2, 2], -1.0, 1.0)))
-        return bool(np.linalg.norm(X[:3, 3] - x) <= END_CHECK[0] and down <= END_CHECK[1])
+        return _hand_down_at(self.robot, q, x)
 
     # --- one pair ---------------------------------------------------------------------------
     def solve_pair(self, x_start, x_goal) -> CellPairResult:
@@ -406,7 +410,6 @@ def check_paths(cell: Cell, data: dict[str, np.ndarray]) -> list[str]:
     positions within 1 mm with the hand down and at ``q_start`` / ``q_goal``, its length the
     stored ``arc_length``; one line per failed pair (empty: all pass)."""
     from drake_pickplace.cell_collisions import CellCollisionModel
-    from drake_pickplace.ik.grasps import tcp_pose
 
     model = CellCollisionModel(cell)
     model.set_fixed_only()
@@ -420,8 +423,7 @@ def check_paths(cell: Cell, data: dict[str, np.ndarray]) -> list[str]:
             why.append("leaves the joint limits")
         for end, q, x in (("start", path[0], data["x_start"][k]),
                           ("goal", path[-1], data["x_goal"][k])):
-            X = tcp_pose(model.robot, q)
-            if np.linalg.norm(X[:3, 3] - x) > END_CHECK[0] or X[2, 2] > -np.cos(END_CHECK[1]):
+            if not _hand_down_at(model.robot, q, x):
                 why.append(f"its {end} is off its position or the hand is not down")
         if not (np.allclose(path[0], data["q_start"][k])
                 and np.allclose(path[-1], data["q_goal"][k])):

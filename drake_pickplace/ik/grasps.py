@@ -47,6 +47,14 @@ def tcp_pose(robot: Robot, q) -> np.ndarray:
     return X
 
 
+def hand_down_error(robot: Robot, q, x) -> tuple[float, float]:
+    """How far configuration ``q`` is from a hand-down grasp at ``x``: the tool centre point's
+    distance from ``x`` (m) and the angle of the hand's axis from straight down (rad)."""
+    X = tcp_pose(robot, q)
+    return (float(np.linalg.norm(X[:3, 3] - np.asarray(x, float))),
+            float(np.arccos(np.clip(-X[2, 2], -1.0, 1.0))))
+
+
 def tcp_configuration(robot: Robot, X_WT: np.ndarray, seeds: np.ndarray,
                       accept: Callable[[np.ndarray], bool] | None = None) -> np.ndarray | None:
     """A configuration putting the robot's tool centre point (``robot.X_ET``) at X_WT, from
