@@ -329,8 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_pickplace.execution.legs import ExecutorSettings
     from drake_pickplace.execution.planning import SEQUENCERS
     from drake_pickplace.fit_robot import FitConfig
+    from drake_pickplace.ground_truth.cell_dataset import CellDatasetWriter
     from drake_pickplace.ground_truth.cost_to_go_dataset import CostToGoConfig, CostToGoWriter
-    from drake_pickplace.ground_truth.dataset import DatasetConfig, DatasetWriter
+    from drake_pickplace.ground_truth.dataset import DatasetConfig
     from drake_pickplace.learning.checkpoints import NetworkFiles, robots_with_networks
     from drake_pickplace.learning.cost_to_go import CostToGoTrainConfig
     from drake_pickplace.learning.training import TrainConfig
@@ -394,8 +395,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for the cell files (default: the package's models/cells)")
 
     for name, description, config, writer in (
-            ("dataset", "ground-truth arc lengths between end-effector positions",
-             DatasetConfig, DatasetWriter),
+            ("dataset", "ground-truth arc lengths between end-effector positions (with "
+             "--cell: collision-free, in a work cell)", DatasetConfig, CellDatasetWriter),
             ("cost-to-go-dataset", "ground-truth V(q, x) = min ||q - q'|| s.t. FK(q') = x, and q*",
              CostToGoConfig, CostToGoWriter)):
         p = command(name, description, _cmd_dataset, config)

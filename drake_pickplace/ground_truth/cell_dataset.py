@@ -355,9 +355,22 @@ def detour_summary(data: dict[str, np.ndarray]) -> dict:
 class CellDatasetWriter(DatasetWriter):
     """A cell's dataset (``dataset --cell``): the chunks of :func:`generate_cell_chunk`, merged
     with the cell, its box, the detours (:func:`detour_summary`) and the pairs solved per second
-    per core in the metadata."""
+    per core in the metadata. :meth:`for_config` is the ``dataset`` command's writer: this one
+    with ``config.cell``, else the free-space one."""
 
     arrays = CELL_ARRAYS
+    writes_cells = True
+
+    @classmethod
+    def for_config(cls, config, out) -> DatasetWriter:
+        if config.cell is None:
+            return DatasetWriter(config, out)
+        from dataclasses import replace
+
+        from drake_pickplace.cells import load_cell
+
+        config.validate()  # before the cell is read for its robot
+        return cls(replace(config, robot=load_cell(config.cell).robot), out)
     counts = ("sampled_points", "unreachable_points", "solve_ms")
 
     @property

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -154,20 +154,17 @@ def _run_chunk(config: DatasetConfig, chunk: int, path: str) -> int:
 
 class DatasetWriter(ChunkedOutput):
     """Runs the chunks of ``config`` not yet in ``OUT.parts/`` and merges them into ``OUT``
-    (:meth:`for_config`: a cell's dataset where ``config.cell`` is set)."""
+    (a cell's dataset, ``config.cell`` set, is
+    :class:`~drake_pickplace.ground_truth.cell_dataset.CellDatasetWriter`'s)."""
 
-    @classmethod
-    def for_config(cls, config: DatasetConfig, out) -> DatasetWriter:
-        """The writer of ``config``: this one, or a cell's
-        (:class:`~drake_pickplace.ground_truth.cell_dataset.CellDatasetWriter`)."""
-        if config.cell is None:
-            return cls(config, out)
-        from drake_pickplace.cells import load_cell
-        from drake_pickplace.ground_truth.cell_dataset import CellDatasetWriter
+    def __init__(self, config: DatasetConfig, out):
+        if config.cell is not None and not self.writes_cells:
+            raise ValueError(f"cell {config.cell!r}: a cell's dataset is written by "
+                             "drake_pickplace.ground_truth.cell_dataset.CellDatasetWriter")
+        super().__init__(config, out)
 
-        config.validate()  # before the cell is read for its robot
-        return CellDatasetWriter(replace(config, robot=load_cell(config.cell).robot), out)
-
+    #: whether this writer writes a cell's dataset
+    writes_cells = False
     config: DatasetConfig
     #: the settings' dataclass (the command line builds it from its flags)
     config_type = DatasetConfig
