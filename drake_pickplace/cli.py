@@ -103,14 +103,30 @@ def _report_training(metrics: dict, out, line) -> None:
     print(f"wrote {out} ({metrics['epochs']} epochs, {metrics['train_seconds']:.0f} s)")
 
 
+def _robot_and_cell(args: argparse.Namespace) -> tuple[str, str | None]:
+    """The robot and the cell's name of a command taking ``--robot`` or ``--cell`` (the cell
+    names its robot; a ``--robot`` beside it must be that one)."""
+    if args.cell is None:
+        if args.robot is None:
+            raise ValueError("--robot or --cell: one is required")
+        return args.robot, None
+    from drake_pickplace.cells import load_cell
+
+    cell = load_cell(args.cell)
+    if args.robot is not None and args.robot != cell.robot:
+        raise ValueError(f"--robot {args.robot}: the cell {args.cell!r} is {cell.robot}'s")
+    return cell.robot, cell.name
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from drake_pickplace.learning.training import TrainConfig, train_to_checkpoint
 
     config = from_args(TrainConfig, args)
     if args.no_early_stopping:
         config.patience = None
-    metrics = train_to_checkpoint(args.robot, args.data, config, args.out, args.command_line,
-                                  threads=args.threads)
+    robot, cell = _robot_and_cell(args)
+    metrics = train_to_checkpoint(robot, args.data, config, args.out, args.command_line,
+                                  threads=args.threads, cell=cell)
     _report_training(metrics, args.out, lambda m: f"mse {m['mse']:.5f} rad^2, median relative "
                                                    f"error {100 * m['median_relative']:.2f}%")
     return 0
@@ -130,16 +146,24 @@ def _cmd_train_cost_to_go(args: argparse.Namespace) -> int:
 
 
 def _cmd_value(args: argparse.Namespace) -> int:
-    from drake_pickplace.learning.checkpoints import network_identity
+    from drake_pickplace.learning.checkpoints import network_cell, network_identity
     from drake_pickplace.learning.value_functions import evaluate_query
 
-    get_robot(args.robot)
+    robot, cell = _robot_and_cell(args)
+    get_robot(robot)
     check_writable(args.out)
     given = [network_identity(path)[1] for path in getattr(args, "checkpoint", None) or []]
     if given and args.model not in given:
         raise ValueError(f"--checkpoint holds {', '.join(given)} network(s), not the --model "
                          f"{args.model!r} evaluated")
-    count, units = evaluate_query(args.robot, args.model, args.query, args.out)
+    for path in getattr(args, "checkpoint", None) or []:
+        trained_on = network_cell(path)
+        if trained_on != cell:
+            raise ValueError(
+                f"--checkpoint {path!r} is " + (f"the cell {trained_on!r}'s network" if trained_on
+                                               else "an obstacle-free network")
+                + (f", not the cell {cell!r}'s" if cell else f": give --cell {trained_on}"))
+    count, units = evaluate_query(robot, args.model, args.query, args.out, cell=cell)
     print(f"wrote {count} values ({units}) to {args.out}")
     return 0
 
@@ -195,10 +219,13 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         if args.robot is not None and args.robot != cell.robot:
             raise ValueError(f"--robot {args.robot}: the cell {args.cell!r} is {cell.robot}'s")
         robot = get_robot(cell.robot)
-        plan = CellPlanner(cell, args.executor, settings).plan(args.sequencer)
+        plan = CellPlanner(cell, args.executor, settings,
+                           cell_value=args.cell_value).plan(args.sequencer)
     else:
         if args.robot is None:
             raise ValueError("--robot: required with --objects (a cell names its robot)")
+        if args.cell_value != "none":
+            raise ValueError(f"--cell-value {args.cell_value}: only with --cell")
         if args.executor not in EXECUTORS:
             raise ValueError(f"--executor {args.executor}: only with --cell")
         robot = get_robot(args.robot)
@@ -325,6 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     from drake_base.cli_support import ModelSources
     from drake_base.parallel import ENGINES
     from drake_base.robots import known_robots
+    from drake_pickplace.execution.cell_planning import CELL_VALUE_USES
     from drake_pickplace.execution.executors import CELL_EXECUTORS
     from drake_pickplace.execution.legs import ExecutorSettings
     from drake_pickplace.execution.planning import SEQUENCERS
@@ -417,9 +445,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="seed of the sampled pairs")
     out_dir_option(p, "out/dataset_benchmark")
 
+    def cell_option(p, what: str) -> None:
+        p.add_argument("--cell", default=None, help=f"a work cell (a shipped cell's name or a "
+                       f"cell YAML file; it names the robot): {what}")
+
     p = command("train", "train a value network on a ground-truth dataset", _cmd_train,
                 TrainConfig)
-    robot_option(p)
+    robot_option(p, required=False, help="a robot from models/robots.yaml (or --cell)")
+    cell_option(p, "the --data are its `dataset --cell` files and the network is its own")
     p.add_argument("--data", required=True, nargs="+",
                    help="dataset .npz file(s) from `dataset` (several are concatenated)")
     out_option(p, "checkpoint (.pt) to write")
@@ -440,7 +473,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("value", "evaluate an arc-length cost on query pairs", _cmd_value,
                 networks=True)
-    robot_option(p)
+    robot_option(p, required=False, help="a robot from models/robots.yaml (or --cell)")
+    cell_option(p, "its own network (CELL_MODEL.pt in --models-dir, then the shipped one; "
+                   "positions are the tool centre point's, hand down)")
     p.add_argument("--model", choices=COSTS, required=True, help="edge cost kind")
     p.add_argument("--query", required=True, help=".npz with x_start (N,3), x_goal (N,3) in m")
     out_option(p, ".npz to write (the query plus value, rad)")
@@ -500,6 +535,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--executor", choices=CELL_EXECUTORS, default="metric-ik",
                    help="how each leg is executed (rrt-connect, the planning baseline, only "
                         "with --cell)")
+    p.add_argument("--cell-value", choices=CELL_VALUE_USES, default="none",
+                   help="with --cell: where the cell's own learned value (trained on its "
+                        "collision-free arc lengths) replaces the robot's obstacle-free one: "
+                        "none, the order (--sequencer delan or mlp), or the order and metric "
+                        "IK's metric (default: none)")
     out_option(p, "PLAN.npz to write")
     p.add_argument("--html", default=None, help="also write a Meshcat replay (StaticHtml)")
 

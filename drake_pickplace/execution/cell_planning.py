@@ -72,6 +72,8 @@ from drake_pickplace.ik.grasps import (
     tcp_configuration,
     tcp_pose,
 )
+from drake_pickplace.learning.value_functions import NETWORKS
+from drake_pickplace.sequencing.sequence import sequence_layout
 from drake_pickplace.tasks import Layout
 
 #: The approach line is solved by IK at most this far apart (m).
@@ -81,6 +83,10 @@ APPROACH_STEP = 0.01
 GRASP_CANDIDATES = 2
 #: A turn about z; a parallel gripper's grasp is the same turned by it.
 HALF_TURN = np.diag([-1.0, -1.0, 1.0, 1.0])
+#: Where the cell's own learned value (trained on its collision-free arc lengths) is used:
+#: nowhere (the robot's obstacle-free networks), for the order, or for the order and metric IK's
+#: metric.
+CELL_VALUE_USES = ("none", "order", "order-metric")
 
 
 @dataclass
@@ -128,10 +134,14 @@ class CellPlanner:
     executor, reused for every plan of the cell."""
 
     def __init__(self, cell: Cell, executor: str = "metric-ik",
-                 settings: ExecutorSettings | None = None, model: CellCollisionModel | None = None):
+                 settings: ExecutorSettings | None = None, model: CellCollisionModel | None = None,
+                 cell_value: str = "none"):
         from drake_base.robots import get_robot
 
-        self.cell, self.executor = cell, executor
+        if cell_value not in CELL_VALUE_USES:
+            raise ValueError(f"unknown cell_value {cell_value!r}; choose one of "
+                             f"{', '.join(CELL_VALUE_USES)}")
+        self.cell, self.executor, self.cell_value = cell, executor, cell_value
         self.robot = get_robot(cell.robot)
         # a cell's transits keep the hand pointing down (the grasps are top-down)
         self.settings = replace(settings or ExecutorSettings(), keep_pointing_down=True)
@@ -146,8 +156,19 @@ class CellPlanner:
             from drake_pickplace.execution.shortest_path import ShortestPathProgram
 
             self._shortest = ShortestPathProgram(self.model)
+        metric = self.cell_cost("delan") if cell_value == "order-metric" else None
         self._run = None if executor in (*PLANNERS, ORACLE) else make_executor(
-            self.robot, executor, self.settings, clearance=self.clearance)
+            self.robot, executor, self.settings, metric_cost=metric, clearance=self.clearance)
+
+    def cell_cost(self, kind: str):
+        """The cell's own learned cost ``kind`` at flange positions (the hand pointing down)."""
+        from drake_pickplace.learning.value_functions import (
+            ShiftedCost,
+            flange_to_tcp_shift,
+            get_cell_cost,
+        )
+
+        return ShiftedCost(get_cell_cost(self.cell, kind), flange_to_tcp_shift(self.robot))
 
     def grasp_configurations(self, X_WO: np.ndarray, q_near: np.ndarray, height: float,
                              candidates: int | None = GRASP_CANDIDATES) -> list[np.ndarray]:
@@ -198,10 +219,13 @@ class CellPlanner:
         robot, cell, settings = self.robot, self.cell, self.settings
         layout = cell_layout(robot, cell)
         start = time.perf_counter()
-        if order is None:
+        if order is None and self.cell_value != "none" and sequencer in NETWORKS:
+            order = sequence_layout(layout, self.cell_cost(sequencer))["order"]
+        elif order is None:
             order = layout_order(robot, layout, sequencer)
         meta = {"robot": robot.name, "cell": cell.name, "cell_file": str(cell.path),
                 "sequencer": sequencer, "executor": self.executor,
+                "cell_value": self.cell_value,
                 "collision_aware": self.collision_aware, "settings": asdict(settings),
                 "sequence_time_s": time.perf_counter() - start,
                 "approach_height_m": APPROACH_HEIGHT}

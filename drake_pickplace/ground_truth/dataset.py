@@ -200,11 +200,12 @@ def load_dataset(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
 
 
 def load_datasets(paths: Iterable[str | os.PathLike]) -> tuple[dict[str, np.ndarray], list[dict]]:
-    """Several datasets of one robot and box, rows concatenated in the given order."""
+    """Several datasets of one robot, box and cell (or none), rows concatenated in the given
+    order."""
     paths = list(paths)
     loaded = [load_dataset(path) for path in paths]
     metas = [meta for _, meta in loaded]
-    for key in ("robot", "box"):
+    for key in ("robot", "box", "cell"):
         if len({meta.get(key) for meta in metas}) > 1:
             raise ValueError(f"datasets {[str(p) for p in paths]} differ in {key}: "
                              f"{[meta.get(key) for meta in metas]}")

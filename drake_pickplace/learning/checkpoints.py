@@ -6,6 +6,11 @@ first (:func:`find_network`): the files named by ``--checkpoint`` / ``--cost-to-
 (``$DRAKE_PLANNING_CHECKPOINTS``, which carries them to worker processes), then
 ``ROBOT_KIND.pt`` in each user models folder (``--models-dir``, ``$DRAKE_PLANNING_MODELS_DIR``;
 where ``fit-robot`` writes), then the networks shipped in ``models/value_functions/``.
+
+A work cell's own network (trained on the cell's collision-free dataset, ``dataset --cell``)
+records the cell's name; it is looked up the same way as ``CELL_KIND.pt``, the shipped ones in
+``models/value_functions/cells/`` (:func:`find_cell_network`), and is never taken for its robot's
+obstacle-free network.
 """
 
 from __future__ import annotations
@@ -46,8 +51,8 @@ def network_file_name(robot: str, kind: str) -> str:
 
 
 @cache
-def _network_identity(path: Path, mtime: float) -> tuple[str, str]:
-    """(robot, kind) of the checkpoint ``path``; a clear error for a file that is none."""
+def _network_identity(path: Path, mtime: float) -> tuple[str, str, str | None]:
+    """(robot, kind, cell) of the checkpoint ``path``; a clear error for a file that is none."""
     if not path.is_file():
         raise FileNotFoundError(f"network checkpoint {str(path)!r} does not exist")
     try:
@@ -59,13 +64,23 @@ def _network_identity(path: Path, mtime: float) -> tuple[str, str]:
         raise ValueError(f"checkpoint {str(path)!r} is not a value-function or cost-to-go "
                          "checkpoint")
     kind = "cost_to_go" if payload["format"] == COST_TO_GO_FORMAT else payload["kind"]
-    return payload["robot"], kind
+    return payload["robot"], kind, payload.get("cell")
+
+
+def _identity(path: str | os.PathLike) -> tuple[str, str, str | None]:
+    path = Path(path).expanduser().resolve()
+    return _network_identity(path, path.stat().st_mtime if path.is_file() else -1.0)
 
 
 def network_identity(path: str | os.PathLike) -> tuple[str, str]:
     """(robot, kind) of the checkpoint at ``path`` (``kind``: one of :data:`NETWORK_KINDS`)."""
-    path = Path(path).expanduser().resolve()
-    return _network_identity(path, path.stat().st_mtime if path.is_file() else -1.0)
+    return _identity(path)[:2]
+
+
+def network_cell(path: str | os.PathLike) -> str | None:
+    """The work cell whose dataset the checkpoint at ``path`` was trained on, or None (an
+    obstacle-free network)."""
+    return _identity(path)[2]
 
 
 def given_networks() -> list[Path]:
@@ -88,17 +103,45 @@ def use_network(path: str | os.PathLike, robot: str | None = None, kind: str | N
         raise ValueError(f"{flag} {str(path)!r} was trained for robot {owner!r}, not {robot!r}")
     if kind is not None and found != kind:
         raise ValueError(f"{flag} {str(path)!r} holds a {found!r} network, not {kind!r}")
-    rest = [p for p in given_networks() if network_identity(p) != (owner, found)]
+    rest = [p for p in given_networks() if _identity(p) != _identity(path)]
     os.environ[CHECKPOINTS_ENV] = os.pathsep.join(str(p) for p in [path, *rest])
     return owner, found
 
 
 def network_candidates(robot: str, kind: str) -> list[Path]:
     """Where ``robot``'s ``kind`` network is looked for, in order (see the module docstring)."""
-    given = [p for p in given_networks() if network_identity(p) == (robot, kind)]
+    given = [p for p in given_networks() if _identity(p) == (robot, kind, None)]
     name = network_file_name(robot, kind)
     return [*given, *(folder / name for folder in user_models_dirs()),
             MODELS_DIR / "value_functions" / name]
+
+
+def cell_network_candidates(cell: str, kind: str) -> list[Path]:
+    """Where the work cell ``cell``'s own ``kind`` network is looked for, in order: the given
+    files trained on that cell, ``CELL_KIND.pt`` in each user models folder, then the shipped
+    ``models/value_functions/cells/CELL_KIND.pt``."""
+    given = [p for p in given_networks() if _identity(p)[1:] == (kind, cell)]
+    name = f"{cell}_{kind}.pt"
+    return [*given, *(folder / name for folder in user_models_dirs()),
+            MODELS_DIR / "value_functions" / "cells" / name]
+
+
+def find_cell_network(cell: str, kind: str) -> Path | None:
+    """The first file of :func:`cell_network_candidates` that exists, or None."""
+    return next((p for p in cell_network_candidates(cell, kind) if p.is_file()), None)
+
+
+def require_cell_network(cell: str, kind: str) -> Path:
+    """:func:`find_cell_network`, or an error saying where it looked and how to make one."""
+    path = find_cell_network(cell, kind)
+    if path is not None:
+        return path
+    looked = ", ".join(str(p) for p in cell_network_candidates(cell, kind))
+    raise FileNotFoundError(
+        f"no {kind} network for the cell {cell!r} (looked for {looked}). Make its dataset with "
+        f"`drake-pickplace dataset --cell {cell} ...`, train one with `drake-pickplace train "
+        f"--cell {cell} --data FILE --model {kind} --out DIR/{cell}_{kind}.pt` and point the "
+        f"commands at DIR with --models-dir DIR, or give the file with --checkpoint FILE")
 
 
 def find_network(robot: str, kind: str) -> Path | None:
@@ -158,10 +201,14 @@ class NetworkFiles:
 
 
 def save_checkpoint(path: str | os.PathLike, model: torch.nn.Module, robot: str,
-                    model_kwargs: dict, metrics: dict, training: dict) -> None:
+                    model_kwargs: dict, metrics: dict, training: dict,
+                    cell: str | None = None) -> None:
+    """Writes a value network; ``cell``: the work cell whose dataset trained it (None:
+    obstacle-free)."""
     payload = {
         "format": FORMAT,
         "robot": robot,
+        "cell": cell,
         "kind": model.kind,
         "model_kwargs": model_kwargs,
         "state_dict": model.state_dict(),

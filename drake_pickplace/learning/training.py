@@ -150,10 +150,12 @@ def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = Tru
 
 
 def train_to_checkpoint(robot: str, data_paths, config: TrainConfig, out, command_line: str,
-                        threads: int | None = None) -> dict:
+                        threads: int | None = None, cell: str | None = None) -> dict:
     """The ``train`` command: trains on the datasets ``data_paths`` (concatenated; all of
-    ``robot``) and writes the checkpoint ``out``; the metrics. A wrong option, robot or file
-    fails before the data is read or the training starts."""
+    ``robot``, and of one work cell or none) and writes the checkpoint ``out``; the metrics.
+    A network trained on a cell's dataset (``dataset --cell``) is that cell's network;
+    ``cell`` (a name) requires it. A wrong option, robot or file fails before the data is read
+    or the training starts."""
     from drake_base.atomic_io import check_writable
     from drake_base.robots import get_robot
     from drake_pickplace.ground_truth.dataset import load_datasets
@@ -168,8 +170,13 @@ def train_to_checkpoint(robot: str, data_paths, config: TrainConfig, out, comman
     if metas[0].get("robot") != robot:
         raise ValueError(f"dataset {data_paths[0]!r} is for robot {metas[0].get('robot')!r}, "
                          f"not {robot!r}")
+    trained_on = metas[0].get("cell")
+    if cell is not None and trained_on != cell:
+        raise ValueError(f"--cell {cell}: dataset {str(data_paths[0])!r} is "
+                         + (f"of the cell {trained_on!r}" if trained_on else
+                            "obstacle-free (made without --cell)"))
     model, kwargs, metrics, _ = train(data, config)
     training = {"data": [str(path) for path in data_paths], "dataset_meta": metas,
                 "command": command_line}
-    save_checkpoint(out, model, robot, kwargs, metrics, training)
+    save_checkpoint(out, model, robot, kwargs, metrics, training, cell=trained_on)
     return metrics

@@ -10,7 +10,11 @@ import numpy as np
 import torch
 
 from drake_base.robots import Robot, get_robot
-from drake_pickplace.learning.checkpoints import load_checkpoint, require_network
+from drake_pickplace.learning.checkpoints import (
+    load_checkpoint,
+    require_cell_network,
+    require_network,
+)
 
 #: Every edge cost, and those that are learned networks.
 COSTS = ("euclidean", "mlp", "delan", "exact")
@@ -46,9 +50,21 @@ class NetworkCost:
         self.name = model.kind
 
     @classmethod
-    def load(cls, robot: str, kind: str, checkpoint=None) -> NetworkCost:
-        path = require_network(robot, kind) if checkpoint is None else checkpoint
-        return cls(*load_checkpoint(path, robot=robot, kind=kind))
+    def load(cls, robot: str, kind: str, checkpoint=None, cell: str | None = None
+             ) -> NetworkCost:
+        """``checkpoint``, else ``cell``'s own network (with a cell), else ``robot``'s."""
+        if checkpoint is not None:
+            path = checkpoint
+        else:
+            path = require_network(robot, kind) if cell is None else require_cell_network(cell,
+                                                                                          kind)
+        cost = cls(*load_checkpoint(path, robot=robot, kind=kind))
+        trained_on = cost.meta.get("cell")
+        if cell is not None and trained_on != cell:
+            raise ValueError(f"checkpoint {str(path)!r} was trained "
+                             + (f"on the cell {trained_on!r}" if trained_on else "without a cell")
+                             + f", not on {cell!r}")
+        return cost
 
     def arc_length(self, x_i, x_j) -> np.ndarray:
         with torch.inference_mode():
@@ -121,20 +137,65 @@ class ExactCost:
         raise ValueError("the exact cost has no metric H (use delan)")
 
 
-def get_cost(robot: str, kind: str, checkpoint=None):
+class ShiftedCost:
+    """A cost evaluated at positions moved by a constant ``shift`` (m): e.g. a cell's network,
+    learned on tool-centre-point positions with the hand down, queried at flange positions
+    (:func:`flange_to_tcp_shift`)."""
+
+    def __init__(self, cost, shift):
+        self.cost, self.shift = cost, np.asarray(shift, float)
+        self.name, self.units = cost.name, cost.units
+
+    def arc_length(self, x_i, x_j) -> np.ndarray:
+        return self.cost.arc_length(np.asarray(x_i) + self.shift, np.asarray(x_j) + self.shift)
+
+    def cost_matrix(self, points) -> np.ndarray:
+        return self.cost.cost_matrix(np.asarray(points, float) + self.shift)
+
+    def metric(self, x, x_goal) -> np.ndarray:
+        return self.cost.metric(np.asarray(x) + self.shift, np.asarray(x_goal) + self.shift)
+
+    def error(self, x, x_goal) -> np.ndarray:
+        return self.cost.error(np.asarray(x) + self.shift, np.asarray(x_goal) + self.shift)
+
+
+def flange_to_tcp_shift(robot: Robot) -> np.ndarray:
+    """The tool centre point minus the flange position while the hand points down (world -z):
+    the TCP offset along the hand's axis, downwards (a lateral offset turns with the hand's yaw
+    and is left out)."""
+    return np.array([0.0, 0.0, -float(robot.X_ET[2, 3])])
+
+
+def get_cost(robot: str, kind: str, checkpoint=None, cell: str | None = None):
     """The edge cost ``kind`` for ``robot``: the network ``checkpoint``, or the one
     :func:`~drake_pickplace.learning.checkpoints.find_network` finds (given files, the user's
-    models folders, then the shipped one)."""
+    models folders, then the shipped one). ``cell``: a work cell's name, for the network
+    trained on its collision-free arc lengths
+    (:func:`~drake_pickplace.learning.checkpoints.find_cell_network`); only networks have one."""
     if kind not in COSTS:
         raise ValueError(f"unknown cost {kind!r}; choose one of {', '.join(COSTS)}")
+    if cell is not None and kind not in NETWORKS:
+        raise ValueError(f"cost {kind!r} has no per-cell variant; a cell's cost is one of "
+                         f"{', '.join(NETWORKS)}")
     if kind == "euclidean":
         return EuclideanCost()
     if kind == "exact":
         return ExactCost(get_robot(robot))
-    return NetworkCost.load(robot, kind, checkpoint)
+    return NetworkCost.load(robot, kind, checkpoint, cell)
 
 
-def evaluate_query(robot: str, kind: str, query_path, out, checkpoint=None) -> tuple[int, str]:
+def get_cell_cost(cell, kind: str = "delan", checkpoint=None):
+    """The learned cost ``kind`` of the work cell ``cell`` (a :class:`~drake_pickplace.cells.Cell`,
+    a shipped cell's name or a cell file): its own network, trained on its collision-free arc
+    lengths (positions are the tool centre point's, hand down)."""
+    from drake_pickplace.cells import Cell, load_cell
+
+    cell = cell if isinstance(cell, Cell) else load_cell(cell)
+    return get_cost(cell.robot, kind, checkpoint, cell=cell.name)
+
+
+def evaluate_query(robot: str, kind: str, query_path, out, checkpoint=None,
+                   cell: str | None = None) -> tuple[int, str]:
     """The ``value`` command: ``kind``'s arc length of the pairs of the .npz ``query_path``
     (``x_start``, ``x_goal``: (N, 3), m) written with them to ``out`` as ``value``; (N, units).
     Errors name the file and the array."""
@@ -157,7 +218,7 @@ def evaluate_query(robot: str, kind: str, query_path, out, checkpoint=None) -> t
             raise ValueError(f"--query {query_path!r}: {key} holds non-finite numbers")
     if len(query["x_start"]) != len(query["x_goal"]):
         raise ValueError(f"--query {query_path!r}: x_start and x_goal differ in length")
-    cost = get_cost(robot, kind, checkpoint)
+    cost = get_cost(robot, kind, checkpoint, cell)
     query["value"] = cost.arc_length(query["x_start"], query["x_goal"])
     save_npz(out, **query)
     return len(query["value"]), cost.units

@@ -1,0 +1,154 @@
+"""A work cell's own learned value: trained on a cell's dataset, found as the cell's network
+(never as the robot's obstacle-free one), evaluated by ``value --cell`` and ``get_cell_cost``,
+queried at flange positions by the cell planner."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from drake_base.atomic_io import save_npz
+from drake_pickplace.learning.checkpoints import (
+    USER_MODELS_ENV,
+    find_cell_network,
+    network_cell,
+    network_identity,
+    use_network,
+)
+from drake_pickplace.learning.training import TrainConfig, train_to_checkpoint
+from drake_pickplace.learning.value_functions import (
+    ShiftedCost,
+    flange_to_tcp_shift,
+    get_cell_cost,
+    get_cost,
+)
+
+CELL = "panda_open_table"
+
+
+def _dataset(path, cell: str | None = CELL, pairs: int = 200, seed: int = 0):
+    """A small dataset in the cell's format (labels: a smooth stand-in for arc lengths)."""
+    rng = np.random.default_rng(seed)
+    x_start = rng.uniform([0.3, -0.4, 0.05], [0.65, 0.4, 0.3], (pairs, 3))
+    x_goal = rng.uniform([0.3, -0.4, 0.05], [0.65, 0.4, 0.3], (pairs, 3))
+    meta = {"robot": "panda", "box": "seed", "pairs": pairs}
+    if cell is not None:
+        meta["cell"] = cell
+    save_npz(path, x_start=x_start, x_goal=x_goal,
+             arc_length=2.0 * np.linalg.norm(x_start - x_goal, axis=1) + 0.05,
+             success=np.ones(pairs, bool), status=np.array(["solved"] * pairs),
+             meta=np.array(json.dumps(meta)))
+    return path
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "drake_pickplace", *map(str, args)],
+                          capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def cell_network(tmp_path_factory):
+    """A cell DeLaN trained by the command, in a user models folder."""
+    folder = tmp_path_factory.mktemp("models")
+    data = _dataset(folder / "data.npz")
+    out = folder / f"{CELL}_delan.pt"
+    done = _run("train", "--cell", CELL, "--data", data, "--model", "delan", "--epochs", 3,
+                "--threads", 1, "--out", out)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def test_the_cell_network_records_its_cell_and_is_found_only_as_the_cells(
+        cell_network, monkeypatch):
+    assert network_cell(cell_network) == CELL
+    assert network_identity(cell_network) == ("panda", "delan")
+    monkeypatch.setenv(USER_MODELS_ENV, str(cell_network.parent))
+    assert find_cell_network(CELL, "delan") == cell_network
+    assert find_cell_network("panda_two_bins", "delan") != cell_network
+    # given on a command line, it is the cell's network, never the robot's obstacle-free one
+    monkeypatch.delenv(USER_MODELS_ENV)
+    use_network(cell_network, "panda", "delan")
+    assert find_cell_network(CELL, "delan") == cell_network.resolve()
+    assert get_cost("panda", "delan").meta.get("cell") is None
+    assert get_cell_cost(CELL).meta["cell"] == CELL
+
+
+def test_a_network_of_another_cell_or_none_is_refused(cell_network):
+    with pytest.raises(ValueError, match="without a cell"):
+        get_cost("panda", "delan", checkpoint=_shipped("panda"), cell=CELL)
+    with pytest.raises(ValueError, match=f"on the cell {CELL!r}, not on 'panda_two_bins'"):
+        get_cost("panda", "delan", checkpoint=cell_network, cell="panda_two_bins")
+    with pytest.raises(ValueError, match="no per-cell variant"):
+        get_cost("panda", "euclidean", cell=CELL)
+
+
+def _shipped(robot):
+    from drake_pickplace.learning.checkpoints import shipped_checkpoint
+
+    return shipped_checkpoint(robot, "delan")
+
+
+def test_value_cell_cli_evaluates_the_cells_network(cell_network, tmp_path):
+    query = tmp_path / "q.npz"
+    rng = np.random.default_rng(1)
+    np.savez(query, x_start=rng.uniform(0.3, 0.5, (5, 3)), x_goal=rng.uniform(0.3, 0.5, (5, 3)))
+    out = tmp_path / "v.npz"
+    done = _run("value", "--cell", CELL, "--model", "delan", "--query", query, "--out", out,
+                "--models-dir", cell_network.parent)
+    assert done.returncode == 0, done.stderr
+    with np.load(out) as f, np.load(query) as q:
+        expected = get_cost("panda", "delan", checkpoint=cell_network).arc_length(
+            q["x_start"], q["x_goal"])
+        np.testing.assert_allclose(f["value"], expected, rtol=1e-6)
+        assert not np.allclose(f["value"], get_cost("panda", "delan").arc_length(
+            q["x_start"], q["x_goal"]))
+    # a cell network without --cell, the robot's network with it, a cell of another robot
+    bad = _run("value", "--robot", "panda", "--model", "delan", "--query", query, "--out", out,
+               "--checkpoint", cell_network)
+    assert bad.returncode == 2 and f"give --cell {CELL}" in bad.stderr
+    bad = _run("value", "--cell", CELL, "--model", "delan", "--query", query, "--out", out,
+               "--checkpoint", _shipped("panda"))
+    assert bad.returncode == 2 and "an obstacle-free network" in bad.stderr
+    bad = _run("value", "--cell", CELL, "--robot", "ur5e", "--model", "delan", "--query", query,
+               "--out", out)
+    assert bad.returncode == 2 and "is panda's" in bad.stderr
+
+
+def test_train_cell_refuses_datasets_of_another_cell_or_none(tmp_path):
+    free = _dataset(tmp_path / "free.npz", cell=None)
+    other = _dataset(tmp_path / "other.npz", cell="panda_two_bins")
+    config = TrainConfig(model="delan", max_epochs=1)
+    with pytest.raises(ValueError, match="obstacle-free"):
+        train_to_checkpoint("panda", [free], config, tmp_path / "a.pt", "", cell=CELL)
+    with pytest.raises(ValueError, match="of the cell 'panda_two_bins'"):
+        train_to_checkpoint("panda", [other], config, tmp_path / "a.pt", "", cell=CELL)
+    with pytest.raises(ValueError, match="differ in cell"):
+        train_to_checkpoint("panda", [free, other], config, tmp_path / "a.pt", "")
+    assert not (tmp_path / "a.pt").exists()
+    bad = _run("train", "--model", "delan", "--data", free, "--out", tmp_path / "a.pt")
+    assert bad.returncode == 2 and "--robot or --cell" in bad.stderr
+
+
+def test_a_shifted_cost_is_the_cost_at_the_tool_centre_point(cell_network):
+    from drake_base.robots import get_robot
+    from drake_pickplace.execution.cell_planning import flange_position
+    from drake_pickplace.ik.grasps import grasp_pose
+
+    robot = get_robot("panda")
+    X_WO = np.eye(4)
+    X_WO[:3, 3] = [0.5, 0.1, 0.2]
+    X_WT = grasp_pose(X_WO)
+    shift = flange_to_tcp_shift(robot)
+    np.testing.assert_allclose(flange_position(robot, X_WT) + shift, X_WT[:3, 3], atol=1e-12)
+    cost = get_cost("panda", "delan", checkpoint=cell_network)
+    shifted = ShiftedCost(cost, shift)
+    a, b = np.array([[0.5, 0.1, 0.4]]), np.array([[0.4, -0.2, 0.35]])
+    np.testing.assert_allclose(shifted.arc_length(a, b), cost.arc_length(a + shift, b + shift))
+    points = np.vstack([a, b, [[0.6, 0.0, 0.3]]])
+    np.testing.assert_allclose(shifted.cost_matrix(points), cost.cost_matrix(points + shift))
+    np.testing.assert_allclose(shifted.metric(a[0], b[0]), cost.metric(a[0] + shift,
+                                                                       b[0] + shift))
