@@ -9,14 +9,18 @@ Per pair (:meth:`CellArcLengthSolver.solve_pair`):
    and random ones); an end with none is unreachable and is drawn again.
 2. For every pair of branches, the **obstacle-free** pair program (min ||q_a - q_b||^2 with both
    ends on their positions, hand down; SNOPT); where its straight line is collision-free it is
-   the path (no collision-free path is shorter near it). Otherwise a collision-free path
-   between the branches (the straight line where free, else the project's seeded RRT-Connect,
-   shortcut: OMPL draws from one process-wide generator, which would tie a pair's result to the
-   pairs solved before it in its process) is **shortened** by one SNOPT program over its knots
-   under Drake's ``MinimumDistanceLowerBoundConstraint``, its ends free on their positions
-   (:class:`~drake_pickplace.execution.shortest_path.ShortestPathProgram`), then shortcut. The
-   starts go shortest obstacle-free length first (it bounds the collision-free length near the
-   start), while they can still beat the best path, at most ``starts`` of them shortened; where
+   the path (no collision-free path is shorter near it). Otherwise the start gets a **rough**
+   collision-free path: the shortest path through the cell's lazy roadmap
+   (:class:`~drake_pickplace.execution.roadmap.LazyRoadmap`, seeded by the dataset's seed, so
+   that neighbouring pairs take neighbouring routes; the project's seeded RRT-Connect where the
+   roadmap does not connect them; OMPL draws from one process-wide generator, which would tie
+   a pair's result to the pairs solved before it in its process), shortcut. The starts go
+   shortest obstacle-free length first (it bounds the collision-free length near the start),
+   while they can still beat the best path. :data:`SHORTENED` rough paths, by turns the shortest
+   rough one left and the one of the smallest obstacle-free length left, are then
+   **shortened** by one SNOPT program over their knots under Drake's
+   ``MinimumDistanceLowerBoundConstraint``, the ends free on their positions
+   (:class:`~drake_pickplace.execution.shortest_path.ShortestPathProgram`), then shortcut; where
    SNOPT stops short with the ends free (an end off its position), the ends stay fixed.
 3. The shortest path that passes the checks is kept: its ends within 1 mm of the positions with
    the hand down, inside the limits, at most :data:`PATH_KNOTS` knots, and collision-free by the
@@ -46,6 +50,8 @@ PATH_KNOTS = 32
 BRANCH_SEPARATION = 0.5
 #: How far the box of :func:`cell_box` extends beyond the cell's grasps and approaches (m).
 CELL_BOX_MARGIN = 0.15
+#: The rough collision-free paths of a pair shortened by SNOPT.
+SHORTENED = 2
 #: The checks of a stored path's ends: TCP position (m), hand axis from straight down (rad).
 END_CHECK = (1e-3, 1e-2)
 
@@ -112,6 +118,7 @@ class CellArcLengthSolver:
         self.model.set_fixed_only()
         self.shortest = ShortestPathProgram(self.model)
         self._rng = np.random.default_rng(seed)
+        self._roadmap_seed, self._roadmaps = 0, {}
         plant, frame, X_ET = robot.plant, robot.end_effector_frame(), robot.X_ET
         tol_p, tol_r = END_TOLERANCE
         self._ik = InverseKinematics(plant, with_joint_limits=True)
@@ -122,9 +129,20 @@ class CellArcLengthSolver:
         self._tol_p = tol_p
         self._solver = SnoptSolver()
 
-    def reseed(self, seed) -> None:
-        """Restarts the random IK seeds from ``seed`` (results independent of call order)."""
+    def reseed(self, seed, roadmap_seed: int = 0) -> None:
+        """Restarts the random IK seeds from ``seed`` (results independent of call order); the
+        detours go through the roadmap seeded by ``roadmap_seed`` (built on first use)."""
         self._rng = np.random.default_rng(seed)
+        self._roadmap_seed = int(roadmap_seed)
+
+    def roadmap(self):
+        """The cell's lazy roadmap of the current roadmap seed (one per seed, kept)."""
+        from drake_pickplace.execution.roadmap import LazyRoadmap
+
+        seed = self._roadmap_seed
+        if seed not in self._roadmaps:
+            self._roadmaps[seed] = LazyRoadmap(self.model, seed=seed)
+        return self._roadmaps[seed]
 
     # --- the ends ---------------------------------------------------------------------------
     def branches(self, x: np.ndarray) -> np.ndarray:
@@ -181,21 +199,33 @@ class CellArcLengthSolver:
         free = min(lengths)
         best: tuple[float, np.ndarray, str] | None = None
         status = "NoPathFound"
-        # the obstacle-free length from a start bounds the collision-free one near it: the
-        # starts in its order, each only while it can still beat the best path, and at most
-        # ``starts`` of them shortened
-        shortened = 0
+        # The obstacle-free length from a start bounds the collision-free one near it: the
+        # starts in its order, each only while it can still beat the best path. A start whose
+        # obstacle-free line collides gets a rough collision-free path (the roadmap's, shortcut:
+        # itself a valid path, an upper bound); the SHORTENED shortest rough paths are then
+        # shortened by SNOPT.
+        rough: list[tuple[float, int, np.ndarray]] = []
         for k in np.argsort(lengths, kind="stable"):
-            if (best is not None and lengths[k] >= best[0]) or shortened == self.starts:
+            if best is not None and lengths[k] >= best[0]:
                 break
-            path, status_k = self._solve_from(*starts[k])
-            shortened += status_k != "straight"
+            path, status_k = self._rough_from(*starts[k])
             if path is None:
                 status = status_k
                 continue
             length = path_length(path)
+            if status_k != "straight":
+                rough.append((length, int(k), path))
             if best is None or length < best[0]:
                 best = (length, path, status_k)
+        by_rough = sorted(rough, key=lambda r: r[:2])
+        by_free = sorted(rough, key=lambda r: (lengths[r[1]], r[1]))
+        chosen = list({r[1]: r for pair in zip(by_rough, by_free) for r in pair}.values())
+        for _, k, path in chosen[:SHORTENED]:
+            if best is not None and lengths[k] >= best[0]:
+                continue
+            shorter, status_k = self._shorten(starts[k][0], path)
+            if shorter is not None and path_length(shorter) < best[0]:
+                best = (path_length(shorter), shorter, status_k)
         if best is None:
             return self._failed(free, status)
         length, path, status = best
@@ -208,33 +238,39 @@ class CellArcLengthSolver:
                               np.full((self.knots, n), np.nan), np.nan, float(free), False,
                               status, tuple(bool(u) for u in unreachable))
 
-    def _solve_from(self, ends, q_a: np.ndarray, q_b: np.ndarray, free_q
+    def _rough_from(self, ends, q_a: np.ndarray, q_b: np.ndarray, free_q
                     ) -> tuple[np.ndarray | None, str]:
         """(a checked path between ``ends`` from the branches ``q_a``, ``q_b`` or None, what
-        happened); ``free_q``: the obstacle-free pair program's ends from them, or None."""
+        happened): the obstacle-free pair program's line (``free_q``: its ends, or None) where
+        it is free (``straight``), else the roadmap's path, shortcut (``rough``)."""
         from drake_pickplace.execution.joint_planner import rrt_connect
 
         robot, model = self.robot, self.model
         x_start, x_goal = ends.x_start, ends.x_goal
         if free_q is not None and self._check(np.array(free_q), x_start, x_goal):
             return np.array(free_q), "straight"
-        if model.edge_free(q_a, q_b):
-            path = np.array([q_a, q_b])
-        else:
+        path = self.roadmap().path(q_a, q_b)
+        if path is None:
             path = rrt_connect(q_a, q_b, robot.position_lower, robot.position_upper,
                                model.edge_free, seed=int(self._rng.integers(2**31)))
-            if path is None:
-                return None, "NoPathFound"
-            path = shortcut(path, model.edge_free)
+        if path is None:
+            return None, "NoPathFound"
+        path = shortcut(path, model.edge_free)
+        return self._checked(path, ends, "rough")
+
+    def _shorten(self, ends, path: np.ndarray) -> tuple[np.ndarray | None, str]:
+        """``path`` shortened by SNOPT with its ends free on their positions (fixed where SNOPT
+        stops short with them free), then shortcut and checked."""
         shortened, how = self.shortest.shorten(path, ends)
         if how.startswith("kept"):  # SNOPT stopped short with the ends free: fixed ends
             shortened, fixed = self.shortest.shorten(path)
             how = f"{fixed} (ends fixed; free ends {how})"
-        path = shortened
-        path = shortcut(path, model.edge_free)
+        return self._checked(shortcut(shortened, self.model.edge_free), ends, how)
+
+    def _checked(self, path: np.ndarray, ends, how: str) -> tuple[np.ndarray | None, str]:
         if len(path) > self.knots:
             return None, f"TooManyKnots({len(path)})"
-        if not self._check(path, x_start, x_goal):
+        if not self._check(path, ends.x_start, ends.x_goal):
             return None, "CheckFailed"
         return path, how
 
@@ -291,7 +327,7 @@ def _cell_solver(config, chunk: int) -> CellArcLengthSolver:
     key = (config.cell, config.starts, config.ik_seeds)
     solver = CACHE.get("cell_arc_length_solvers", key, lambda: CellArcLengthSolver(
         load_cell(config.cell), config.starts, config.ik_seeds))
-    solver.reseed([config.seed, chunk, 1])
+    solver.reseed([config.seed, chunk, 1], roadmap_seed=config.seed)
     return solver
 
 

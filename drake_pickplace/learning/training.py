@@ -19,6 +19,7 @@ import torch
 
 from drake_base.cli_options import option
 from drake_base.cli_support import positive_float, positive_int
+from drake_pickplace.learning.checkpoints import load_checkpoint
 from drake_pickplace.learning.fit import LR_SCHEDULES, fit
 from drake_pickplace.learning.networks import DISPLACEMENTS, FEATURES, make_model, point_features
 
@@ -68,6 +69,11 @@ class TrainConfig:
         "xyz", help="DeLaN: the displacement its quadratic form acts on: xyz, x_i - x_j (the "
                     "method), or cylindrical, (angle around the base, distance from it, height) "
                     "differences (default: xyz)", choices=lambda: list(DISPLACEMENTS))
+    init: str | None = option(
+        None, help="start from this checkpoint's weights (a network of the same kind and "
+                   "robot; its architecture replaces --hidden, --features, --symmetric, "
+                   "--diagonal and --displacement): e.g. a cell's network fine-tuned from the "
+                   "robot's obstacle-free one (default: random weights)", metavar="FILE")
 
     def model_kwargs(self) -> dict:
         kwargs = {"hidden": self.hidden, "features": self.features, "symmetric": self.symmetric}
@@ -120,11 +126,15 @@ def train(data: dict[str, np.ndarray], config: TrainConfig, progress: bool = Tru
         raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {config.lr_schedule!r}")
     if config.loss not in LOSSES:
         raise ValueError(f"loss must be one of {LOSSES}, got {config.loss!r}")
-    kwargs = config.model_kwargs()
-    model = make_model(config.model, **kwargs)
+    if config.init is None:
+        kwargs = config.model_kwargs()
+        model = make_model(config.model, **kwargs)
+    else:
+        model, meta = load_checkpoint(config.init, kind=config.model)
+        kwargs = meta["model_kwargs"]
     train_rows = split["train"]
     points = point_features(torch.as_tensor(np.concatenate([x_i[train_rows], x_j[train_rows]]),
-                                            dtype=torch.float64), config.features)
+                                            dtype=torch.float64), kwargs.get("features", "xyz"))
     model.normalizer.mean.copy_(points.mean(0))
     model.normalizer.std.copy_(points.std(0, correction=0))
     # The ground truth is symmetric (the reversed straight line): train on both directions.
@@ -164,6 +174,11 @@ def train_to_checkpoint(robot: str, data_paths, config: TrainConfig, out, comman
     get_robot(robot)
     check_writable(out)
     config.model_kwargs()  # a wrong option fails here, before the data is read
+    if config.init is not None:
+        try:
+            load_checkpoint(config.init, robot=robot, kind=config.model)
+        except (FileNotFoundError, ValueError) as e:
+            raise type(e)(f"--init: {e}") from None
     if threads is not None:
         torch.set_num_threads(threads)
     data, metas = load_datasets(data_paths)

@@ -34,7 +34,6 @@ from drake_base.robots import known_robots
 from drake_base.tables import finite_mean as _mean
 from drake_base.tables import to_markdown, write_table
 from drake_pickplace.execution.executors import (
-    CELL_EXECUTORS,
     EXECUTORS,
     METRIC_EXECUTORS,
     make_executor,
@@ -51,6 +50,12 @@ def _sequencers():
     from drake_pickplace.execution.planning import SEQUENCERS
 
     return SEQUENCERS
+
+
+def _executor_rows():
+    from drake_pickplace.reports.cell_benchmark import cell_benchmark_rows
+
+    return cell_benchmark_rows()
 
 
 def _robots_with_networks() -> list[str]:
@@ -86,7 +91,11 @@ class BenchmarkConfig:
     executors: list[str] = option(help="executors to compare (with --cells default: metric-ik "
                                        "value-ik jac-ik rrt-connect oracle ompl-rrtconnect; "
                                        "the planning baselines rrt-connect, ompl-rrtconnect "
-                                       "and ompl-aorrtc only there)", choices=CELL_EXECUTORS,
+                                       "and ompl-aorrtc only there; there an executor "
+                                       "with /cell-order or /cell-order-metric uses the "
+                                       "cell's own learned value for the order, or the order "
+                                       "and metric IK's metric)", choices=_executor_rows,
+                                  metavar="EXECUTOR",
                                   default_factory=lambda: list(EXECUTORS))
     #: the work-cell benchmark instead (:mod:`~drake_pickplace.reports.cell_benchmark`)
     cells: list[str] = option(help="work cells (shipped names or YAML files): the work-cell "

@@ -39,6 +39,35 @@ REFERENCE = "ompl-rrtconnect"
 REFERENCES = (ORACLE_REFERENCE, REFERENCE)
 
 
+#: A row that uses the cell's own learned value is its executor's name with one of these.
+CELL_VALUE_ROWS = {"/cell-order": "order", "/cell-order-metric": "order-metric"}
+
+
+def cell_benchmark_rows() -> list[str]:
+    """Every row the cell benchmark can run (see :func:`row_executor`)."""
+    from drake_pickplace.execution.executors import CELL_EXECUTORS, METRIC_EXECUTORS
+
+    return [*CELL_EXECUTORS, *(e + "/cell-order" for e in CELL_EXECUTORS),
+            *(e + "/cell-order-metric" for e in METRIC_EXECUTORS)]
+
+
+def row_executor(row: str) -> tuple[str, str]:
+    """(the executor, where the cell's own value is used) of a benchmark row: ``EXECUTOR`` (the
+    robot's obstacle-free networks), ``EXECUTOR/cell-order`` (the cell's DeLaN orders the
+    objects) or ``EXECUTOR/cell-order-metric`` (it also gives metric IK its metric)."""
+    from drake_pickplace.execution.executors import CELL_EXECUTORS, METRIC_EXECUTORS
+
+    executor, slash, use = row.partition("/")
+    cell_value = CELL_VALUE_ROWS.get(slash + use, "none" if not slash else None)
+    if executor not in CELL_EXECUTORS or cell_value is None:
+        raise ValueError(f"--executors: unknown {row!r} (choose from {', '.join(CELL_EXECUTORS)}"
+                         f", each optionally with {' or '.join(CELL_VALUE_ROWS)})")
+    if cell_value == "order-metric" and executor not in METRIC_EXECUTORS:
+        raise ValueError(f"--executors: {row!r}: only metric IK ({', '.join(METRIC_EXECUTORS)}) "
+                         "follows a metric")
+    return executor, cell_value
+
+
 @dataclass
 class CellBenchmarkConfig:
     """What a cell benchmark runs (from ``benchmark``'s flags with ``--cells``)."""
@@ -75,7 +104,8 @@ def layout_job(cell_name: str, size: int, index: int, seed: int, executors) -> l
                 for executor in executors]
     rows = []
     for executor in executors:
-        plan = CellPlanner(cell, executor).plan()
+        name, cell_value = row_executor(executor)
+        plan = CellPlanner(cell, name, cell_value=cell_value).plan()
         meta, failure = plan.meta, plan.meta.get("failure") or {}
         transits = sum(s["kind"] == "transit" for s in meta.get("segments", []))
         rows.append({**common, "executor": executor, "status": plan.status,
@@ -94,14 +124,14 @@ def run_cell_benchmark(config: CellBenchmarkConfig, out_dir) -> list[dict]:
     """Runs the layouts of ``config`` not yet finished in ``out_dir`` and writes the tables and
     the figure; the rows."""
     from drake_pickplace.cells import load_cell
-    from drake_pickplace.execution.executors import CELL_EXECUTORS
+    from drake_pickplace.learning.checkpoints import require_cell_network
 
     check_engine(config.engine)
-    for executor in config.executors:
-        if executor not in CELL_EXECUTORS:
-            raise ValueError(f"--executors: unknown {executor!r} "
-                             f"(choose from {', '.join(CELL_EXECUTORS)})")
+    uses = {row: row_executor(row)[1] for row in config.executors}
     cells = [load_cell(c) for c in config.cells]  # bad names fail before any work
+    for cell in cells:  # and cells without their own networks
+        if any(use != "none" for use in uses.values()):
+            require_cell_network(cell.name, "delan")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     parts = claim_parts(out / PARTS, config.settings())
