@@ -83,3 +83,32 @@ def test_dataset_cell_flags_are_checked_first(tmp_path, capsys, argv, message):
         main(["dataset", *argv, "--pairs", "2", "--out", str(out)])
     assert message in capsys.readouterr().err
     assert not out.exists() and not (tmp_path / "d.npz.parts").exists()
+
+
+def test_the_lazy_roadmap_goes_around_a_wall_and_depends_on_its_seed_alone(tmp_path):
+    from drake_pickplace.cell_collisions import CellCollisionModel
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.roadmap import LazyRoadmap
+    from drake_pickplace.ground_truth.cell_dataset import CellArcLengthSolver
+
+    path = tmp_path / "wall.yaml"
+    path.write_text(WALL_CELL)
+    cell = load_cell(path)
+    solver = CellArcLengthSolver(cell, starts=1, ik_seeds=32)
+    q_a, q_b = (solver.branches(np.array(x))[0] for x in ([0.45, -0.2, 0.12],
+                                                          [0.45, 0.2, 0.12]))
+    model = CellCollisionModel(cell)
+    model.set_fixed_only()
+    assert not model.edge_free(q_a, q_b)
+    roadmap = LazyRoadmap(model, nodes=300, seed=3)
+    route = roadmap.path(q_a, q_b)
+    assert route is not None and len(route) > 2
+    np.testing.assert_array_equal(route[[0, -1]], [q_a, q_b])
+    assert model.audit(route).collision_free
+    # the edges it checked are kept, and change nothing: a fresh roadmap of the same seed
+    # answers the same, the reversed query takes the same route back
+    assert roadmap._checked
+    np.testing.assert_array_equal(LazyRoadmap(model, nodes=300, seed=3).path(q_a, q_b), route)
+    np.testing.assert_array_equal(roadmap.path(q_b, q_a), route[::-1])
+    # a free straight edge is the path
+    np.testing.assert_array_equal(roadmap.path(q_a, q_a + 0.01), [q_a, q_a + 0.01])

@@ -152,3 +152,59 @@ def test_a_shifted_cost_is_the_cost_at_the_tool_centre_point(cell_network):
     np.testing.assert_allclose(shifted.cost_matrix(points), cost.cost_matrix(points + shift))
     np.testing.assert_allclose(shifted.metric(a[0], b[0]), cost.metric(a[0] + shift,
                                                                        b[0] + shift))
+
+
+def test_init_fine_tunes_from_a_checkpoint_and_checks_it(cell_network, tmp_path):
+    from drake_pickplace.learning.checkpoints import load_checkpoint
+
+    data = _dataset(tmp_path / "data.npz", seed=2)
+    config = TrainConfig(model="delan", max_epochs=1, learning_rate=1e-9, init=str(cell_network))
+    out = tmp_path / "tuned.pt"
+    train_to_checkpoint("panda", [data], config, out, "", cell=CELL)
+    tuned, meta = load_checkpoint(out)
+    start, start_meta = load_checkpoint(cell_network)
+    assert meta["model_kwargs"] == start_meta["model_kwargs"]
+    # a vanishing learning rate: the weights it started from (the input scaling is refitted)
+    for name, value in start.state_dict().items():
+        if not name.startswith("normalizer"):
+            np.testing.assert_allclose(tuned.state_dict()[name], value, atol=1e-6)
+    with pytest.raises(ValueError, match="--init: .*holds a 'delan' model, not 'mlp'"):
+        train_to_checkpoint("panda", [data], TrainConfig(model="mlp", init=str(cell_network)),
+                            out, "")
+    with pytest.raises(ValueError, match="--init: .*trained for robot 'panda', not 'ur5e'"):
+        train_to_checkpoint("ur5e", [data], TrainConfig(model="delan", init=str(cell_network)),
+                            out, "")
+
+
+def _cells_with_networks():
+    from drake_pickplace.cells import shipped_cells
+    from drake_pickplace.learning.checkpoints import MODELS_DIR
+
+    return [c for c in shipped_cells()
+            if (MODELS_DIR / "value_functions" / "cells" / f"{c}_delan.pt").is_file()]
+
+
+@pytest.mark.parametrize("cell", _cells_with_networks())
+def test_shipped_cell_networks_reach_their_errors_and_beat_the_obstacle_free_ones(cell):
+    from drake_base.robots import get_robot
+    from drake_pickplace.ground_truth.dataset import load_datasets
+    from drake_pickplace.learning.training import errors, solved_pairs, split_indices
+
+    costs = {kind: get_cell_cost(cell, kind) for kind in ("delan", "mlp")}
+    measured = {}
+    for kind, cost in costs.items():
+        assert cost.meta["cell"] == cell
+        data, metas = load_datasets(cost.meta["training"]["data"])
+        assert {m["cell"] for m in metas} == {cell}
+        x_i, x_j, arc = solved_pairs(data)
+        test = split_indices(len(arc))["test"]
+        measured[kind] = errors(cost.model, x_i[test], x_j[test], arc[test])
+        for key in ("mse", "median_relative"):
+            assert measured[kind][key] == pytest.approx(cost.meta["metrics"]["test"][key],
+                                                        rel=1e-3)
+    assert measured["delan"]["mse"] < measured["mlp"]["mse"]
+    robot = get_robot(costs["delan"].meta["robot"])
+    free = ShiftedCost(get_cost(robot.name, "delan"), -flange_to_tcp_shift(robot))
+    pred = free.arc_length(x_i[test], x_j[test])
+    free_median = float(np.median(np.abs(pred - arc[test]) / arc[test]))
+    assert measured["delan"]["median_relative"] < free_median / 2
