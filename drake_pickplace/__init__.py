@@ -4,6 +4,7 @@ Public API (stable; each name loads its module on first use)::
 
     from drake_pickplace import (
         get_cost,            # edge cost by kind: .arc_length, .cost_matrix, .metric
+        get_cell_cost,       # a work cell's own learned cost (its collision-free arc lengths)
         load_layout, random_layout, make_layout, Layout, get_box,
         sequence_layout,     # the pick-and-place order (capacity-1 routing)
         plan_layout, Plan, EXECUTORS, ExecutorSettings, ExecutionError,
@@ -20,6 +21,7 @@ from drake_base._lazy import lazy_api
 
 _API = {
     "get_cost": "drake_pickplace.learning.value_functions",
+    "get_cell_cost": "drake_pickplace.learning.value_functions",
     "load_layout": "drake_pickplace.tasks",
     "random_layout": "drake_pickplace.tasks",
     "make_layout": "drake_pickplace.tasks",

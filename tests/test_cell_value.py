@@ -13,6 +13,7 @@ import pytest
 
 from drake_base.atomic_io import save_npz
 from drake_pickplace.learning.checkpoints import (
+    CHECKPOINTS_ENV,
     USER_MODELS_ENV,
     find_cell_network,
     network_cell,
@@ -71,6 +72,7 @@ def test_the_cell_network_records_its_cell_and_is_found_only_as_the_cells(
     assert find_cell_network("panda_two_bins", "delan") != cell_network
     # given on a command line, it is the cell's network, never the robot's obstacle-free one
     monkeypatch.delenv(USER_MODELS_ENV)
+    monkeypatch.setenv(CHECKPOINTS_ENV, "")  # use_network's registration ends with the test
     use_network(cell_network, "panda", "delan")
     assert find_cell_network(CELL, "delan") == cell_network.resolve()
     assert get_cost("panda", "delan").meta.get("cell") is None
