@@ -108,6 +108,7 @@ class CellLayouts:
                                      description=f"{self.cell.config.description} "
                                                  f"({count} random objects, seed {seed})")
         return dataclasses.replace(self.cell, name=f"{self.cell.name}_{count}_{seed}",
+                                   drawn_from=self.cell.value_cell,
                                    config=config, objects=tuple(objects))
 
     def _draw(self, rng: np.random.Generator, poses: list[np.ndarray], what: str) -> np.ndarray:

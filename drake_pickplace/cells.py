@@ -108,6 +108,14 @@ class Cell:
     fixed: tuple[Shape, ...]  # the table and the obstacles
     objects: tuple[CellObject, ...]
     start_q: np.ndarray
+    #: the cell a random layout of this one was drawn in (its table and obstacles), or "" (own)
+    drawn_from: str = ""
+
+    @property
+    def value_cell(self) -> str:
+        """The cell whose own learned value serves this one: the one it was drawn in (the
+        ground truth leaves the objects out), else itself."""
+        return self.drawn_from or self.name
 
     @property
     def picks(self) -> np.ndarray:

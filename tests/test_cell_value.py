@@ -210,3 +210,13 @@ def test_shipped_cell_networks_reach_their_errors_and_beat_the_obstacle_free_one
     pred = free.arc_length(x_i[test], x_j[test])
     free_median = float(np.median(np.abs(pred - arc[test]) / arc[test]))
     assert measured["delan"]["median_relative"] < free_median / 2
+
+
+def test_a_random_layout_of_a_cell_uses_the_cells_own_value():
+    from drake_pickplace.cell_layouts import CellLayouts
+    from drake_pickplace.cells import load_cell
+
+    base = load_cell(CELL)
+    drawn = CellLayouts(base).layout(4, [0, 4, 0])
+    assert drawn.name != CELL and drawn.value_cell == CELL and base.value_cell == CELL
+    assert get_cell_cost(drawn).meta["cell"] == CELL

@@ -191,7 +191,7 @@ def get_cell_cost(cell, kind: str = "delan", checkpoint=None):
     from drake_pickplace.cells import Cell, load_cell
 
     cell = cell if isinstance(cell, Cell) else load_cell(cell)
-    return get_cost(cell.robot, kind, checkpoint, cell=cell.name)
+    return get_cost(cell.robot, kind, checkpoint, cell=cell.value_cell)
 
 
 def evaluate_query(robot: str, kind: str, query_path, out, checkpoint=None,

@@ -131,7 +131,7 @@ def run_cell_benchmark(config: CellBenchmarkConfig, out_dir) -> list[dict]:
     cells = [load_cell(c) for c in config.cells]  # bad names fail before any work
     for cell in cells:  # and cells without their own networks
         if any(use != "none" for use in uses.values()):
-            require_cell_network(cell.name, "delan")
+            require_cell_network(cell.value_cell, "delan")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     parts = claim_parts(out / PARTS, config.settings())
