@@ -10,11 +10,12 @@ Per pair (:meth:`CellArcLengthSolver.solve_pair`):
 2. For every pair of branches, the **obstacle-free** pair program (min ||q_a - q_b||^2 with both
    ends on their positions, hand down; SNOPT); where its straight line is collision-free it is
    the path (no collision-free path is shorter near it). Otherwise the start gets a **rough**
-   collision-free path: the shortest path through the cell's lazy roadmap
-   (:class:`~drake_pickplace.execution.roadmap.LazyRoadmap`, seeded by the dataset's seed, so
-   that neighbouring pairs take neighbouring routes; the project's seeded RRT-Connect where the
-   roadmap does not connect them; OMPL draws from one process-wide generator, which would tie
-   a pair's result to the pairs solved before it in its process), shortcut. The starts go
+   collision-free path: the shorter, each shortcut, of the shortest path through the cell's
+   lazy roadmap (:class:`~drake_pickplace.execution.roadmap.LazyRoadmap`, seeded by the
+   dataset's seed) and the project's seeded RRT-Connect path (OMPL draws from one process-wide
+   generator, which would tie a pair's result to the pairs solved before it in its process).
+   The roadmap alone was not enough: the UR5e's joints span 4 pi, and 1,500 uniform nodes left
+   its routes long. The starts go
    shortest obstacle-free length first (it bounds the collision-free length near the start),
    while they can still beat the best path. :data:`SHORTENED` rough paths, by turns the shortest
    rough one left and the one of the smallest obstacle-free length left, are then
@@ -249,14 +250,13 @@ class CellArcLengthSolver:
         x_start, x_goal = ends.x_start, ends.x_goal
         if free_q is not None and self._check(np.array(free_q), x_start, x_goal):
             return np.array(free_q), "straight"
-        path = self.roadmap().path(q_a, q_b)
-        if path is None:
-            path = rrt_connect(q_a, q_b, robot.position_lower, robot.position_upper,
-                               model.edge_free, seed=int(self._rng.integers(2**31)))
-        if path is None:
+        found = [shortcut(p, model.edge_free) for p in (
+            self.roadmap().path(q_a, q_b),
+            rrt_connect(q_a, q_b, robot.position_lower, robot.position_upper, model.edge_free,
+                        seed=int(self._rng.integers(2**31)))) if p is not None]
+        if not found:
             return None, "NoPathFound"
-        path = shortcut(path, model.edge_free)
-        return self._checked(path, ends, "rough")
+        return self._checked(min(found, key=path_length), ends, "rough")
 
     def _shorten(self, ends, path: np.ndarray) -> tuple[np.ndarray | None, str]:
         """``path`` shortened by SNOPT with its ends free on their positions (fixed where SNOPT
