@@ -220,3 +220,21 @@ def test_a_random_layout_of_a_cell_uses_the_cells_own_value():
     drawn = CellLayouts(base).layout(4, [0, 4, 0])
     assert drawn.name != CELL and drawn.value_cell == CELL and base.value_cell == CELL
     assert get_cell_cost(drawn).meta["cell"] == CELL
+
+
+def test_benchmark_rows_name_where_the_cells_value_is_used():
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner
+    from drake_pickplace.reports.cell_benchmark import cell_benchmark_rows, row_executor
+
+    assert row_executor("metric-ik") == ("metric-ik", "none")
+    assert row_executor("metric-ik/cell-order") == ("metric-ik", "order")
+    assert row_executor("metric-ik/cell-order-metric") == ("metric-ik", "order-metric")
+    assert row_executor("value-ik/cell-order") == ("value-ik", "order")
+    assert all(row_executor(row) for row in cell_benchmark_rows())
+    with pytest.raises(ValueError, match="only metric IK"):
+        row_executor("jac-ik/cell-order-metric")
+    with pytest.raises(ValueError, match="unknown 'metric-ik/cell-metric'"):
+        row_executor("metric-ik/cell-metric")
+    with pytest.raises(ValueError, match="unknown cell_value 'metric'"):
+        CellPlanner(load_cell(CELL), "metric-ik", cell_value="metric")
