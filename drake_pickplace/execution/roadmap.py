@@ -8,8 +8,8 @@ length). Edges are checked only when a query's shortest graph path uses them (th
 queries. A query joins its two configurations to their nearest nodes, finds the shortest graph
 path (A* on the joint distance), checks its edges, drops the colliding ones and searches again
 until the path found is free. The graph is a function of its seed and the scene alone, so the
-route a query gets does not depend on the queries before it, and neighbouring queries take
-neighbouring routes.
+route a query gets does not depend on the queries before it (the kept verdicts only save
+checks: the answer is the shortest collision-free graph path either way).
 """
 
 from __future__ import annotations

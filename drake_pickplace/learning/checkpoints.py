@@ -108,27 +108,35 @@ def use_network(path: str | os.PathLike, robot: str | None = None, kind: str | N
     return owner, found
 
 
+def _candidates(identity, name: str, shipped: Path) -> list[Path]:
+    """The given files of ``identity`` ((robot, kind, cell); robot None: any), then ``name`` in
+    each user models folder, then in the shipped folder ``shipped``."""
+    given = [p for p in given_networks()
+             if _identity(p)[1:] == identity[1:] and identity[0] in (None, _identity(p)[0])]
+    return [*given, *(folder / name for folder in user_models_dirs()), shipped / name]
+
+
 def network_candidates(robot: str, kind: str) -> list[Path]:
     """Where ``robot``'s ``kind`` network is looked for, in order (see the module docstring)."""
-    given = [p for p in given_networks() if _identity(p) == (robot, kind, None)]
-    name = network_file_name(robot, kind)
-    return [*given, *(folder / name for folder in user_models_dirs()),
-            MODELS_DIR / "value_functions" / name]
+    return _candidates((robot, kind, None), network_file_name(robot, kind),
+                       MODELS_DIR / "value_functions")
 
 
 def cell_network_candidates(cell: str, kind: str) -> list[Path]:
     """Where the work cell ``cell``'s own ``kind`` network is looked for, in order: the given
     files trained on that cell, ``CELL_KIND.pt`` in each user models folder, then the shipped
     ``models/value_functions/cells/CELL_KIND.pt``."""
-    given = [p for p in given_networks() if _identity(p)[1:] == (kind, cell)]
-    name = f"{cell}_{kind}.pt"
-    return [*given, *(folder / name for folder in user_models_dirs()),
-            MODELS_DIR / "value_functions" / "cells" / name]
+    return _candidates((None, kind, cell), f"{cell}_{kind}.pt",
+                       MODELS_DIR / "value_functions" / "cells")
+
+
+def _first_file(paths: list[Path]) -> Path | None:
+    return next((p for p in paths if p.is_file()), None)
 
 
 def find_cell_network(cell: str, kind: str) -> Path | None:
     """The first file of :func:`cell_network_candidates` that exists, or None."""
-    return next((p for p in cell_network_candidates(cell, kind) if p.is_file()), None)
+    return _first_file(cell_network_candidates(cell, kind))
 
 
 def require_cell_network(cell: str, kind: str) -> Path:
@@ -146,7 +154,7 @@ def require_cell_network(cell: str, kind: str) -> Path:
 
 def find_network(robot: str, kind: str) -> Path | None:
     """The first file of :func:`network_candidates` that exists, or None."""
-    return next((p for p in network_candidates(robot, kind) if p.is_file()), None)
+    return _first_file(network_candidates(robot, kind))
 
 
 def require_network(robot: str, kind: str) -> Path:
