@@ -82,7 +82,8 @@ def _cmd_servo(args) -> int:
         check_writable(check_video_path(args.video, "--video"), "--video")
     options = ServoOptions(controller=args.controller, depth=args.depth, flow=args.flow,
                            flow_input=args.flow_input, outlier_factor=args.outlier_factor,
-                           max_steps=args.max_steps, noise=args.noise, seed=args.seed,
+                           depth_in_worker=args.depth_in_worker, max_steps=args.max_steps,
+                           noise=args.noise, seed=args.seed,
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition, dt=args.dt,
@@ -268,6 +269,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="leave out the grid points whose flow residual, after a least-squares "
                         "fit of the camera motion, exceeds this many times the median "
                         "(occluders, depth outliers); 0: every point, the thesis")
+    p.add_argument("--depth-in-worker", action=argparse.BooleanOptionalAction,
+                   default=defaults.depth_in_worker,
+                   help="compute each image's flow depth in a worker thread and use it from "
+                        "the next step on, off the step's critical path (--no-depth-in-worker: "
+                        "in the step, the thesis)")
     p.add_argument("--arm-centring", type=nonnegative_float, default=defaults.arm_centring,
                    help="eye-in-hand: joint centring in the differential IK's null space, the "
                         "joints drifting to the middle of their ranges at this rate (1/s; a "

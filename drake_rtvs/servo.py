@@ -46,6 +46,10 @@ class ServoOptions:
     #: The images the dense flows compare: "normalised" (smoothed, locally contrast-normalised:
     #: robust to gain, shading, noise and blur) or "grey" (as they are, the thesis).
     flow_input: str = "normalised"
+    #: The flow depth of each image computed in a worker thread and used from the next step on
+    #: (``LawOptions.depth_in_worker``: off the step's critical path; False: in the step, the
+    #: thesis).
+    depth_in_worker: bool = True
     #: Grid points whose flow the interaction model cannot explain (residual over this many
     #: times the median) left out of the law (``LawOptions.outlier_factor``; 0: none, the
     #: thesis).
@@ -124,6 +128,7 @@ class ServoOptions:
         """The control law's options for these loop options."""
         return LawOptions(depth=self.depth, depth_memory=self.depth_memory, flow=self.flow,
                           flow_input=self.flow_input, outlier_factor=self.outlier_factor,
+                          depth_in_worker=self.depth_in_worker,
                           seed=self.seed, front_end=self.front_end,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition))
@@ -145,6 +150,9 @@ class ServoRun:
     wall_time: float
     meta: dict
     q: np.ndarray | None = None  # (K+1, n) the arm's joint angles (eye-in-hand scenes)
+    #: (K,) the seconds a worker thread took over the flow depth each step used (0 where the
+    #: depth was computed in the step): the work beside the loop that must fit the period.
+    t_worker: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -155,11 +163,13 @@ class ServoRun:
         return path_length(self.X_WC[:, :3, 3])
 
     def save(self, path) -> None:
-        arm = {} if self.q is None else {"q": self.q}
+        extra = {} if self.q is None else {"q": self.q}
+        if self.t_worker is not None:
+            extra["t_worker"] = self.t_worker
         save_npz(path, X_WC=self.X_WC, photometric_error=self.photometric_error,
                  velocity=self.velocity, t_control=self.t_control, t_flow=self.t_flow,
                  loss=self.loss, status=np.array(self.status), meta=np.array(json.dumps(self.meta)),
-                 **arm)
+                 **extra)
 
 
 def render_goal(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
@@ -342,7 +352,8 @@ def run_servo(scene: Scene, options: ServoOptions | None = None, progress=None) 
     return ServoRun(
         X_WC=X, photometric_error=column("photometric_error", K + 1),
         velocity=twists[:K].reshape(-1, 6), t_control=column("t_control", K),
-        t_flow=column("t_flow", K), loss=column("loss", K), status=status.label,
+        t_flow=column("t_flow", K), t_worker=column("t_worker", K), loss=column("loss", K),
+        status=status.label,
         final_translation_error=final_t, final_rotation_error_deg=final_r,
         initial_translation_error=init_t, initial_rotation_error_deg=init_r,
         wall_time=time.perf_counter() - start, meta=meta, q=q)

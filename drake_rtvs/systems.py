@@ -25,6 +25,7 @@ from drake_rtvs.eye_in_hand import (
     CameraOnArm,
     limit_margin,
 )
+from drake_rtvs.perception.flow import rgb
 from drake_rtvs.perception.photometric import (
     ServoStatus,
     divergence_reason,
@@ -43,7 +44,7 @@ RECORD_FIELDS = ("step", "photometric_error", "initial_error", "t_control", "t_f
                  "status", "motion_px", "initial_motion_px", "lost_steps", "reference_error",
                  "stall_steps", "reference_motion_px", "motion_stall_steps", "best_error",
                  "best_motion_px", "steps_since_progress", "stop_reason", "limit_steps",
-                 "limit_error", "limit_motion_px")
+                 "limit_error", "limit_motion_px", "t_worker")
 
 
 class NoisyTwistInput:
@@ -213,7 +214,7 @@ class VisualServoController(LeafSystem):
                  perturbation=None, flow_converged_px: float = 0.0, stall_steps: int = 0,
                  limit_stop_steps: int = 0):
         super().__init__()
-        self._goal = goal_image
+        self._goal = rgb(goal_image)
         self._limit_stop_steps = limit_stop_steps
         self._settle_steps = settle_steps
         self._flow_converged_px = flow_converged_px
@@ -255,7 +256,7 @@ class VisualServoController(LeafSystem):
             twist.SetFromVector(np.zeros(6))
             return
         old = dict(zip(RECORD_FIELDS, context.get_discrete_state(self._record_index).value()))
-        image = np.array(self._color.Eval(context).data[..., :3])  # a copy: the cache is reused
+        image = rgb(self._color.Eval(context).data)  # a copy: the cache is reused
         start = time.perf_counter()  # the step's computation, after its rendering
         if self._perturbation_index is not None:
             image = context.get_abstract_state(self._perturbation_index).get_value()(image)
@@ -292,7 +293,8 @@ class VisualServoController(LeafSystem):
         reason = divergence_reason(error, initial, step, **progress) \
             if status == ServoStatus.DIVERGED else 0
         values = dict(old, step=step, photometric_error=error, initial_error=initial,
-                      t_control=0.0, t_flow=0.0, loss=np.nan, status=float(status),
+                      t_control=0.0, t_flow=0.0, t_worker=0.0, loss=np.nan,
+                      status=float(status),
                       reference_error=reference, stall_steps=stall,
                       reference_motion_px=motion_reference, motion_stall_steps=motion_stall,
                       best_error=best_error, best_motion_px=best_motion,
@@ -305,7 +307,8 @@ class VisualServoController(LeafSystem):
             depth = np.array(self._depth.Eval(context).data[..., 0]) if self._uses_depth else None
             v, info = self.law(context)(image, depth)
             twist.SetFromVector(np.clip(v, -1.0, 1.0) * self._scale)
-            values.update({key: info[key] for key in ("t_flow", "loss")})
+            values.update({key: info[key] for key in ("t_flow", "loss")},
+                          t_worker=info.get("t_worker", 0.0))
             # t_control: the rest of the step (the law's control, the photometric error, the
             # perturbation), so t_flow + t_control is all of the step but the rendering
             values["t_control"] = max(time.perf_counter() - start - info["t_flow"],

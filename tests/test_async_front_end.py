@@ -101,3 +101,47 @@ def test_async_servo_runs_are_repeatable():
     runs = [run_servo(scene, ServoOptions(controller="dfvs", max_steps=60)) for _ in range(2)]
     np.testing.assert_array_equal(runs[0].X_WC, runs[1].X_WC)
     assert runs[0].meta["options"]["front_end"] == "sift-async"
+
+
+def test_the_depth_in_the_worker_is_the_step_depth_one_step_late():
+    """``depth_in_worker``: the flow depth a step uses is the one the in-step law computed at
+    the step before (the same images, the same commanded steps), whatever the thread's timing;
+    the worker's time is reported, and a copy made with a depth job pending carries it."""
+    import dataclasses
+
+    from drake_rtvs import ServoOptions, load_scene, render_at
+    from drake_rtvs.control.registry import make_law
+    from drake_rtvs.scenes.scene_builder import intrinsics
+    from drake_rtvs.se3 import apply_twist
+
+    scene = load_scene("lounge")
+    options = ServoOptions(front_end="flow")
+    goal = render_at(scene, scene.X_WC_goal)[0]
+
+    def law(in_worker):
+        law_options = dataclasses.replace(options.law_options(), depth_in_worker=in_worker)
+        return make_law("rtvs", intrinsics(scene), goal, options.step_scale, law_options)
+
+    in_step, in_worker = law(False), law(True)
+    step = np.r_[0.004, -0.002, 0.003, 0.002, 0.001, -0.003]  # m and rad per step
+    X, depths, worker_seconds, images = scene.X_WC_initial, [], [], []
+    for k in range(7):
+        image = render_at(scene, X)[0]
+        images.append(image)
+        in_step(image)
+        _, info = in_worker(image)
+        depths.append((in_step.last_inverse_depth.copy(), in_worker.last_inverse_depth.copy()))
+        worker_seconds.append(info["t_worker"])
+        in_step.last_step = in_worker.last_step = step.copy()  # the same motion for both
+        if k == 4:
+            twin = copy.deepcopy(in_worker)  # a depth job pending
+            assert twin._depth_job is not None and twin._pool is None
+        X = apply_twist(X, step, 1.0)
+    for k in range(1, 7):
+        np.testing.assert_allclose(depths[k][1], depths[k - 1][0], rtol=1e-12)
+    assert not np.allclose(depths[3][0], depths[2][0])  # the depth does change step by step
+    assert worker_seconds[0] == 0.0 and min(worker_seconds[3:]) > 0.0
+    for k in (5, 6):  # the copy, fed the same images, uses the same depths
+        twin(images[k])
+        twin.last_step = step.copy()
+        np.testing.assert_array_equal(twin.last_inverse_depth, depths[k][1])

@@ -115,19 +115,32 @@ class LawOptions:
     #: times the median residual, after a least-squares fit of the camera motion) are left out
     #: of the law: an occluder, a reflection, a depth outlier (0: every point, the thesis).
     outlier_factor: float = 0.0
+    #: The flow depth of each image (its flow from the previous image) computed in a worker
+    #: thread while the next image comes, and used from the next step on: one step late, off
+    #: the step's critical path (False: in the step, before the law, the thesis). The step
+    #: waits for it, so a run does not depend on the thread's timing.
+    depth_in_worker: bool = False
 
 
 def _as_is(image: np.ndarray) -> np.ndarray:
     return image
 
 
+def _timed(function, *args):
+    """(function(*args), the seconds it took): a worker's job and its time."""
+    start = time.perf_counter()
+    return function(*args), time.perf_counter() - start
+
+
 def explained_points(L: np.ndarray, target: np.ndarray, factor: float,
                      floor_px: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """The rows of ``L`` (2M, 6) and ``target`` (2M,) of the grid points whose flow the
-    interaction model explains: after a least-squares fit of the motion, those whose residual
-    is at most ``factor`` times the median residual (and at least ``floor_px``); every point
-    when fewer than half would remain."""
-    v = np.linalg.lstsq(L, target, rcond=None)[0]
+    interaction model explains: after a least-squares fit of the motion (its 6 x 6 normal
+    equations, a trace-relative ridge keeping them solvable), those whose residual is at most
+    ``factor`` times the median residual (and at least ``floor_px``); every point when fewer
+    than half would remain."""
+    H = L.T @ L
+    v = np.linalg.solve(H + 1e-9 * np.trace(H) * np.eye(L.shape[1]), L.T @ target)
     r = target - L @ v
     residual = np.hypot(r[0::2], r[1::2])
     keep = residual <= max(factor * float(np.median(residual)), floor_px)
@@ -175,7 +188,8 @@ class FlowLaw:
         self.asynchronous = o.front_end.endswith("-async")
         # The asynchronous front end: a second flow (the two flows run side by side), the worker
         # threads (started on first use), the estimate being computed and the one in use.
-        self._depth_flow = make_flow(o.flow) if self.asynchronous else self.flow
+        self._depth_flow = make_flow(o.flow) if self.asynchronous or o.depth_in_worker \
+            else self.flow
         self._pool = None
         self._pending: _PendingEstimate | None = None
         self._estimate: coarse.CoarseEstimate | None = None
@@ -185,6 +199,9 @@ class FlowLaw:
         self._failures = 0  # coarse estimates failed in a row
         self._fine_best, self._fine_since = np.nan, 0  # the dense phase's progress
         self._goal_features_full = None
+        self._depth_job = None  # depth_in_worker: the flow depth of the last image, coming
+        self._worker_seconds = 0.0  # the seconds the worker took over the depth collected last
+        self._depth_request = None  # (previous flow image, image, step): the job to start
         if o.front_end != "flow":
             if self.asynchronous and not (0 < o.coarse_scale <= 1 and o.coarse_latency >= 0):
                 raise ValueError(f"coarse_scale {o.coarse_scale} must be in (0, 1] and "
@@ -207,6 +224,8 @@ class FlowLaw:
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_pool"] = None
+        if self._depth_job is not None:
+            state["_depth_job"] = _Resolved(self._depth_job.result())
         if self._pending is not None:
             state["_pending"] = dataclasses.replace(
                 self._pending, job=_Resolved(self._pending.job.result()),
@@ -221,19 +240,42 @@ class FlowLaw:
             self._pool = ThreadPoolExecutor(2, thread_name_prefix="rtvs-front-end")
         return self._pool
 
+    def _goal_flow_first(self, flow_image):
+        """(The flow to the goal as a job, or None: computed in :meth:`prepare`; the seconds it
+        took here.) In the dense phase, it is computed in a worker beside the loop's depth flow
+        (the asynchronous front end, the depth in the step), or before the depth is collected
+        (``depth_in_worker``: the worker's depth job has until then)."""
+        if self.phase != "fine" or self.options.depth == "true":
+            return None, 0.0
+        if self.options.depth_in_worker:
+            start = time.perf_counter()
+            flow = self.flow(flow_image, self._goal_flow_image)
+            return _Resolved(flow), time.perf_counter() - start
+        if self.asynchronous:
+            return self._workers().submit(self.flow, flow_image, self._goal_flow_image), 0.0
+        return None, 0.0
+
     def __call__(self, image, depth=None) -> tuple[np.ndarray, dict]:
         """The velocity in [-1, 1]^6 for ``image`` and the step's figures (``t_flow``,
         ``t_control``, ``loss``, ``motion_px``: the image motion to the goal the law sees,
-        ``lost``: whether it found no usable measurement)."""
+        ``lost``: whether it found no usable measurement, ``t_worker``: the seconds the worker
+        took over the flow depth this step used, with ``depth_in_worker``)."""
+        v, info = self._step(image, depth)
+        if self._depth_request is not None:  # the next image's depth, while it comes
+            self._depth_job = self._workers().submit(_timed, self._depth_update,
+                                                     *self._depth_request)
+            self._depth_request = None
+        return v, info
+
+    def _step(self, image, depth) -> tuple[np.ndarray, dict]:
         self._steps += 1
         start = time.perf_counter()
-        goal_flow = None
         flow_image = self._flow_image(image)
         if self.asynchronous and self.phase == "fine":
             self._fine_recheck()
-        if self.asynchronous and self.phase == "fine":  # the flow to the goal beside the depth's
-            goal_flow = self._workers().submit(self.flow, flow_image, self._goal_flow_image)
+        goal_flow, t_goal = self._goal_flow_first(flow_image)
         rho, t_depth = self.inverse_depth(flow_image, depth)
+        t_depth += t_goal
         self.last_inverse_depth = rho
         lost = False
         if self.phase == "coarse":
@@ -242,6 +284,7 @@ class FlowLaw:
                 v, info = step
                 info["t_flow"] = time.perf_counter() - start if self.asynchronous \
                     else info["t_flow"] + t_depth
+                info["t_worker"] = self._worker_seconds
                 self.previous, self._previous_flow_image = image, flow_image
                 return self.record_step(v), info
             lost = self._lost
@@ -260,7 +303,8 @@ class FlowLaw:
         v, loss = self.fine_step(L, target)
         v = self.record_step(v)
         return v, {"t_flow": t_flow + t_depth, "t_control": time.perf_counter() - start,
-                   "loss": loss, "motion_px": motion, "lost": lost}
+                   "loss": loss, "motion_px": motion, "lost": lost,
+                   "t_worker": self._worker_seconds}
 
     def fine_step(self, L: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
         """The law on the dense flow: (velocity, flow loss) from L and the target flow."""
@@ -450,23 +494,37 @@ class FlowLaw:
         return at
 
     def inverse_depth(self, image, depth) -> tuple[np.ndarray, float]:
-        """Inverse-depth proxy on the grid (1/m) and the flow seconds it took."""
+        """Inverse-depth proxy on the grid (1/m) and the flow seconds it took (with
+        ``depth_in_worker``: the last image's, and the seconds this step waited for it; this
+        image's is started in the worker once the step is done, as the next image comes)."""
         o = self.options
         if o.depth == "true":
             k = self.intrinsics
             return inverse_depth_from_image(np.asarray(depth)[self.rows, self.cols], k.near,
                                             k.far), 0.0
-        moved = self.last_step is not None and np.linalg.norm(self.last_step[:3]) > 1e-6
-        if self._previous_flow_image is None or not moved:
-            if self.last_inverse_depth is not None:
-                return self.last_inverse_depth, 0.0
-            return np.full(len(self.rows), o.initial_inverse_depth), 0.0
         start = time.perf_counter()
-        flow_prev = sample_flow(self._depth_flow(self._previous_flow_image, image), self.rows,
-                                self.cols)
+        step = None if self.last_step is None else self.last_step.copy()
+        if not o.depth_in_worker:
+            rho = self._depth_update(self._previous_flow_image, image, step)
+        else:
+            rho, self._worker_seconds = (None, 0.0) if self._depth_job is None \
+                else self._depth_job.result()
+            self._depth_job, self._depth_request = None, (self._previous_flow_image, image, step)
         seconds = time.perf_counter() - start
-        rho = self._flow_depth.update(flow_prev, self._L_unit, self.last_step)
-        return (normalise(rho) if o.depth == "flow-normalised" else rho), seconds
+        if rho is not None:
+            return rho, seconds
+        if self.last_inverse_depth is not None:
+            return self.last_inverse_depth, seconds
+        return np.full(len(self.rows), o.initial_inverse_depth), seconds
+
+    def _depth_update(self, previous, image, step) -> np.ndarray | None:
+        """The flow depth after the ``step`` (m, rad) from the flow image ``previous`` to
+        ``image``; None (the last one stands) before two views or without a translation."""
+        if previous is None or step is None or not np.linalg.norm(step[:3]) > 1e-6:
+            return None
+        flow_prev = sample_flow(self._depth_flow(previous, image), self.rows, self.cols)
+        rho = self._flow_depth.update(flow_prev, self._L_unit, step)
+        return normalise(rho) if self.options.depth == "flow-normalised" else rho
 
     def record_step(self, v: np.ndarray) -> np.ndarray:
         """Remembers the commanded step of velocity ``v`` (for the next two-view depth, and

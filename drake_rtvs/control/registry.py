@@ -11,7 +11,7 @@ CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
 THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt": 0.1,
           "dcem_precondition": False, "depth_memory": 0.0, "flow_converged_px": 0.0,
           "stall_seconds": 0.0, "flow_input": "grey", "outlier_factor": 0.0,
-          "limit_stop_seconds": 0.0}
+          "limit_stop_seconds": 0.0, "depth_in_worker": False}
 
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (a 0.02 s
 #: control period, coarse phase on half-resolution SIFT matches in a worker thread, DCEM
@@ -26,6 +26,7 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: instead of SIFT matches; ``rtvs-sift-sync``: the coarse pose from every full-resolution
 #: image in the loop, the accuracy reference of the worker thread's; ``rtvs-grey-flow``: the
 #: flow on the grey images as they are; ``rtvs-all-points``: every grid point in the law;
+#: ``rtvs-depth-in-step``: the flow depth computed in the step, not one step late in a worker;
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -40,6 +41,7 @@ VARIANTS.update({
     "rtvs-sift-sync": {"controller": "rtvs", "front_end": "sift-coarse"},
     "rtvs-grey-flow": {"controller": "rtvs", "flow_input": "grey"},
     "rtvs-all-points": {"controller": "rtvs", "outlier_factor": 0.0},
+    "rtvs-depth-in-step": {"controller": "rtvs", "depth_in_worker": False},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},

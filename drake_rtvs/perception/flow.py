@@ -21,6 +21,13 @@ _DIS_PRESETS = {"dis-ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
 _REGISTRY: dict[str, Callable[[], FlowFunction]] = {}
 
 
+def rgb(image: np.ndarray) -> np.ndarray:
+    """A contiguous RGB copy of an RGBA (or RGB) image (a strided view of an RGBA buffer would
+    cost a slow copy at every use)."""
+    image = np.asarray(image)
+    return cv2.cvtColor(image, cv2.COLOR_RGBA2RGB) if image.shape[-1] == 4 else image.copy()
+
+
 def grey(image: np.ndarray) -> np.ndarray:
     """The grey image of an RGB image (a grey image as it is)."""
     if image.ndim == 2:
@@ -47,10 +54,12 @@ def normalised_grey(image: np.ndarray, smoothing: float = SMOOTHING_SIGMA,
     mapped to uint8 as 128 + 40 z: invariant to an affine change of brightness, and to one
     that varies slowly across the image."""
     g = cv2.GaussianBlur(grey(image).astype(np.float32), (0, 0), smoothing)
-    centred = g - cv2.blur(g, (window, window))
-    # (the box filter's running sums can leave a flat region's variance a rounding below 0)
-    spread = np.sqrt(np.maximum(cv2.blur(centred * centred, (window, window)), flat * flat))
-    z = centred / spread
+    centred = cv2.subtract(g, cv2.blur(g, (window, window)))
+    # (the box filter's running sums can leave a flat region's variance a rounding below 0;
+    # OpenCV's element-wise operations, not numpy's temporaries: the loop's hot path)
+    spread = cv2.sqrt(cv2.max(cv2.blur(cv2.multiply(centred, centred), (window, window)),
+                              flat * flat))
+    z = cv2.divide(centred, spread)
     return np.clip(128.0 + 40.0 * z, 0, 255).astype(np.uint8)
 
 

@@ -172,8 +172,9 @@ class SceneRenderer:
         return self._color()
 
     def _color(self) -> np.ndarray:
-        return np.array(self._sensor.color_image_output_port().Eval(self._sensor_context)
-                        .data)[..., :3]
+        from drake_rtvs.perception.flow import rgb
+
+        return rgb(self._sensor.color_image_output_port().Eval(self._sensor_context).data)
 
     def _place(self, X_WC, q) -> None:
         from pydrake.geometry import FramePoseVector
