@@ -135,7 +135,8 @@ def test_the_depth_in_the_worker_is_the_step_depth_one_step_late():
         in_step.last_step = in_worker.last_step = step.copy()  # the same motion for both
         if k == 4:
             twin = copy.deepcopy(in_worker)  # a depth job pending
-            assert twin._depth_job is not None and twin._pool is None
+            pipeline = twin._depth_pipeline
+            assert len(pipeline._jobs) == 1 and pipeline._executor is None
         X = apply_twist(X, step, 1.0)
     for k in range(1, 7):
         np.testing.assert_allclose(depths[k][1], depths[k - 1][0], rtol=1e-12)

@@ -126,10 +126,67 @@ def _as_is(image: np.ndarray) -> np.ndarray:
     return image
 
 
-def _timed(function, *args):
-    """(function(*args), the seconds it took): a worker's job and its time."""
-    start = time.perf_counter()
-    return function(*args), time.perf_counter() - start
+class DepthPipeline:
+    """The flow depth computed in one worker thread (``LawOptions.depth_in_worker``), image by
+    image and in order: each image's job is started once its step is done, and the jobs started
+    so far are collected only when a step needs the depth, so a run does not depend on the
+    thread's timing. ``update(previous, image, step)`` is the depth after ``step`` from the
+    flow image ``previous`` to ``image`` (None: the last one stands); ``flow_image(image)``
+    prepares an image the step did not prepare itself."""
+
+    def __init__(self, update, flow_image):
+        self._update, self._flow_image = update, flow_image
+        self._executor = None
+        self._jobs: list = []  # started, not yet collected, in order
+        self._previous = None  # the last image's flow image, or the job that prepares it
+        self._request = None  # (image, flow image or None, step): the job to start
+        self.rho: np.ndarray | None = None  # the latest depth collected
+        self.worker_seconds = 0.0  # the worker's seconds over the latest job collected
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_executor"] = None
+        state["_jobs"] = [_Resolved(job.result()) for job in self._jobs]
+        if hasattr(self._previous, "result"):
+            state["_previous"] = _Resolved(self._previous.result())
+        return state
+
+    def request(self, image, flow_image, step) -> None:
+        """This step's image (and its flow image, if the step prepared one) and the commanded
+        step (m, rad) that led to it: its job starts at :meth:`start`."""
+        self._request = (image, flow_image, None if step is None else np.array(step))
+
+    def start(self) -> None:
+        """Starts the requested job (after the step has sent its velocity)."""
+        if self._request is None:
+            return
+        if self._executor is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._executor = ThreadPoolExecutor(1, thread_name_prefix="rtvs-depth")
+        image, flow_image, step = self._request
+        job = self._executor.submit(self._job, self._previous, image, flow_image, step)
+        self._jobs.append(job)
+        self._previous = flow_image if flow_image is not None else job
+        self._request = None
+
+    def _job(self, previous, image, flow_image, step):
+        start = time.perf_counter()
+        if flow_image is None:
+            flow_image = self._flow_image(image)
+        if hasattr(previous, "result"):  # (the job before, done: one thread, in order)
+            previous = previous.result()[1]
+        return self._update(previous, flow_image, step), flow_image, \
+            time.perf_counter() - start
+
+    def collect(self) -> np.ndarray | None:
+        """Waits for every job started so far: the latest depth (None before any)."""
+        for job in self._jobs:
+            rho, _, self.worker_seconds = job.result()
+            if rho is not None:
+                self.rho = rho
+        self._jobs = []
+        return self.rho
 
 
 def explained_points(L: np.ndarray, target: np.ndarray, factor: float,
@@ -157,6 +214,22 @@ def levenberg_marquardt_matrix(L: np.ndarray, mu: float) -> np.ndarray:
     H = L.T @ L
     damped = H + mu * np.diag(np.diag(H)) + 1e-9 * np.trace(H) * np.eye(L.shape[1])
     return np.linalg.solve(damped, L.T)
+
+
+class _StepDepth:
+    """A step's inverse depth, fetched when the step first needs it (the coarse phase may not:
+    with the depth in the worker, the jobs are then left running), and the seconds the step
+    spent on it (computing it, or waiting for the worker)."""
+
+    def __init__(self, fetch, seconds: float = 0.0):
+        self._fetch, self.seconds, self._rho = fetch, seconds, None
+
+    def __call__(self) -> np.ndarray:
+        if self._rho is None:
+            start = time.perf_counter()
+            self._rho = self._fetch()
+            self.seconds += time.perf_counter() - start
+        return self._rho
 
 
 class FlowLaw:
@@ -189,7 +262,7 @@ class FlowLaw:
         # The asynchronous front end: a second flow (the two flows run side by side), the worker
         # threads (started on first use), the estimate being computed and the one in use.
         self._depth_flow = make_flow(o.flow) if self.asynchronous or o.depth_in_worker \
-            else self.flow
+            else self.flow  # (its own: flows may run side by side, one object each)
         self._pool = None
         self._pending: _PendingEstimate | None = None
         self._estimate: coarse.CoarseEstimate | None = None
@@ -199,9 +272,8 @@ class FlowLaw:
         self._failures = 0  # coarse estimates failed in a row
         self._fine_best, self._fine_since = np.nan, 0  # the dense phase's progress
         self._goal_features_full = None
-        self._depth_job = None  # depth_in_worker: the flow depth of the last image, coming
-        self._worker_seconds = 0.0  # the seconds the worker took over the depth collected last
-        self._depth_request = None  # (previous flow image, image, step): the job to start
+        self._depth_pipeline = DepthPipeline(self._depth_update, self._flow_image) \
+            if o.depth_in_worker and o.depth != "true" else None
         if o.front_end != "flow":
             if self.asynchronous and not (0 < o.coarse_scale <= 1 and o.coarse_latency >= 0):
                 raise ValueError(f"coarse_scale {o.coarse_scale} must be in (0, 1] and "
@@ -224,8 +296,6 @@ class FlowLaw:
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_pool"] = None
-        if self._depth_job is not None:
-            state["_depth_job"] = _Resolved(self._depth_job.result())
         if self._pending is not None:
             state["_pending"] = dataclasses.replace(
                 self._pending, job=_Resolved(self._pending.job.result()),
@@ -261,38 +331,41 @@ class FlowLaw:
         ``lost``: whether it found no usable measurement, ``t_worker``: the seconds the worker
         took over the flow depth this step used, with ``depth_in_worker``)."""
         v, info = self._step(image, depth)
-        if self._depth_request is not None:  # the next image's depth, while it comes
-            self._depth_job = self._workers().submit(_timed, self._depth_update,
-                                                     *self._depth_request)
-            self._depth_request = None
+        if self._depth_pipeline is not None:  # this image's depth, while the next one comes
+            info["t_worker"] = self._depth_pipeline.worker_seconds
+            self._depth_pipeline.start()
         return v, info
 
     def _step(self, image, depth) -> tuple[np.ndarray, dict]:
         self._steps += 1
         start = time.perf_counter()
-        flow_image = self._flow_image(image)
+        pipeline = self._depth_pipeline
+        # (in the coarse phase the worker prepares the image its depth flow compares)
+        flow_image = None if pipeline is not None and self.phase == "coarse" \
+            else self._flow_image(image)
         if self.asynchronous and self.phase == "fine":
             self._fine_recheck()
         goal_flow, t_goal = self._goal_flow_first(flow_image)
-        rho, t_depth = self.inverse_depth(flow_image, depth)
-        t_depth += t_goal
-        self.last_inverse_depth = rho
+        depth_of = self._depth_of(image, flow_image, depth)
         lost = False
         if self.phase == "coarse":
-            step = self.coarse_step(image, rho)
+            step = self.coarse_step(image, depth_of)
             if step is not None:
                 v, info = step
-                info["t_flow"] = time.perf_counter() - start if self.asynchronous \
-                    else info["t_flow"] + t_depth
-                info["t_worker"] = self._worker_seconds
+                info["t_flow"] = time.perf_counter() - start  # (the front end, the depth)
                 self.previous, self._previous_flow_image = image, flow_image
                 return self.record_step(v), info
             lost = self._lost
+            if flow_image is None:  # handed over: the dense flow compares this image's
+                flow_image = self._flow_image(image)
+                pipeline.request(image, flow_image, self.last_step)
+        rho = depth_of()
         L, target, t_flow = self.prepare(flow_image, rho, goal_flow)
         if self.options.outlier_factor > 0:
             L, target = explained_points(L, target, self.options.outlier_factor)
+        t_flow += depth_of.seconds + t_goal
         if self.asynchronous:
-            t_flow, t_depth = time.perf_counter() - start, 0.0
+            t_flow = time.perf_counter() - start
         self.previous, self._previous_flow_image = image, flow_image
         motion = float(np.median(np.hypot(target[0::2], target[1::2])))
         if self.options.front_end != "flow" and motion > 2 * self.options.handover_px:
@@ -302,18 +375,34 @@ class FlowLaw:
         start = time.perf_counter()
         v, loss = self.fine_step(L, target)
         v = self.record_step(v)
-        return v, {"t_flow": t_flow + t_depth, "t_control": time.perf_counter() - start,
-                   "loss": loss, "motion_px": motion, "lost": lost,
-                   "t_worker": self._worker_seconds}
+        return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start,
+                   "loss": loss, "motion_px": motion, "lost": lost}
+
+    def _depth_of(self, image, flow_image, depth) -> _StepDepth:
+        """This step's inverse depth on the grid, on demand (see :class:`_StepDepth`)."""
+        if self._depth_pipeline is None:
+            rho, seconds = self.inverse_depth(flow_image, depth)
+            self.last_inverse_depth = rho
+            return _StepDepth(lambda: rho, seconds)
+        self._depth_pipeline.request(image, flow_image, self.last_step)
+
+        def collected():
+            rho = self._depth_pipeline.collect()
+            if rho is None:
+                rho = np.full(len(self.rows), self.options.initial_inverse_depth)
+            self.last_inverse_depth = rho
+            return rho
+
+        return _StepDepth(collected)
 
     def fine_step(self, L: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
         """The law on the dense flow: (velocity, flow loss) from L and the target flow."""
         raise NotImplementedError
 
-    def coarse_step(self, image, inverse_depth: np.ndarray) -> tuple[np.ndarray, dict] | None:
+    def coarse_step(self, image, inverse_depth) -> tuple[np.ndarray, dict] | None:
         """A pose-based step from sparse matches to the goal, or None (the law hands over to the
         dense flow) once the pose's image motion is within the flow's reach, or when no pose
-        is found (``_lost``)."""
+        is found (``_lost``); ``inverse_depth()``: the step's depth, fetched when needed."""
         if self.asynchronous:
             return self._coarse_step_async(image, inverse_depth)
         start = time.perf_counter()
@@ -324,7 +413,7 @@ class FlowLaw:
         if pose is None:
             self.phase = "fine"
             return None
-        depth_at = self._depth_at(1.0 / np.maximum(inverse_depth, 1e-6))
+        depth_at = self._depth_at(1.0 / np.maximum(inverse_depth(), 1e-6))
         distance = coarse.goal_distance(pose, depth_at)
         k = self.intrinsics
         motion = coarse.pose_motion_px(pose, distance, float(np.median(depth_at(pose.pixels))),
@@ -398,12 +487,12 @@ class FlowLaw:
         if self._estimate is None and self._pending is None and not self._retrying:
             # entering: one in the loop; if it fails, one more from a later image, off the loop
             self._accept(self._coarse_estimate(self._estimate_job(image, full=True),
-                                               inverse_depth, []))
+                                               inverse_depth(), []))
             if self._estimate is None:
                 self._retrying = True
                 self._pending = _PendingEstimate(
                     self._workers().submit(self._estimate_job, image, True), self._steps,
-                    inverse_depth.copy(), [], image, full=True)
+                    inverse_depth().copy(), [], image, full=True)
         if self._retrying and self._estimate is None and self._pending is not None:
             return np.zeros(6), {"t_flow": 0.0, "t_control": 0.0, "loss": np.nan,
                                  "motion_px": np.nan, "lost": True}  # holding still
@@ -414,7 +503,7 @@ class FlowLaw:
             self._fine_best, self._fine_since = np.nan, 0
             return None
         if self._pending is None:
-            self._submit_estimate(image, inverse_depth)
+            self._submit_estimate(image, inverse_depth())
         motion = self._estimate.motion_px(0.5 * (k.fx + k.fy))
         if motion < o.handover_px:
             self.phase, self._estimate, self._pending = "fine", None, None
@@ -494,22 +583,15 @@ class FlowLaw:
         return at
 
     def inverse_depth(self, image, depth) -> tuple[np.ndarray, float]:
-        """Inverse-depth proxy on the grid (1/m) and the flow seconds it took (with
-        ``depth_in_worker``: the last image's, and the seconds this step waited for it; this
-        image's is started in the worker once the step is done, as the next image comes)."""
+        """Inverse-depth proxy on the grid (1/m), computed in the step, and the flow seconds it
+        took (``image`` as the flow sees it)."""
         o = self.options
         if o.depth == "true":
             k = self.intrinsics
             return inverse_depth_from_image(np.asarray(depth)[self.rows, self.cols], k.near,
                                             k.far), 0.0
         start = time.perf_counter()
-        step = None if self.last_step is None else self.last_step.copy()
-        if not o.depth_in_worker:
-            rho = self._depth_update(self._previous_flow_image, image, step)
-        else:
-            rho, self._worker_seconds = (None, 0.0) if self._depth_job is None \
-                else self._depth_job.result()
-            self._depth_job, self._depth_request = None, (self._previous_flow_image, image, step)
+        rho = self._depth_update(self._previous_flow_image, image, self.last_step)
         seconds = time.perf_counter() - start
         if rho is not None:
             return rho, seconds

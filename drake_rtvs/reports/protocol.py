@@ -254,7 +254,8 @@ def protocol_job(scene_name: str, index: int, X_WC: np.ndarray, variant: str, ma
                                                   and run.final_rotation_error_deg < tolerance[1]),
             "initial_t": run.initial_translation_error, "initial_r": run.initial_rotation_error_deg,
             "final_t": run.final_translation_error, "final_r": run.final_rotation_error_deg,
-            "step_ms": step_ms.astype(np.float32)}
+            "step_ms": step_ms.astype(np.float32),
+            "worker_ms": (1e3 * run.t_worker).astype(np.float32)}
 
 
 def run_protocol(scenes, controllers=CONTROLLERS, out_dir="out/rtvs_protocol", starts: int = 25,
@@ -353,17 +354,20 @@ def write_report(starts: list[Start], runs: list[dict], controllers, out: Path, 
                   *_times(r["step_ms"])] for r in runs], "Every run of the protocol")
     header = ["controller", "runs", "converged", "rate_%", "wilson95_low_%", "wilson95_high_%",
               "diverged", "budget", "failed_not_diverged", "mean_steps_converged",
-              "step_ms_p50", "step_ms_p99", "step_ms_max"]
+              "step_ms_p50", "step_ms_p99", "step_ms_max", "worker_ms_p99"]
     rows = []
     for c in controllers:
         mine = [r for r in runs if r["controller"] == c]
         failed = [r for r in mine if not r["converged"]]
         steps = [r["steps"] for r in mine if r["converged"]]
         times = np.concatenate([r["step_ms"] for r in mine]) if mine else np.zeros(0)
+        # (the worker's time beside the step; runs saved before it was recorded have none)
+        worker = np.concatenate([r.get("worker_ms", np.zeros(0)) for r in mine] + [[]])
         rows.append([c, *rate_row(mine), sum(r["status"] == "diverged" for r in mine),
                      sum(r["status"] == "budget" for r in mine),
                      sum(r["status"] != "diverged" for r in failed),
-                     float(np.mean(steps)) if steps else float("nan"), *_times(times)])
+                     float(np.mean(steps)) if steps else float("nan"), *_times(times),
+                     float(np.percentile(worker, 99)) if len(worker) else float("nan")])
     write_table(out / "summary", header, rows,
                 f"Converged within {100 * tolerance[0]:g} cm / {tolerance[1]:g} deg over "
                 f"{len(starts)} random starts ({len(scenes)} scenes), Wilson 95% intervals")
