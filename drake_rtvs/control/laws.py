@@ -179,6 +179,11 @@ class DepthPipeline:
         return self._update(previous, flow_image, step), flow_image, \
             time.perf_counter() - start
 
+    def wait(self) -> None:
+        """Waits until every job started so far is done (collects none)."""
+        for job in self._jobs:
+            job.result()
+
     def collect(self) -> np.ndarray | None:
         """Waits for every job started so far: the latest depth (None before any)."""
         for job in self._jobs:
@@ -335,6 +340,13 @@ class FlowLaw:
             info["t_worker"] = self._depth_pipeline.worker_seconds
             self._depth_pipeline.start()
         return v, info
+
+    def wait_for_worker(self) -> None:
+        """Waits for the flow depth the worker is computing (``depth_in_worker``), without
+        using it: the simulated loop calls it before the next image is rendered, as the worker
+        has the period on its own core, where the simulator's renderer would share it."""
+        if self._depth_pipeline is not None:
+            self._depth_pipeline.wait()
 
     def _step(self, image, depth) -> tuple[np.ndarray, dict]:
         self._steps += 1
