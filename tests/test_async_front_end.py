@@ -146,3 +146,5 @@ def test_the_depth_in_the_worker_is_the_step_depth_one_step_late():
         twin(images[k])
         twin.last_step = step.copy()
         np.testing.assert_array_equal(twin.last_inverse_depth, depths[k][1])
+    in_worker.wait_for_worker()  # (the simulated loop's call before the next image renders)
+    assert all(job.done() for job in in_worker._depth_pipeline._jobs)
