@@ -150,8 +150,9 @@ class ServoRun:
     wall_time: float
     meta: dict
     q: np.ndarray | None = None  # (K+1, n) the arm's joint angles (eye-in-hand scenes)
-    #: (K,) the seconds a worker thread took over the flow depth each step used (0 where the
-    #: depth was computed in the step): the work beside the loop that must fit the period.
+    #: (K,) the seconds a worker thread took over the latest flow-depth job each step had
+    #: collected (repeated on coarse-phase steps that collect none; 0 where the depth was
+    #: computed in the step): the work beside the loop that must fit the period.
     t_worker: np.ndarray | None = None
 
     @property

@@ -319,6 +319,7 @@ class VisualServoController(LeafSystem):
                           np.isfinite(old["initial_motion_px"]) else motion,
                           lost_steps=old["lost_steps"] + 1 if info.get("lost") else 0)
         record.SetFromVector(np.array([values[key] for key in RECORD_FIELDS], float))
-        if status == ServoStatus.RUNNING and hasattr(self.law(context), "wait_for_worker"):
+        wait_for_worker = getattr(self.law(context), "wait_for_worker", None)
+        if status == ServoStatus.RUNNING and wait_for_worker is not None:
             # (outside the step's time: the worker's period, before the next image renders)
-            self.law(context).wait_for_worker()
+            wait_for_worker()

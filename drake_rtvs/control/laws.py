@@ -141,7 +141,8 @@ class DepthPipeline:
         self._previous = None  # the last image's flow image, or the job that prepares it
         self._request = None  # (image, flow image or None, step): the job to start
         self.rho: np.ndarray | None = None  # the latest depth collected
-        self.worker_seconds = 0.0  # the worker's seconds over the latest job collected
+        # the worker's seconds over the latest job collected (it stands until the next is)
+        self.worker_seconds = 0.0
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -333,8 +334,9 @@ class FlowLaw:
     def __call__(self, image, depth=None) -> tuple[np.ndarray, dict]:
         """The velocity in [-1, 1]^6 for ``image`` and the step's figures (``t_flow``,
         ``t_control``, ``loss``, ``motion_px``: the image motion to the goal the law sees,
-        ``lost``: whether it found no usable measurement, ``t_worker``: the seconds the worker
-        took over the flow depth this step used, with ``depth_in_worker``)."""
+        ``lost``: whether it found no usable measurement, ``t_worker``: with
+        ``depth_in_worker``, the seconds the worker took over the latest depth job collected,
+        repeated on a coarse-phase step that collected none)."""
         v, info = self._step(image, depth)
         if self._depth_pipeline is not None:  # this image's depth, while the next one comes
             info["t_worker"] = self._depth_pipeline.worker_seconds

@@ -33,6 +33,7 @@ from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from drake_base.viewer_assets import write_textured_box
+from drake_rtvs.perception.flow import rgb
 from drake_rtvs.perception.interaction import Intrinsics
 from drake_rtvs.scenes.scene import Scene
 from drake_rtvs.se3 import pose_from_xyz_rpy
@@ -172,8 +173,6 @@ class SceneRenderer:
         return self._color()
 
     def _color(self) -> np.ndarray:
-        from drake_rtvs.perception.flow import rgb
-
         return rgb(self._sensor.color_image_output_port().Eval(self._sensor_context).data)
 
     def _place(self, X_WC, q) -> None:
