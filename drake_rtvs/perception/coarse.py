@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from drake_rtvs.perception.flow import grey
+from drake_rtvs.perception.flow import grey, per_thread
 from drake_rtvs.perception.interaction import Intrinsics
 
 #: Detectors by front-end name (``*-coarse``) and the norm their descriptors are matched with.
@@ -69,12 +69,13 @@ def stretched_grey(image: np.ndarray) -> np.ndarray:
 
 def make_detector(name: str, features: int = 1000):
     """``detect(rgb) -> Features`` for a detector of :data:`DETECTORS`, and its norm. (A closure:
-    copies of a law share it, as they share the flow; OpenCV's detectors cannot be copied.)"""
+    copies of a law share it, as they share the flow; OpenCV's detectors cannot be copied, nor
+    called from two threads at once, so each thread that calls it has a detector of its own.)"""
     factory, norm = DETECTORS[name]
-    detector = factory(features)
+    detector = per_thread(lambda: factory(features))
 
     def detect(image: np.ndarray) -> Features:
-        keypoints, descriptors = detector.detectAndCompute(stretched_grey(image), None)
+        keypoints, descriptors = detector().detectAndCompute(stretched_grey(image), None)
         return Features(np.array([kp.pt for kp in keypoints], float).reshape(-1, 2),
                         descriptors)
 

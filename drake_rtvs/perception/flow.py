@@ -2,12 +2,14 @@
 
 A flow function maps two RGB images (H, W, 3 uint8) to the flow (H, W, 2) in pixels such that
 ``first(p) ~ second(p + flow(p))``. Register others with :func:`register_flow` or name them as
-``"package.module:function"`` (a user's RAFT wrapper, say); nothing is downloaded.
+``"package.module:function"`` (a user's RAFT wrapper, say); nothing is downloaded. A flow
+function may be called from several threads at once (a law's depth worker, its copies).
 """
 
 from __future__ import annotations
 
 import importlib
+import threading
 from collections.abc import Callable
 
 import cv2
@@ -70,11 +72,36 @@ def flow_input(name: str) -> Callable[[np.ndarray], np.ndarray]:
     return grey if name == "grey" else normalised_grey
 
 
-def _dis(preset: int) -> FlowFunction:
-    dis = cv2.DISOpticalFlow_create(preset)
+#: ``dis-light``: DIS's fast preset with this many variational refinement iterations (the
+#: preset's 5 take about half its time here; 2 move the flow by 0.06 px median near a goal).
+LIGHT_REFINEMENT_ITERATIONS = 2
+
+
+def per_thread(factory: Callable[[], object]) -> Callable[[], object]:
+    """``get()``: the calling thread's own object made by ``factory`` (an OpenCV algorithm
+    object is not safe to call from two threads at once, and a law's copies and its depth
+    worker share its flow and its detector)."""
+    local = threading.local()
+
+    def get():
+        if not hasattr(local, "value"):
+            local.value = factory()
+        return local.value
+
+    return get
+
+
+def _dis(preset: int, refinement_iterations: int | None = None) -> FlowFunction:
+    def create():
+        dis = cv2.DISOpticalFlow_create(preset)
+        if refinement_iterations is not None:
+            dis.setVariationalRefinementIterations(refinement_iterations)
+        return dis
+
+    dis = per_thread(create)
 
     def flow(first: np.ndarray, second: np.ndarray) -> np.ndarray:
-        return dis.calc(grey(first), grey(second), None)
+        return dis().calc(grey(first), grey(second), None)
 
     return flow
 
@@ -94,6 +121,8 @@ def register_flow(name: str, factory: Callable[[], FlowFunction]) -> None:
 for _name, _preset in _DIS_PRESETS.items():
     register_flow(_name, lambda p=_preset: _dis(p))
 register_flow("dis", lambda: _dis(cv2.DISOPTICAL_FLOW_PRESET_FAST))
+register_flow("dis-light", lambda: _dis(cv2.DISOPTICAL_FLOW_PRESET_FAST,
+                                        LIGHT_REFINEMENT_ITERATIONS))
 register_flow("farneback", _farneback)
 
 
