@@ -259,7 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth", choices=DEPTH_MODES, default=defaults.depth,
                    help="flow depth with eq. 3.7 (the method), raw flow depth, or true depth")
     p.add_argument("--flow", default=defaults.flow,
-                   help="optical flow: dis, dis-ultrafast, dis-medium, farneback, or "
+                   help="optical flow: dis, dis-light, dis-ultrafast, dis-medium, farneback, or "
                         "module:function")
     p.add_argument("--flow-input", choices=FLOW_INPUTS, default=defaults.flow_input,
                    help="the images the flow compares: normalised (smoothed, locally "

@@ -210,6 +210,22 @@ def test_flow_plugins():
         make_flow("flownet")
 
 
+def test_the_light_dis_refines_less_and_recovers_the_same_shift():
+    """``dis-light``: fewer variational refinement iterations give another flow, within a
+    tenth of a pixel of the full one on a textured image shifted by (2, 3) px."""
+    import cv2
+
+    rng = np.random.default_rng(0)
+    a = cv2.GaussianBlur(rng.integers(0, 256, (192, 256, 3), dtype=np.uint8), (0, 0), 2.0)
+    b = np.roll(a, (2, 3), axis=(0, 1))  # a(p) = b(p + (3, 2)) in (u, v)
+    full, light = make_flow("dis")(a, b), make_flow("dis-light")(a, b)
+    inner = (slice(16, -16), slice(16, -16))
+    assert not np.array_equal(full, light)
+    assert np.median(np.abs(light[inner] - full[inner])) < 0.1
+    np.testing.assert_allclose(np.median(light[inner].reshape(-1, 2), axis=0), [3.0, 2.0],
+                               atol=0.1)
+
+
 def test_coarse_pose_from_matches():
     from drake_rtvs.perception.coarse import coarse_step, goal_distance, relative_pose
 

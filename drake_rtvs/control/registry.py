@@ -27,6 +27,7 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: image in the loop, the accuracy reference of the worker thread's; ``rtvs-grey-flow``: the
 #: flow on the grey images as they are; ``rtvs-all-points``: every grid point in the law;
 #: ``rtvs-depth-in-step``: the flow depth computed in the step, not one step late in a worker;
+#: ``rtvs-light-flow``: DIS with 2 variational refinement iterations, not 5 (``dis-light``);
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -42,6 +43,7 @@ VARIANTS.update({
     "rtvs-grey-flow": {"controller": "rtvs", "flow_input": "grey"},
     "rtvs-all-points": {"controller": "rtvs", "outlier_factor": 0.0},
     "rtvs-depth-in-step": {"controller": "rtvs", "depth_in_worker": False},
+    "rtvs-light-flow": {"controller": "rtvs", "flow": "dis-light"},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},

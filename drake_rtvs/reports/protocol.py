@@ -303,14 +303,15 @@ def run_protocol(scenes, controllers=CONTROLLERS, out_dir="out/rtvs_protocol", s
     jobs = {parts / f"{s.scene}__{s.index:04d}__{c}.pkl":
             (protocol_job, (names[s.scene], s.index, s.X_WC, c, max_steps, seed, perturbation,
                             s.q))
-            for c in controllers for s in sampled}
+            for s in sampled for c in controllers}  # (rows side by side: one machine state)
 
     def save(path: Path, run: dict) -> None:
         with atomic_path(path) as tmp:
             tmp.write_bytes(pickle.dumps(run))
 
     run_resumable(jobs, save, workers, engine, scheduler, desc="protocol runs")
-    runs = [pickle.loads(path.read_bytes()) for path in jobs]
+    runs = sorted((pickle.loads(path.read_bytes()) for path in jobs),  # (by row, then start)
+                  key=lambda run: controllers.index(run["controller"]))
     write_report(sampled, runs, controllers, out, loaded, distance_m, angle_deg)
     shutil.rmtree(parts, ignore_errors=True)
     return {"starts": sampled, "runs": runs}
