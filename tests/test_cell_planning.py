@@ -1,6 +1,7 @@
 """Plans in a work cell: the velocity dampers, the joint planner, audited cell plans, the CLI."""
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -181,13 +182,20 @@ def test_a_baseline_that_collides_fails_its_plan(tmp_path):
 
 
 @pytest.mark.parametrize("executor", ["rrt-connect", "ompl-rrtconnect", "ompl-aorrtc"])
-def test_planning_baselines_carry_the_object_past_the_post(tmp_path, executor):
+def test_planning_baselines_carry_the_object_past_the_post(tmp_path, executor, monkeypatch):
+    """... each query ended by its budget, in work: AORRTC once looped here without a check
+    until its 10-minute backstop."""
     from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution import ompl_planner
     from drake_pickplace.execution.cell_planning import CellPlanner
 
+    monkeypatch.setattr(ompl_planner, "BACKSTOP_S", 120.0)  # (its queries take 0-5 s here)
     path = tmp_path / "post.yaml"
     path.write_text(POST_CELL)
-    plan = CellPlanner(load_cell(path), executor).plan()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        plan = CellPlanner(load_cell(path), executor).plan()
+    assert not [w for w in caught if "backstop" in str(w.message)]
     assert plan.status == "arrived", plan.meta["failure"]
     assert plan.meta["min_clearance_m"] > 0
     transits = [s for s in plan.meta["segments"] if s["kind"] == "transit"]

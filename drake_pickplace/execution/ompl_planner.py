@@ -2,12 +2,13 @@
 baselines of the work-cell benchmark (OMPL 2, the ``ompl`` wheel), ``ompl-rrtconnect``
 (RRT-Connect, ended at its first solution) and ``ompl-aorrtc`` (AORRTC, the asymptotically optimal
 RRT-Connect of Wilson et al. 2025, minimising path length until its check budget
-:data:`ANYTIME_CHECKS` is spent).
+:data:`ANYTIME_CHECKS`, or the iterations it allows (:data:`EVALUATIONS_PER_CHECK`), is spent).
 
 The joint space is a ``RealVectorStateSpace`` within the joint limits; a state is valid when the
 cell's ``SceneGraphCollisionChecker`` finds it collision-free, motions are checked every
 :data:`~drake_pickplace.cell_collisions.AUDIT_STEP` rad. A query ends at its first exact solution
-(RRT-Connect) or after its validity-check budget (a budget in work, not in time), and the path is
+(RRT-Connect) or after its validity-check budget (a budget in work, not in time: checks, and
+iterations in proportion), and the path is
 simplified by ``PathSimplifier.simplifyMax`` (shortcuts until no more help, also untimed). OMPL
 draws from one process-wide generator, seeded at first use (:data:`SEED`): a fresh process
 repeats its queries exactly; within one, each query continues the sequence.
@@ -15,6 +16,7 @@ repeats its queries exactly; within one, each query continues the sequence.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -26,6 +28,10 @@ MAX_CHECKS = 200_000
 #: Validity checks AORRTC spends improving its path (its first solution comes within them; a
 #: check of the cell's checker takes 0.1-1 ms here, so a query a few seconds).
 ANYTIME_CHECKS = 10_000
+#: Planner iterations (evaluations of the termination condition) allowed per validity check of
+#: the budget: once its informed set is small, AORRTC can loop for minutes drawing samples that
+#: it rejects before any check, so the budget bounds that loop too, in work, not in time.
+EVALUATIONS_PER_CHECK = 50
 #: The OMPL planners by baseline name, and whether each refines its path until its budget ends.
 PLANNERS = {"rrtconnect": ("RRTConnect", False), "aorrtc": ("AORRTC", True)}
 #: Wall-clock backstop of one query (s), against a hang only: the check budget ends a query
@@ -101,13 +107,26 @@ def ompl_plan(planner: str, q_start: np.ndarray, goals: Sequence[np.ndarray],
         # simplified first path has zero length, OMPL 2.0)
         if info.checkMotion(state(q_start), state(goal)):
             return np.array([q_start, np.asarray(goal, float)])
-    budget = ob.PlannerTerminationCondition(lambda: checks[0] >= max_checks)
+    evaluations = [0]
+
+    def exhausted() -> bool:
+        return checks[0] >= max_checks or evaluations[0] >= EVALUATIONS_PER_CHECK * max_checks
+
+    def spent() -> bool:  # (one evaluation: one planner iteration)
+        evaluations[0] += 1
+        return exhausted()
+
+    budget = ob.PlannerTerminationCondition(spent)
     if not anytime:
         budget = ob.plannerOrTerminationCondition(
             ob.exactSolnPlannerTerminationCondition(setup.getProblemDefinition()), budget)
     stop = ob.plannerOrTerminationCondition(budget,
                                             ob.timedPlannerTerminationCondition(BACKSTOP_S))
     setup.solve(stop)
+    if not exhausted() and (anytime or not setup.haveExactSolutionPath()):
+        warnings.warn(f"OMPL's {name} ran to its wall-clock backstop ({BACKSTOP_S:g} s) before "
+                      f"its budget ({checks[0]} of {max_checks} checks): its result depends on "
+                      "the machine's speed", RuntimeWarning, stacklevel=2)
     if not setup.haveExactSolutionPath():
         return None
     path = setup.getSolutionPath()
