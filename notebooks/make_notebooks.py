@@ -142,7 +142,8 @@ VISUAL_SERVOING = [
     new_markdown_cell("## One RTVS run\nThe Simulator runs the camera, the renderer and the "
                       "controller (a LeafSystem holding its twist between ticks) together."),
     new_code_cell(
-        "rtvs = run_servo(scene, ServoOptions(controller='rtvs', max_steps=600))\n"
+        "rtvs = run_servo(scene, ServoOptions(controller='rtvs',\n"
+        "                                     max_steps=150 if QUICK else 600))\n"
         "print(rtvs.status, rtvs.steps, 'steps; final error', round(100 * "
         "rtvs.final_translation_error, 2), 'cm', round(rtvs.final_rotation_error_deg, 2), 'deg')\n"
         "print('median controller time', 1e3 * np.median(rtvs.t_control), 'ms; flow', "
@@ -164,7 +165,8 @@ VISUAL_SERVOING = [
                       "same scene, camera, flow and stopping rule (the benchmark, `drake-rtvs "
                       "benchmark`, adds DeepMPCVS, MPC+NN and photometric servoing)."),
     new_code_cell(
-        "dfvs = run_servo(scene, ServoOptions(controller='dfvs', max_steps=600))\n"
+        "dfvs = run_servo(scene, ServoOptions(controller='dfvs',\n"
+        "                                     max_steps=150 if QUICK else 600))\n"
         "fig, ax = plt.subplots(figsize=(7, 4))\n"
         "for name, run in (('rtvs', rtvs), ('dfvs', dfvs)):\n"
         "    t = np.concatenate([[0], np.cumsum(run.t_control + run.t_flow)])\n"

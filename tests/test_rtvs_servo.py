@@ -175,12 +175,15 @@ def test_controller_holds_its_twist_between_ticks():
 
 
 @pytest.mark.slow
-def test_benchmark_on_two_scenes(tmp_path):
+def test_benchmark_runs_every_variant(tmp_path):
+    """Every row of the benchmark, and its noisy row, on one scene with a 3-step budget (the
+    tables over two scenes: tests/test_rtvs_benchmark.py)."""
     from drake_rtvs.reports.benchmark import VARIANTS, run_benchmark
 
-    result = run_benchmark(["gallery_easy", "photo_wall"], list(VARIANTS), tmp_path, noise=0.1,
+    result = run_benchmark(["gallery_easy"], list(VARIANTS), tmp_path, noise=0.1,
                            max_steps=3, workers=2)
-    assert len(result["runs"]) == 2 * len(VARIANTS) + 2
+    assert len(result["runs"]) == len(VARIANTS) + 1
+    assert {r["controller"] for r in result["runs"]} == set(VARIANTS)
     assert all(r["status"] in ("budget", "converged", "diverged") for r in result["runs"])
     for name in ("table_3_1", "table_3_2", "table_3_3", "table_3_4", "runs"):
         assert (tmp_path / f"{name}.csv").exists() and (tmp_path / f"{name}.md").exists()
