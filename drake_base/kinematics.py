@@ -68,6 +68,8 @@ class SerialChainKinematics:
     def _frames(self, q: np.ndarray):
         """World axis and origin of each revolute joint, the end-effector point and rotation."""
         B = q.shape[0]
+        if B == 1:
+            return self._frames_of_one(q[0])
         R = np.broadcast_to(self._fixed_R[0], (B, 3, 3))
         t = np.broadcast_to(self._fixed_t[0], (B, 3))
         axes = []
@@ -82,6 +84,20 @@ class SerialChainKinematics:
         p = t + R @ self._p_last
         R_end = R @ self._R_last
         return axes, p, R_end
+
+    def _frames_of_one(self, q: np.ndarray):
+        """:meth:`_frames` of a batch of one, in 3x3 products (a controller's every step: the
+        batched products' overhead is most of their cost on one configuration)."""
+        R, t = self._fixed_R[0], self._fixed_t[0]
+        axes = []
+        eye = np.eye(3)
+        for k, (index, axis, K, K2) in enumerate(self._axes):
+            axes.append((index, (R @ axis)[None], t[None]))
+            R = R @ (eye + np.sin(q[index]) * K + (1.0 - np.cos(q[index])) * K2)
+            if k + 1 < len(self._axes):
+                t = t + R @ self._fixed_t[k + 1]
+                R = R @ self._fixed_R[k + 1]
+        return axes, (t + R @ self._p_last)[None], (R @ self._R_last)[None]
 
     def _as_batch(self, q) -> tuple[np.ndarray, bool]:
         q = np.asarray(q, float)
@@ -111,24 +127,19 @@ class SerialChainKinematics:
         axes, p, R = self._frames(q)
         Jv = np.zeros((q.shape[0], 3, self.num_positions))
         Jw = np.zeros_like(Jv)
-        for index, w, o in axes:
-            d = p - o
-            Jv[:, 0, index] = w[:, 1] * d[:, 2] - w[:, 2] * d[:, 1]
-            Jv[:, 1, index] = w[:, 2] * d[:, 0] - w[:, 0] * d[:, 2]
-            Jv[:, 2, index] = w[:, 0] * d[:, 1] - w[:, 1] * d[:, 0]
-            Jw[:, :, index] = w
+        columns = [index for index, _, _ in axes]
+        w = np.stack([w for _, w, _ in axes], axis=-1)  # (B, 3, joints)
+        d = p[:, :, None] - np.stack([o for _, _, o in axes], axis=-1)
+        # w x d by columns, written out: np.cross costs ~20 us a call on small arrays
+        Jv[:, 0, columns] = w[:, 1] * d[:, 2] - w[:, 2] * d[:, 1]
+        Jv[:, 1, columns] = w[:, 2] * d[:, 0] - w[:, 0] * d[:, 2]
+        Jv[:, 2, columns] = w[:, 0] * d[:, 1] - w[:, 1] * d[:, 0]
+        Jw[:, :, columns] = w
         if single:
             return R[0], p[0], Jv[0], Jw[0]
         return R, p, Jv, Jw
 
     def position_and_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """End-effector point (B,3) and translational Jacobian dp/dq (B,3,n)."""
-        q, single = self._as_batch(q)
-        axes, p, _ = self._frames(q)
-        J = np.zeros((q.shape[0], 3, self.num_positions))
-        for index, w, o in axes:
-            d = p - o  # w x d, written out: np.cross costs ~20 us a call on small arrays
-            J[:, 0, index] = w[:, 1] * d[:, 2] - w[:, 2] * d[:, 1]
-            J[:, 1, index] = w[:, 2] * d[:, 0] - w[:, 0] * d[:, 2]
-            J[:, 2, index] = w[:, 0] * d[:, 1] - w[:, 1] * d[:, 0]
-        return (p[0], J[0]) if single else (p, J)
+        _, p, J, _ = self.pose_and_jacobians(q)
+        return p, J

@@ -58,6 +58,10 @@ def test_batched_kinematics_match_plant(name):
             plant.world_frame())
         np.testing.assert_allclose(pi, p_ref.ravel(), atol=1e-12)
         np.testing.assert_allclose(Ji, J_ref, atol=1e-12)
+        # one configuration takes its own path (3x3 products): the batch's row, frame and all
+        for single, batched in zip(robot.kinematics.pose_and_jacobians(qi),
+                                   robot.kinematics.pose_and_jacobians(np.stack([qi, qi]))):
+            np.testing.assert_allclose(single, batched[0], atol=1e-12)
     np.testing.assert_allclose(robot.fk(q[0]), p[0])
 
 

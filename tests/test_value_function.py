@@ -125,6 +125,32 @@ def test_cylindrical_delan_metric_and_error_give_v():
         TrainConfig(model="mlp", displacement="cylindrical").model_kwargs()
 
 
+@pytest.mark.parametrize("options", [{}, {"diagonal": "relu"}, {"features": "polar"},
+                                     {"features": "polar", "symmetric": True,
+                                      "displacement": "cylindrical"}])
+def test_one_pair_metric_in_numpy_is_the_networks(options):
+    """The numpy twin metric IK calls each step gives the torch model's H and error (float32
+    against float64), also through NetworkCost, whose batches stay with torch."""
+    from drake_pickplace.learning.point_metric import PointMetric
+
+    torch.manual_seed(1)
+    model = DelanValue(**options).eval()
+    for layer in (model.layer1, model.layer2, model.diag_head, model.off_head):
+        torch.nn.init.normal_(layer.bias, std=0.5)  # (away from the relus' kinks)
+    model.normalizer.mean.normal_(0.0, 0.2)
+    model.normalizer.std.uniform_(0.3, 1.0)
+    a, b = _points(50, 3), _points(50, 4)
+    with torch.no_grad():
+        H, e = model.metric(a, b).double().numpy(), model.error(a, b).double().numpy()
+    point, cost = PointMetric(model), NetworkCost(model, {})
+    for k in range(len(a)):
+        for metric, error in ((point.metric, point.error), (cost.metric, cost.error)):
+            x, y = a[k].numpy(), b[k].numpy()
+            np.testing.assert_allclose(metric(x, y), H[k], rtol=1e-4, atol=1e-5 * abs(H[k]).max())
+            np.testing.assert_allclose(error(x, y), e[k], rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(cost.metric(a.numpy(), b.numpy()), H, rtol=1e-6)
+
+
 @pytest.mark.parametrize("options", [{}, {"features": "polar", "symmetric": True,
                                       "lr_schedule": "cosine", "loss": "relative"},
                                      {"features": "polar", "displacement": "cylindrical"}])

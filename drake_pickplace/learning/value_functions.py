@@ -15,6 +15,8 @@ from drake_pickplace.learning.checkpoints import (
     require_cell_network,
     require_network,
 )
+from drake_pickplace.learning.networks import DelanValue
+from drake_pickplace.learning.point_metric import PointMetric
 
 #: Every edge cost, and those that are learned networks.
 COSTS = ("euclidean", "mlp", "delan", "exact")
@@ -40,7 +42,8 @@ class EuclideanCost:
 
 
 class NetworkCost:
-    """A trained value network (``delan`` or ``mlp``); torch inference, float32."""
+    """A trained value network (``delan`` or ``mlp``); torch inference, float32, except a
+    DeLaN's metric and error of one pair, in numpy (:class:`PointMetric`, float64)."""
 
     units = "rad"
 
@@ -79,9 +82,20 @@ class NetworkCost:
         np.fill_diagonal(C, 0.0)
         return C
 
+    def _point_metric(self, x, x_goal) -> PointMetric | None:
+        """The numpy twin of a DeLaN for one pair (x, x_goal each (3,)), made at first use (the
+        model's weights as they are then); ``None`` for batches and other models."""
+        if not isinstance(self.model, DelanValue) or np.ndim(x) != 1 or np.ndim(x_goal) != 1:
+            return None
+        if "_point" not in self.__dict__:
+            self._point = PointMetric(self.model)
+        return self._point
+
     def metric(self, x, x_goal) -> np.ndarray:
         if not hasattr(self.model, "metric"):
             raise ValueError(f"the {self.name!r} model has no metric H (use delan)")
+        if (point := self._point_metric(x, x_goal)) is not None:
+            return point.metric(x, x_goal)
         with torch.inference_mode():
             H = self.model.metric(torch.as_tensor(np.asarray(x), dtype=torch.float32),
                                   torch.as_tensor(np.asarray(x_goal), dtype=torch.float32))
@@ -92,6 +106,8 @@ class NetworkCost:
         displacement its first-order xyz equivalent (so e^T H e = v to first order)."""
         if getattr(self.model, "displacement", "xyz") == "xyz":
             return np.asarray(x, float) - np.asarray(x_goal, float)
+        if (point := self._point_metric(x, x_goal)) is not None:
+            return point.error(x, x_goal)
         with torch.inference_mode():
             e = self.model.error(torch.as_tensor(np.asarray(x), dtype=torch.float64),
                                  torch.as_tensor(np.asarray(x_goal), dtype=torch.float64))
