@@ -92,3 +92,19 @@ def test_coarse_pose_survives_a_degenerate_sample(monkeypatch):
     points = np.random.default_rng(0).uniform(0, 300, (40, 2))
     assert coarse.relative_pose(points, points + 3.0, intrinsics(load_scene("gallery_easy"))) \
         is None
+
+
+def test_phase_times_split_a_run_by_its_flow_loss():
+    """A coarse-phase step has no flow loss (NaN); each phase's time is all of its steps'."""
+    import numpy as np
+
+    from drake_rtvs.reports.benchmark import phase_times
+
+    t_flow, t_control = np.array([0.05, 0.06, 0.008, 0.009]), np.array([0.001, 0.002, 0.001,
+                                                                          0.002])
+    times = phase_times(t_flow, t_control, np.array([np.nan, np.nan, 3.0, 2.0]))
+    assert times["coarse_steps"] == 2 and times["dense_steps"] == 2
+    assert times["coarse_s"] == pytest.approx(0.113)
+    assert times["dense_flow_s"] == pytest.approx(0.017)
+    assert times["dense_control_s"] == pytest.approx(0.003)
+    assert times["total_s"] == pytest.approx(0.133)

@@ -279,25 +279,32 @@ def _write_rows(runs, controllers, out: Path) -> None:
                       "steps (converged), worst final error (converged)")
 
 
+def phase_times(t_flow: np.ndarray, t_control: np.ndarray, loss: np.ndarray) -> dict:
+    """One run's compute time by phase: a coarse-phase step (feature matches and the pose
+    estimate) is one without a flow loss (NaN), a dense-flow step one with it; a step's time is
+    ``t_flow + t_control`` (all of it but the rendering)."""
+    coarse = np.isnan(loss)
+    dense = ~coarse
+    return {"coarse_steps": int(coarse.sum()),
+            "coarse_s": float((t_flow[coarse] + t_control[coarse]).sum()),
+            "dense_steps": int(dense.sum()), "dense_flow_s": float(t_flow[dense].sum()),
+            "dense_control_s": float(t_control[dense].sum()),
+            "total_s": float(t_flow.sum() + t_control.sum())}
+
+
 def _write_time_breakdown(clean, controllers, out: Path) -> None:
     """``time_breakdown``: where each row's compute time went, summed over its noise-free runs
-    on the scenes every row converged on: the coarse phase's steps (feature matches and the
-    pose estimate, no controller time) and the dense-flow steps (flow and controller)."""
+    on the scenes every row converged on (:func:`phase_times`)."""
     both = set.intersection(*({r["scene"] for r in clean if r["controller"] == c
                                and r["status"] == "converged"} for c in controllers))
+    columns = ["coarse_steps", "coarse_s", "dense_steps", "dense_flow_s", "dense_control_s",
+               "total_s"]
     rows = []
     for c in controllers:
         sel = [r for r in clean if r["controller"] == c and r["scene"] in both]
-        t_ctl = np.concatenate([r["t_control"] for r in sel]) if sel else np.zeros(0)
-        t_flow = np.concatenate([r["t_flow"] for r in sel]) if sel else np.zeros(0)
-        coarse = (t_ctl == 0) & (t_flow > 0)
-        dense = t_ctl > 0
-        rows.append([c, len(sel), int(coarse.sum()), float(t_flow[coarse].sum()),
-                     int(dense.sum()), float(t_flow[dense].sum()), float(t_ctl[dense].sum()),
-                     float(t_ctl.sum() + t_flow.sum())])
-    write_table(out / "time_breakdown", ["controller", "scenes", "coarse_steps", "coarse_s",
-                                         "dense_steps", "dense_flow_s", "dense_control_s",
-                                         "total_s"], rows,
+        times = [phase_times(r["t_flow"], r["t_control"], r["loss"]) for r in sel]
+        rows.append([c, len(sel), *(sum(t[k] for t in times) for k in columns)])
+    write_table(out / "time_breakdown", ["controller", "scenes", *columns], rows,
                 f"Compute time over the {len(both)} scenes every row converged on (noise-free)")
 
 
