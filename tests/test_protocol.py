@@ -61,7 +61,10 @@ def test_starts_are_seeded_valid_and_per_scene():
     starts = sample_starts(scene, 6, seed=3, min_overlap=0.4)
     again = sample_starts(scene, 6, seed=3, min_overlap=0.4)
     other = sample_starts(scene, 6, seed=4, min_overlap=0.4)
+    fewer = sample_starts(scene, 3, seed=3, min_overlap=0.4)  # a count's first starts are fixed
     for a, b in zip(starts, again):
+        np.testing.assert_array_equal(a.X_WC, b.X_WC)
+    for a, b in zip(starts, fewer):
         np.testing.assert_array_equal(a.X_WC, b.X_WC)
     assert not np.allclose(starts[0].X_WC, other[0].X_WC)
     for s in starts:
@@ -119,14 +122,20 @@ def test_the_protocol_writes_its_report_and_resumes(tmp_path):
     parts.mkdir()
     from drake_base.chunked_output import claim_parts
 
-    claim_parts(parts, {"starts": 2, "seed": 0, "max_steps": 3, "distance_m": None,
+    claim_parts(parts, {"seed": 0, "max_steps": 3, "distance_m": None,
                         "angle_deg": None, "min_overlap": 0.4, "perturbation": {}})
     kept = dict(result["runs"][0], steps=99)
     (parts / "gallery_easy__0000__dfvs.pkl").write_bytes(pickle.dumps(kept))
     resumed = run_protocol(["gallery_easy"], ["dfvs"], out, starts=2, max_steps=3, workers=1)
     assert [r["steps"] for r in resumed["runs"]] == [99, 3]
+    # ... also with more starts than it was begun with (the first starts do not change)
+    claim_parts(parts, {"seed": 0, "max_steps": 3, "distance_m": None,
+                        "angle_deg": None, "min_overlap": 0.4, "perturbation": {}})
+    (parts / "gallery_easy__0000__dfvs.pkl").write_bytes(pickle.dumps(kept))
+    more = run_protocol(["gallery_easy"], ["dfvs"], out, starts=3, max_steps=3, workers=1)
+    assert [r["steps"] for r in more["runs"]] == [99, 3, 3]
     parts.mkdir()
-    claim_parts(parts, {"starts": 2, "seed": 1})
+    claim_parts(parts, {"seed": 1})
     with pytest.raises(ValueError, match="other settings"):
         run_protocol(["gallery_easy"], ["dfvs"], out, starts=2, max_steps=3, workers=1)
 

@@ -22,7 +22,8 @@ failed run should be flagged ``diverged``, not have spent its budget). The table
 with its Wilson 95% interval, overall, by distance x angle bins and (eye-in-hand) per robot,
 and the in-run step time (``t_flow + t_control``: all of a step's computation but the
 rendering) as its median, 99th percentile and maximum. Runs resume from
-``OUT_DIR/protocol.parts/`` and run on the local cores or a dask cluster.
+``OUT_DIR/protocol.parts/`` (also with another ``--starts``: a scene's first starts are the same
+for any count) and run on the local cores or a dask cluster.
 """
 
 from __future__ import annotations
@@ -293,7 +294,9 @@ def run_protocol(scenes, controllers=CONTROLLERS, out_dir="out/rtvs_protocol", s
                                      for k in kinds))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    settings = {"starts": starts, "seed": seed, "max_steps": max_steps,
+    # (not the count: a scene's first N starts are the same for any count, so an interrupted
+    # run resumes with more starts, or fewer, keeping the runs it finished)
+    settings = {"seed": seed, "max_steps": max_steps,
                 "distance_m": distance_m, "angle_deg": angle_deg, "min_overlap": min_overlap,
                 "perturbation": perturbation}
     parts = claim_parts(out / PARTS, settings)
