@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.multibody.tree import RevoluteJoint, WeldJoint
 
+_EYE = np.eye(3)
+
 
 class SerialChainKinematics:
     """FK of the end-effector point and its translational Jacobian for batches of q."""
@@ -90,10 +92,9 @@ class SerialChainKinematics:
         batched products' overhead is most of their cost on one configuration)."""
         R, t = self._fixed_R[0], self._fixed_t[0]
         axes = []
-        eye = np.eye(3)
         for k, (index, axis, K, K2) in enumerate(self._axes):
             axes.append((index, (R @ axis)[None], t[None]))
-            R = R @ (eye + np.sin(q[index]) * K + (1.0 - np.cos(q[index])) * K2)
+            R = R @ (_EYE + np.sin(q[index]) * K + (1.0 - np.cos(q[index])) * K2)
             if k + 1 < len(self._axes):
                 t = t + R @ self._fixed_t[k + 1]
                 R = R @ self._fixed_R[k + 1]
