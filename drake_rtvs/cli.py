@@ -85,6 +85,7 @@ def _cmd_servo(args) -> int:
                            depth_in_worker=args.depth_in_worker, max_steps=args.max_steps,
                            noise=args.noise, seed=args.seed,
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
+                           coarse_hold_images=args.coarse_hold_images,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition, dt=args.dt,
                            arm_centring=args.arm_centring, arm_dampers=args.arm_dampers,
@@ -308,6 +309,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "near the goal, estimated in a worker thread from half-resolution "
                         "images; sift-coarse / orb-coarse: the same from every full-resolution "
                         "image, in the loop")
+    p.add_argument("--coarse-hold-images", type=positive_int,
+                   default=defaults.coarse_hold_images,
+                   help="sift-async / orb-async: entering the coarse phase without a pose, the "
+                        "camera holds still for up to this many images, their feature matches "
+                        "pooled, before handing over to the dense flow (1: the entry image "
+                        "alone)")
     p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
                    help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
                         "flow loss's minimum) or best (the best sample, the thesis)")

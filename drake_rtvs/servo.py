@@ -64,6 +64,9 @@ class ServoOptions:
     #: "flow" (dense flow alone, the thesis) or a coarse phase on sparse matches first
     #: (``control.laws.FRONT_ENDS``; "sift-async": in a worker thread, off the loop).
     front_end: str = "sift-async"
+    #: Entering the coarse phase without a pose, the camera holds still for up to this many
+    #: images, their matches pooled (``LawOptions.coarse_hold_images``).
+    coarse_hold_images: int = 8
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
@@ -130,6 +133,7 @@ class ServoOptions:
                           flow_input=self.flow_input, outlier_factor=self.outlier_factor,
                           depth_in_worker=self.depth_in_worker,
                           seed=self.seed, front_end=self.front_end,
+                          coarse_hold_images=self.coarse_hold_images,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition))
 

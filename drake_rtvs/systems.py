@@ -28,6 +28,7 @@ from drake_rtvs.eye_in_hand import (
 from drake_rtvs.perception.flow import rgb
 from drake_rtvs.perception.photometric import (
     ServoStatus,
+    divergence_motion_reference,
     divergence_reason,
     grew_at_limit,
     limit_update,
@@ -44,7 +45,7 @@ RECORD_FIELDS = ("step", "photometric_error", "initial_error", "t_control", "t_f
                  "status", "motion_px", "initial_motion_px", "lost_steps", "reference_error",
                  "stall_steps", "reference_motion_px", "motion_stall_steps", "best_error",
                  "best_motion_px", "steps_since_progress", "stop_reason", "limit_steps",
-                 "limit_error", "limit_motion_px", "t_worker")
+                 "limit_error", "limit_motion_px", "t_worker", "initial_motion_from_pose")
 
 
 class NoisyTwistInput:
@@ -314,9 +315,12 @@ class VisualServoController(LeafSystem):
             values["t_control"] = max(time.perf_counter() - start - info["t_flow"],
                                       info["t_control"])
             motion = float(info.get("motion_px", np.nan))
-            values.update(motion_px=motion,
-                          initial_motion_px=old["initial_motion_px"] if not first and
-                          np.isfinite(old["initial_motion_px"]) else motion,
+            reference, from_pose = divergence_motion_reference(
+                np.nan if first else old["initial_motion_px"],
+                bool(old["initial_motion_from_pose"]), motion,
+                bool(info.get("motion_from_pose", False)))
+            values.update(motion_px=motion, initial_motion_px=reference,
+                          initial_motion_from_pose=float(from_pose),
                           lost_steps=old["lost_steps"] + 1 if info.get("lost") else 0)
         record.SetFromVector(np.array([values[key] for key in RECORD_FIELDS], float))
         wait_for_worker = getattr(self.law(context), "wait_for_worker", None)

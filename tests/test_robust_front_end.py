@@ -106,7 +106,7 @@ def test_a_disagreeing_coarse_estimate_waits_for_a_second_that_agrees(goal_image
     assert law._estimate is twin and law._failures == 1
 
 
-def test_a_failed_entry_estimate_holds_still_for_one_more_then_hands_over(goal_image):
+def test_a_failed_entry_estimate_holds_still_pooling_images_then_hands_over(goal_image):
     from drake_rtvs import ServoOptions
     from drake_rtvs.control.registry import make_law
     from drake_rtvs.perception.interaction import Intrinsics
@@ -116,15 +116,54 @@ def test_a_failed_entry_estimate_holds_still_for_one_more_then_hands_over(goal_i
     law = make_law("rtvs", k, goal_image, options.step_scale, options.law_options())
     blank = np.full_like(goal_image, 128)  # no features: every estimate fails
     v, info = law(blank)
-    assert law.phase == "coarse" and info["lost"] and not np.any(v)
-    held = 1
+    assert law.phase == "coarse" and not info["lost"] and not np.any(v)
+    held, images = 1, []
     while law.phase == "coarse":
         v, info = law(blank)
         held += 1
         if law.phase == "coarse":
-            assert not np.any(v) and info["lost"]
-    # the retry is used twice the estimate latency after its image, then the dense flow takes over
-    assert held == 2 * law.options.coarse_latency + 1
+            assert not np.any(v) and not info["lost"]  # holding still: a bounded wait
+            images.append(law._held.images)
+    # each later image is used twice the estimate latency after it, its matches pooled with
+    # the earlier ones'; after coarse_hold_images images the dense flow takes over
+    hold = law.options.coarse_hold_images
+    assert hold == options.coarse_hold_images > 1
+    assert held == 2 * law.options.coarse_latency * (hold - 1) + 1
+    assert sorted(set(images)) == list(range(1, hold))
+
+
+def test_pooled_matches_keep_one_per_goal_keypoint_and_solve_the_views(goal_image):
+    from drake_rtvs import load_scene, render_at
+    from drake_rtvs.perception.coarse import (
+        MatchPool,
+        make_detector,
+        matched_pixels,
+        rotation_vector,
+    )
+    from drake_rtvs.scenes.scene_builder import intrinsics
+    from drake_rtvs.se3 import pose_from_xyz_rpy
+
+    pool = MatchPool.empty().added([[1.0, 2.0], [3.0, 4.0]], [[10.0, 10.0], [20.0, 20.0]])
+    pool = pool.added([[1.5, 2.5]], [[10.0, 10.0]])  # the same goal keypoint, a later image
+    assert pool.images == 2 and len(pool.current) == 2
+    assert [1.5, 2.5] in pool.current.tolist() and [1.0, 2.0] not in pool.current.tolist()
+    # three noisy images of one view, pooled, give the goal's rotation
+    scene = load_scene("lounge")
+    k = intrinsics(scene)
+    X_GC = pose_from_xyz_rpy([0.25, -0.1, -0.3], [3.0, -6.0, 2.0])
+    image = render_at(scene, scene.X_WC_goal @ X_GC)[0]
+    detect, norm = make_detector("sift", 1000)
+    goal_features = detect(goal_image)
+    rng = np.random.default_rng(0)
+    pool, counts = MatchPool.empty(), []
+    for _ in range(3):
+        noisy = np.clip(image + rng.normal(0, 12.0, image.shape), 0, 255).astype(np.uint8)
+        pool = pool.added(*matched_pixels(noisy, detect, goal_features, norm))
+        counts.append(len(pool.current))
+    assert counts[0] < counts[1] < counts[2]  # each image lets new matches through
+    pose = pool.pose(k)
+    R_CG = X_GC[:3, :3].T
+    assert np.degrees(np.linalg.norm(rotation_vector(pose.rotation.T @ R_CG))) < 1.0
 
 
 def test_detection_sees_a_dim_flat_image_stretched(goal_image):

@@ -279,6 +279,18 @@ def test_settling_and_divergence_status():
     assert run_status(4e3, 9e3, 101, 100) == ServoStatus.BUDGET
 
 
+def test_divergence_is_judged_against_the_first_coarse_pose_once_one_comes():
+    from drake_rtvs.perception.photometric import divergence_motion_reference as reference
+
+    assert np.isnan(reference(np.nan, False, np.nan, False)[0])  # nothing measured yet
+    assert reference(np.nan, False, 15.0, False) == (15.0, False)  # the dense flow's, first
+    assert reference(15.0, False, 18.0, False) == (15.0, False)  # kept
+    assert reference(15.0, False, 120.0, True) == (120.0, True)  # a pose's bound replaces it
+    assert reference(120.0, True, 300.0, True) == (120.0, True)  # once
+    assert reference(120.0, True, 10.0, False) == (120.0, True)
+    assert reference(15.0, False, np.nan, True) == (15.0, False)  # (no motion measured)
+
+
 def test_settled_image_motion_converges_and_a_stall_diverges():
     from drake_rtvs.perception.photometric import (
         DIVERGE_REASONS,

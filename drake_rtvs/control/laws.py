@@ -63,8 +63,10 @@ class _Resolved:
 @dataclass
 class _PendingEstimate:
     """A coarse pose being estimated: its job, the step it was started, the inverse depth at
-    its image, the steps (m, rad) commanded since the image, the image, and whether it is the
-    full-resolution retry of a failed half-resolution estimate (given twice the latency)."""
+    its image, the steps (m, rad) commanded since the image, the image, whether it is at full
+    resolution (the retry of a failed half-resolution estimate, or a held-still image's; given
+    twice the latency), and whether it is a held-still image's (its job returns the match pool
+    and its pose)."""
 
     job: object
     step: int
@@ -72,6 +74,7 @@ class _PendingEstimate:
     moves: list
     image: np.ndarray
     full: bool = False
+    held: bool = False
 
 
 @dataclass
@@ -107,6 +110,11 @@ class LawOptions:
     #: solution of the essential matrix, say, never steers the camera (0: every estimate is
     #: taken).
     coarse_consistency: float = 0.25
+    #: ``*-async``: entering the coarse phase without a pose, the camera holds still for up to
+    #: this many images (the entry image first), their full-resolution matches pooled
+    #: (:class:`~drake_rtvs.perception.coarse.MatchPool`), before it hands over to the dense
+    #: flow (1: the entry image alone).
+    coarse_hold_images: int = 8
     #: The images the dense flows compare (:data:`~drake_rtvs.perception.flow.FLOW_INPUTS`):
     #: "grey" (the RGB images as they are, the thesis) or "normalised" (robust to a changed
     #: brightness, shading, noise and blur; the flow function then gets grey images).
@@ -273,7 +281,8 @@ class FlowLaw:
         self._pending: _PendingEstimate | None = None
         self._estimate: coarse.CoarseEstimate | None = None
         self._candidate: coarse.CoarseEstimate | None = None  # a disagreeing estimate, held back
-        self._retrying = False  # the entry estimate failed: one more is being made
+        self._retrying = False  # the entry estimate failed: the camera holds still for more
+        self._held: coarse.MatchPool | None = None  # the held-still images' matches
         self._steps = 0
         self._failures = 0  # coarse estimates failed in a row
         self._fine_best, self._fine_since = np.nan, 0  # the dense phase's progress
@@ -281,9 +290,11 @@ class FlowLaw:
         self._depth_pipeline = DepthPipeline(self._depth_update, self._flow_image) \
             if o.depth_in_worker and o.depth != "true" else None
         if o.front_end != "flow":
-            if self.asynchronous and not (0 < o.coarse_scale <= 1 and o.coarse_latency >= 0):
-                raise ValueError(f"coarse_scale {o.coarse_scale} must be in (0, 1] and "
-                                 f"coarse_latency {o.coarse_latency} >= 0")
+            if self.asynchronous and not (0 < o.coarse_scale <= 1 and o.coarse_latency >= 0
+                                          and o.coarse_hold_images >= 1):
+                raise ValueError(f"coarse_scale {o.coarse_scale} must be in (0, 1], "
+                                 f"coarse_latency {o.coarse_latency} >= 0 and "
+                                 f"coarse_hold_images {o.coarse_hold_images} >= 1")
             name, _, _ = o.front_end.partition("-")
             self._detect, self._norm = coarse.make_detector(name, o.features)
             scale = o.coarse_scale if self.asynchronous else 1.0
@@ -334,6 +345,7 @@ class FlowLaw:
     def __call__(self, image, depth=None) -> tuple[np.ndarray, dict]:
         """The velocity in [-1, 1]^6 for ``image`` and the step's figures (``t_flow``,
         ``t_control``, ``loss``, ``motion_px``: the image motion to the goal the law sees,
+        ``motion_from_pose``: whether it is a coarse pose's bound (the dense flow's otherwise),
         ``lost``: whether it found no usable measurement, ``t_worker``: with
         ``depth_in_worker``, the seconds the worker took over the latest depth job collected,
         repeated on a coarse-phase step that collected none)."""
@@ -438,17 +450,26 @@ class FlowLaw:
         step = coarse.coarse_step(pose, distance, self.options.coarse_gain)
         v = clamp_velocity(step / self.step_scale)
         return v, {"t_flow": time.perf_counter() - start, "t_control": 0.0, "loss": np.nan,
-                   "motion_px": motion, "lost": False}
+                   "motion_px": motion, "motion_from_pose": True, "lost": False}
+
+    def _full_goal_features(self) -> coarse.Features:
+        if self._goal_features_full is None:
+            self._goal_features_full = self._detect(self.goal)
+        return self._goal_features_full
 
     def _estimate_job(self, image, full: bool = False):
         k, o = self.intrinsics, self.options
         if full:
-            if self._goal_features_full is None:
-                self._goal_features_full = self._detect(self.goal)
-            return coarse.estimate_pose(image, self._detect, self._goal_features_full,
+            return coarse.estimate_pose(image, self._detect, self._full_goal_features(),
                                         self._norm, k, 1.0)
         return coarse.estimate_pose(image, self._detect, self._goal_features, self._norm, k,
                                     o.coarse_scale)
+
+    def _held_job(self, pool: coarse.MatchPool, image):
+        """(``pool`` with ``image``'s full-resolution matches, the pose of the pool)."""
+        pool = pool.added(*coarse.matched_pixels(image, self._detect,
+                                                 self._full_goal_features(), self._norm))
+        return pool, pool.pose(self.intrinsics)
 
     def _coarse_estimate(self, pose, inverse_depth, moves) -> coarse.CoarseEstimate | None:
         """The estimate of ``pose`` (its distance from ``inverse_depth`` of its image), moved by
@@ -488,9 +509,10 @@ class FlowLaw:
         """The asynchronous coarse phase (see :data:`FRONT_ENDS`): a step toward the latest
         estimate, carried to this image; a new estimate started whenever none is pending. On
         entering the phase without one, the estimate comes from the full-resolution image, in
-        the loop (if that fails, the camera holds still for one more, from a later image, in
-        the worker); a failed estimate keeps the carried one, and :data:`COARSE_FAILURES`
-        failed in a row hand over to the dense flow."""
+        the loop; while none is found, the camera holds still and the matches of up to
+        ``coarse_hold_images`` images are pooled, a later image's in the worker each
+        (:class:`~drake_rtvs.perception.coarse.MatchPool`); a failed estimate keeps the carried
+        one, and :data:`COARSE_FAILURES` failed in a row hand over to the dense flow."""
         o, k = self.options, self.intrinsics
         self._lost = False
         pending = self._pending
@@ -499,17 +521,20 @@ class FlowLaw:
             if arrived:
                 self._accept(self._coarse_estimate(pose, pending.inverse_depth, pending.moves))
         if self._estimate is None and self._pending is None and not self._retrying:
-            # entering: one in the loop; if it fails, one more from a later image, off the loop
-            self._accept(self._coarse_estimate(self._estimate_job(image, full=True),
-                                               inverse_depth(), []))
-            if self._estimate is None:
-                self._retrying = True
+            # entering: the entry image's matches, in the loop
+            self._held, pose = self._held_job(coarse.MatchPool.empty(), image)
+            self._accept(self._coarse_estimate(pose, inverse_depth(), []))
+            self._retrying = self._estimate is None
+        if self._retrying and self._estimate is None:
+            if self._pending is None and self._held.images < o.coarse_hold_images:
+                # one more image from the same pose, its matches pooled, off the loop
                 self._pending = _PendingEstimate(
-                    self._workers().submit(self._estimate_job, image, True), self._steps,
-                    inverse_depth().copy(), [], image, full=True)
-        if self._retrying and self._estimate is None and self._pending is not None:
-            return np.zeros(6), {"t_flow": 0.0, "t_control": 0.0, "loss": np.nan,
-                                 "motion_px": np.nan, "lost": True}  # holding still
+                    self._workers().submit(self._held_job, self._held, image), self._steps,
+                    inverse_depth().copy(), [], image, full=True, held=True)
+            if self._pending is not None:  # holding still (not lost: the hold is bounded)
+                return np.zeros(6), {"t_flow": 0.0, "t_control": 0.0, "loss": np.nan,
+                                     "motion_px": np.nan, "lost": False}
+        self._held = None
         self._retrying = False
         if self._estimate is None or self._failures >= COARSE_FAILURES:
             self.phase, self._estimate, self._pending = "fine", None, None
@@ -529,7 +554,7 @@ class FlowLaw:
         if self._candidate is not None:
             self._candidate = self._candidate.moved(np.clip(v, -1.0, 1.0) * self.step_scale)
         return v, {"t_flow": 0.0, "t_control": 0.0, "loss": np.nan, "motion_px": motion,
-                   "lost": self._lost}
+                   "motion_from_pose": True, "lost": self._lost}
 
     def _submit_estimate(self, image, inverse_depth) -> None:
         self._pending = _PendingEstimate(self._workers().submit(self._estimate_job, image),
@@ -544,6 +569,8 @@ class FlowLaw:
         if not (due or wait):
             return False, None
         pose = pending.job.result()
+        if pending.held:
+            self._held, pose = pose
         if pose is None and not pending.full:
             self._pending = dataclasses.replace(
                 pending, job=self._workers().submit(self._estimate_job, pending.image, True),

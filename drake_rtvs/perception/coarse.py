@@ -202,13 +202,49 @@ class CoarseEstimate:
         return gain * np.r_[self.T_CG[:3, 3], rotation_vector(self.T_CG[:3, :3])]
 
 
-def estimate_pose(image: np.ndarray, detect, goal_features: Features, norm: int,
-                  k: Intrinsics, scale: float = 1.0) -> CoarsePose | None:
-    """The coarse pose of the goal from ``image``: features detected at ``scale`` of the image's
-    resolution (``goal_features`` detected at the same scale), matched, and the essential matrix
-    solved in full-resolution pixels. Safe to run in a worker thread (OpenCV releases the GIL)."""
+def matched_pixels(image: np.ndarray, detect, goal_features: Features, norm: int,
+                   scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Matched pixels (current, goal) in full-resolution pixels: features of ``image`` detected
+    at ``scale`` of its resolution (``goal_features`` detected at the same scale), matched."""
     small = image if scale == 1.0 else cv2.resize(image, None, fx=scale, fy=scale,
                                                   interpolation=cv2.INTER_AREA)
     current_px, goal_px = match(detect(small), goal_features, norm)
     # (pixel centres at integers at both resolutions)
-    return relative_pose((current_px + 0.5) / scale - 0.5, (goal_px + 0.5) / scale - 0.5, k)
+    return (current_px + 0.5) / scale - 0.5, (goal_px + 0.5) / scale - 0.5
+
+
+def estimate_pose(image: np.ndarray, detect, goal_features: Features, norm: int,
+                  k: Intrinsics, scale: float = 1.0) -> CoarsePose | None:
+    """The coarse pose of the goal from ``image``: its matches (:func:`matched_pixels`) and the
+    essential matrix solved in full-resolution pixels. Safe to run in a worker thread (OpenCV
+    releases the GIL)."""
+    return relative_pose(*matched_pixels(image, detect, goal_features, norm, scale), k)
+
+
+@dataclass(frozen=True)
+class MatchPool:
+    """The matches to the goal of several images taken from one camera pose (the camera held
+    still), pooled: image noise, a moving occluder and drifting light let different matches
+    through the ratio test in different images, and the pool solves them as one pair of views.
+    One match per goal keypoint (the latest image's), so a keypoint matched in every image does
+    not count as many inliers."""
+
+    current: np.ndarray  # (N, 2) pixels in the current images
+    goal: np.ndarray  # (N, 2) their goal keypoints' pixels
+    images: int = 0
+
+    @classmethod
+    def empty(cls) -> MatchPool:
+        return cls(np.zeros((0, 2)), np.zeros((0, 2)))
+
+    def added(self, current_px: np.ndarray, goal_px: np.ndarray) -> MatchPool:
+        """The pool with one more image's matches (pixels (M, 2) each)."""
+        current = np.concatenate([np.asarray(current_px, float).reshape(-1, 2), self.current])
+        goal = np.concatenate([np.asarray(goal_px, float).reshape(-1, 2), self.goal])
+        _, first = np.unique(goal, axis=0, return_index=True)  # (the latest image comes first)
+        keep = np.sort(first)
+        return MatchPool(current[keep], goal[keep], self.images + 1)
+
+    def pose(self, k: Intrinsics) -> CoarsePose | None:
+        """The goal's pose from the pooled matches (:func:`relative_pose`)."""
+        return relative_pose(self.current, self.goal, k)

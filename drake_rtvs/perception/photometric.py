@@ -49,6 +49,19 @@ def photometric_error(image: np.ndarray, goal: np.ndarray) -> float:
     return float(cv2.norm(a, b, cv2.NORM_L2SQR) / (a.shape[0] * a.shape[1]))
 
 
+def divergence_motion_reference(reference: float, from_pose: bool, motion: float,
+                     motion_from_pose: bool) -> tuple[float, bool]:
+    """The image motion a run's divergence is judged against, and whether it is a coarse pose's
+    bound: the first motion the law measured, replaced once by the first coarse pose's bound
+    when the first came from the dense flow (beyond the flow's reach its motion is too small,
+    and the pose's bound the measure of record)."""
+    if not np.isfinite(motion):
+        return reference, from_pose
+    if not np.isfinite(reference) or (motion_from_pose and not from_pose):
+        return motion, motion_from_pose
+    return reference, from_pose
+
+
 def settle_update(error: float, reference: float, stall: int, gain: float = SETTLE_GAIN,
                   threshold: float = CONVERGED) -> tuple[float, int]:
     """(reference, stall) after ``error``: from the first error below ``threshold`` on, the
