@@ -50,7 +50,7 @@ def photometric_error(image: np.ndarray, goal: np.ndarray) -> float:
 
 
 def divergence_motion_reference(reference: float, from_pose: bool, motion: float,
-                     motion_from_pose: bool) -> tuple[float, bool]:
+                                motion_from_pose: bool) -> tuple[float, bool]:
     """The image motion a run's divergence is judged against, and whether it is a coarse pose's
     bound: the first motion the law measured, replaced once by the first coarse pose's bound
     when the first came from the dense flow (beyond the flow's reach its motion is too small,
