@@ -86,6 +86,7 @@ def _cmd_servo(args) -> int:
                            noise=args.noise, seed=args.seed,
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
                            coarse_hold_images=args.coarse_hold_images,
+                           match_ratio=args.match_ratio,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition, dt=args.dt,
                            arm_centring=args.arm_centring, arm_dampers=args.arm_dampers,
@@ -315,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "camera holds still for up to this many images, their feature matches "
                         "pooled, before handing over to the dense flow (1: the entry image "
                         "alone)")
+    p.add_argument("--match-ratio", type=float, default=defaults.match_ratio,
+                   help="sift-* / orb-*: Lowe's ratio of the coarse phase's feature matches, in "
+                        "(0, 1]; higher keeps more matches (and more wrong ones)")
     p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
                    help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
                         "flow loss's minimum) or best (the best sample, the thesis)")

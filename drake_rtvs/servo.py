@@ -18,6 +18,7 @@ from drake_rtvs.control.dcem import DcemOptions
 from drake_rtvs.control.laws import LawOptions
 from drake_rtvs.control.registry import make_law
 from drake_rtvs.eye_in_hand import ARM_EVENTS, camera_kinematics
+from drake_rtvs.perception.coarse import MATCH_RATIO
 from drake_rtvs.perception.photometric import DIVERGE_REASONS, ServoStatus
 from drake_rtvs.scenes.scene import Scene
 from drake_rtvs.scenes.scene_builder import (
@@ -67,6 +68,8 @@ class ServoOptions:
     #: Entering the coarse phase without a pose, the camera holds still for up to this many
     #: images, their matches pooled (``LawOptions.coarse_hold_images``).
     coarse_hold_images: int = 8
+    #: Lowe's ratio of the coarse phase's feature matches (``LawOptions.match_ratio``).
+    match_ratio: float = MATCH_RATIO
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
@@ -134,6 +137,7 @@ class ServoOptions:
                           depth_in_worker=self.depth_in_worker,
                           seed=self.seed, front_end=self.front_end,
                           coarse_hold_images=self.coarse_hold_images,
+                          match_ratio=self.match_ratio,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition))
 

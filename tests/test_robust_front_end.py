@@ -174,3 +174,24 @@ def test_detection_sees_a_dim_flat_image_stretched(goal_image):
     assert g.min() == 0 and g.max() == 255
     detect, _ = make_detector("sift", 1000)
     assert len(detect(dim).points) > 0.6 * len(detect(goal_image).points)
+
+
+def test_a_higher_match_ratio_keeps_more_matches_and_a_bad_one_is_refused(goal_image):
+    from drake_rtvs import ServoOptions, load_scene, render_at
+    from drake_rtvs.control.registry import make_law
+    from drake_rtvs.perception.coarse import make_detector, matched_pixels
+    from drake_rtvs.perception.interaction import Intrinsics
+    from drake_rtvs.se3 import pose_from_xyz_rpy
+
+    scene = load_scene("lounge")
+    X_GC = pose_from_xyz_rpy([0.4, -0.1, -0.5], [4.0, -9.0, 2.0])
+    image = render_at(scene, scene.X_WC_goal @ X_GC)[0]
+    detect, norm = make_detector("sift", 1000)
+    goal_features = detect(goal_image)
+    strict, loose = (len(matched_pixels(image, detect, goal_features, norm, ratio=r)[0])
+                     for r in (0.75, 0.8))
+    assert 0 < strict < loose
+    k = Intrinsics(fx=256.0, fy=256.0, cx=255.5, cy=191.5, width=512, height=384)
+    options = ServoOptions(match_ratio=1.5)
+    with pytest.raises(ValueError, match="match_ratio 1.5"):
+        make_law("rtvs", k, goal_image, options.step_scale, options.law_options())

@@ -115,6 +115,8 @@ class LawOptions:
     #: (:class:`~drake_rtvs.perception.coarse.MatchPool`), before it hands over to the dense
     #: flow (1: the entry image alone).
     coarse_hold_images: int = 8
+    #: Lowe's ratio of the coarse phase's feature matches (in (0, 1]; higher keeps more).
+    match_ratio: float = coarse.MATCH_RATIO
     #: The images the dense flows compare (:data:`~drake_rtvs.perception.flow.FLOW_INPUTS`):
     #: "grey" (the RGB images as they are, the thesis) or "normalised" (robust to a changed
     #: brightness, shading, noise and blur; the flow function then gets grey images).
@@ -291,10 +293,12 @@ class FlowLaw:
             if o.depth_in_worker and o.depth != "true" else None
         if o.front_end != "flow":
             if self.asynchronous and not (0 < o.coarse_scale <= 1 and o.coarse_latency >= 0
-                                          and o.coarse_hold_images >= 1):
+                                          and o.coarse_hold_images >= 1) \
+                    or not 0 < o.match_ratio <= 1:
                 raise ValueError(f"coarse_scale {o.coarse_scale} must be in (0, 1], "
                                  f"coarse_latency {o.coarse_latency} >= 0 and "
-                                 f"coarse_hold_images {o.coarse_hold_images} >= 1")
+                                 f"coarse_hold_images {o.coarse_hold_images} >= 1, "
+                                 f"match_ratio {o.match_ratio} in (0, 1]")
             name, _, _ = o.front_end.partition("-")
             self._detect, self._norm = coarse.make_detector(name, o.features)
             scale = o.coarse_scale if self.asynchronous else 1.0
@@ -433,7 +437,8 @@ class FlowLaw:
             return self._coarse_step_async(image, inverse_depth)
         start = time.perf_counter()
         features = self._detect(image)
-        current_px, goal_px = coarse.match(features, self._goal_features, self._norm)
+        current_px, goal_px = coarse.match(features, self._goal_features, self._norm,
+                                           self.options.match_ratio)
         pose = coarse.relative_pose(current_px, goal_px, self.intrinsics)
         self._lost = pose is None
         if pose is None:
@@ -461,14 +466,15 @@ class FlowLaw:
         k, o = self.intrinsics, self.options
         if full:
             return coarse.estimate_pose(image, self._detect, self._full_goal_features(),
-                                        self._norm, k, 1.0)
+                                        self._norm, k, 1.0, o.match_ratio)
         return coarse.estimate_pose(image, self._detect, self._goal_features, self._norm, k,
-                                    o.coarse_scale)
+                                    o.coarse_scale, o.match_ratio)
 
     def _held_job(self, pool: coarse.MatchPool, image):
         """(``pool`` with ``image``'s full-resolution matches, the pose of the pool)."""
         pool = pool.added(*coarse.matched_pixels(image, self._detect,
-                                                 self._full_goal_features(), self._norm))
+                                                 self._full_goal_features(), self._norm,
+                                                 ratio=self.options.match_ratio))
         return pool, pool.pose(self.intrinsics)
 
     def _coarse_estimate(self, pose, inverse_depth, moves) -> coarse.CoarseEstimate | None:

@@ -82,7 +82,12 @@ def make_detector(name: str, features: int = 1000):
     return detect, norm
 
 
-def match(current: Features, goal: Features, norm: int, ratio: float = 0.75
+#: Lowe's ratio test: a match is kept when its nearest descriptor is nearer than this fraction
+#: of the second nearest.
+MATCH_RATIO = 0.75
+
+
+def match(current: Features, goal: Features, norm: int, ratio: float = MATCH_RATIO
           ) -> tuple[np.ndarray, np.ndarray]:
     """Matched pixels (current, goal) by brute-force kNN with Lowe's ratio test."""
     empty = np.zeros((0, 2))
@@ -203,22 +208,25 @@ class CoarseEstimate:
 
 
 def matched_pixels(image: np.ndarray, detect, goal_features: Features, norm: int,
-                   scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                   scale: float = 1.0, ratio: float = MATCH_RATIO
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Matched pixels (current, goal) in full-resolution pixels: features of ``image`` detected
-    at ``scale`` of its resolution (``goal_features`` detected at the same scale), matched."""
+    at ``scale`` of its resolution (``goal_features`` detected at the same scale), matched with
+    Lowe's ``ratio``."""
     small = image if scale == 1.0 else cv2.resize(image, None, fx=scale, fy=scale,
                                                   interpolation=cv2.INTER_AREA)
-    current_px, goal_px = match(detect(small), goal_features, norm)
+    current_px, goal_px = match(detect(small), goal_features, norm, ratio)
     # (pixel centres at integers at both resolutions)
     return (current_px + 0.5) / scale - 0.5, (goal_px + 0.5) / scale - 0.5
 
 
 def estimate_pose(image: np.ndarray, detect, goal_features: Features, norm: int,
-                  k: Intrinsics, scale: float = 1.0) -> CoarsePose | None:
+                  k: Intrinsics, scale: float = 1.0, ratio: float = MATCH_RATIO
+                  ) -> CoarsePose | None:
     """The coarse pose of the goal from ``image``: its matches (:func:`matched_pixels`) and the
     essential matrix solved in full-resolution pixels. Safe to run in a worker thread (OpenCV
     releases the GIL)."""
-    return relative_pose(*matched_pixels(image, detect, goal_features, norm, scale), k)
+    return relative_pose(*matched_pixels(image, detect, goal_features, norm, scale, ratio), k)
 
 
 @dataclass(frozen=True)
