@@ -283,8 +283,8 @@ class FlowLaw:
         self._pending: _PendingEstimate | None = None
         self._estimate: coarse.CoarseEstimate | None = None
         self._candidate: coarse.CoarseEstimate | None = None  # a disagreeing estimate, held back
-        self._retrying = False  # the entry estimate failed: the camera holds still for more
-        self._held: coarse.MatchPool | None = None  # the held-still images' matches
+        # the held-still images' matches, while the entry found no pose (the camera holds still)
+        self._held: coarse.MatchPool | None = None
         self._steps = 0
         self._failures = 0  # coarse estimates failed in a row
         self._fine_best, self._fine_since = np.nan, 0  # the dense phase's progress
@@ -523,15 +523,14 @@ class FlowLaw:
         self._lost = False
         pending = self._pending
         if pending is not None:
-            arrived, pose = self._arrived(wait=self._estimate is None and not self._retrying)
+            arrived, pose = self._arrived(wait=self._estimate is None and self._held is None)
             if arrived:
                 self._accept(self._coarse_estimate(pose, pending.inverse_depth, pending.moves))
-        if self._estimate is None and self._pending is None and not self._retrying:
+        if self._estimate is None and self._pending is None and self._held is None:
             # entering: the entry image's matches, in the loop
             self._held, pose = self._held_job(coarse.MatchPool.empty(), image)
             self._accept(self._coarse_estimate(pose, inverse_depth(), []))
-            self._retrying = self._estimate is None
-        if self._retrying and self._estimate is None:
+        if self._held is not None and self._estimate is None:
             if self._pending is None and self._held.images < o.coarse_hold_images:
                 # one more image from the same pose, its matches pooled, off the loop
                 self._pending = _PendingEstimate(
@@ -541,7 +540,6 @@ class FlowLaw:
                 return np.zeros(6), {"t_flow": 0.0, "t_control": 0.0, "loss": np.nan,
                                      "motion_px": np.nan, "lost": False}
         self._held = None
-        self._retrying = False
         if self._estimate is None or self._failures >= COARSE_FAILURES:
             self.phase, self._estimate, self._pending = "fine", None, None
             self._candidate = None
