@@ -258,9 +258,9 @@ class VisualServoController(LeafSystem):
             return
         old = dict(zip(RECORD_FIELDS, context.get_discrete_state(self._record_index).value()))
         image = rgb(self._color.Eval(context).data)  # a copy: the cache is reused
-        start = time.perf_counter()  # the step's computation, after its rendering
-        if self._perturbation_index is not None:
+        if self._perturbation_index is not None:  # (the camera's: part of the rendering)
             image = context.get_abstract_state(self._perturbation_index).get_value()(image)
+        start = time.perf_counter()  # the step's computation, after its rendering
         error = photometric_error(image, self._goal)
         step = int(old["step"]) + 1
         first = step == 1
@@ -310,8 +310,9 @@ class VisualServoController(LeafSystem):
             twist.SetFromVector(np.clip(v, -1.0, 1.0) * self._scale)
             values.update({key: info[key] for key in ("t_flow", "loss")},
                           t_worker=info.get("t_worker", 0.0))
-            # t_control: the rest of the step (the law's control, the photometric error, the
-            # perturbation), so t_flow + t_control is all of the step but the rendering
+            # t_control: the rest of the step (the law's control, the photometric error), so
+            # t_flow + t_control is all of the step but the rendering (and the perturbation of
+            # the rendered image, which models the camera)
             values["t_control"] = max(time.perf_counter() - start - info["t_flow"],
                                       info["t_control"])
             motion = float(info.get("motion_px", np.nan))

@@ -124,12 +124,13 @@ def test_a_failed_entry_estimate_holds_still_pooling_images_then_hands_over(goal
         if law.phase == "coarse":
             assert not np.any(v) and not info["lost"]  # holding still: a bounded wait
             images.append(law._held.images)
-    # each later image is used twice the estimate latency after it, its matches pooled with
-    # the earlier ones'; after coarse_hold_images images the dense flow takes over
+    # each image, the entry image first, is matched in the worker and used twice the estimate
+    # latency after it, its matches pooled with the earlier ones'; after coarse_hold_images
+    # images the dense flow takes over
     hold = law.options.coarse_hold_images
     assert hold == options.coarse_hold_images > 1
-    assert held == 2 * law.options.coarse_latency * (hold - 1) + 1
-    assert sorted(set(images)) == list(range(1, hold))
+    assert held == 2 * law.options.coarse_latency * hold + 1
+    assert sorted(set(images)) == list(range(hold))
 
 
 def test_pooled_matches_keep_one_per_goal_keypoint_and_solve_the_views(goal_image):
@@ -190,6 +191,7 @@ def test_a_higher_match_ratio_keeps_more_matches_and_a_bad_one_is_refused(goal_i
     goal_features = detect(goal_image)
     strict, loose = (len(matched_pixels(image, detect, goal_features, norm, ratio=r)[0])
                      for r in (0.75, 0.8))
+    assert ServoOptions().match_ratio == 0.8
     assert 0 < strict < loose
     k = Intrinsics(fx=256.0, fy=256.0, cx=255.5, cy=191.5, width=512, height=384)
     options = ServoOptions(match_ratio=1.5)

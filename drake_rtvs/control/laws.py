@@ -111,9 +111,9 @@ class LawOptions:
     #: taken).
     coarse_consistency: float = 0.25
     #: ``*-async``: entering the coarse phase without a pose, the camera holds still for up to
-    #: this many images (the entry image first), their full-resolution matches pooled
-    #: (:class:`~drake_rtvs.perception.coarse.MatchPool`), before it hands over to the dense
-    #: flow (1: the entry image alone).
+    #: this many images (the entry image first), their full-resolution matches pooled in the
+    #: worker (:class:`~drake_rtvs.perception.coarse.MatchPool`), before it hands over to the
+    #: dense flow (1: the entry image alone).
     coarse_hold_images: int = 8
     #: Lowe's ratio of the coarse phase's feature matches (in (0, 1]; higher keeps more).
     match_ratio: float = coarse.MATCH_RATIO
@@ -514,9 +514,9 @@ class FlowLaw:
     def _coarse_step_async(self, image, inverse_depth) -> tuple[np.ndarray, dict] | None:
         """The asynchronous coarse phase (see :data:`FRONT_ENDS`): a step toward the latest
         estimate, carried to this image; a new estimate started whenever none is pending. On
-        entering the phase without one, the estimate comes from the full-resolution image, in
-        the loop; while none is found, the camera holds still and the matches of up to
-        ``coarse_hold_images`` images are pooled, a later image's in the worker each
+        entering the phase without one, the camera holds still while the worker matches the
+        full-resolution image, and while no pose is found, the matches of up to
+        ``coarse_hold_images`` images are pooled, an image at a time
         (:class:`~drake_rtvs.perception.coarse.MatchPool`); a failed estimate keeps the carried
         one, and :data:`COARSE_FAILURES` failed in a row hand over to the dense flow."""
         o, k = self.options, self.intrinsics
@@ -527,9 +527,7 @@ class FlowLaw:
             if arrived:
                 self._accept(self._coarse_estimate(pose, pending.inverse_depth, pending.moves))
         if self._estimate is None and self._pending is None and self._held is None:
-            # entering: the entry image's matches, in the loop
-            self._held, pose = self._held_job(coarse.MatchPool.empty(), image)
-            self._accept(self._coarse_estimate(pose, inverse_depth(), []))
+            self._held = coarse.MatchPool.empty()  # entering: the hold starts at this image
         if self._held is not None and self._estimate is None:
             if self._pending is None and self._held.images < o.coarse_hold_images:
                 # one more image from the same pose, its matches pooled, off the loop

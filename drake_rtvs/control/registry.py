@@ -29,8 +29,8 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: ``rtvs-depth-in-step``: the flow depth computed in the step, not one step late in a worker;
 #: ``rtvs-light-flow``: DIS with 2 variational refinement iterations, not 5 (``dis-light``);
 #: ``rtvs-short-hold``: entering the coarse phase without a pose, the camera holds still for
-#: one more image, not 7 more with their matches pooled; ``rtvs-ratio-0.8``: the coarse
-#: phase's matches by Lowe's ratio 0.8, not 0.75 (more matches under perturbed images);
+#: one more image, not 7 more with their matches pooled; ``rtvs-ratio-0.75``: the coarse
+#: phase's matches by Lowe's ratio 0.75, not 0.8 (fewer matches under perturbed images);
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -48,7 +48,7 @@ VARIANTS.update({
     "rtvs-depth-in-step": {"controller": "rtvs", "depth_in_worker": False},
     "rtvs-light-flow": {"controller": "rtvs", "flow": "dis-light"},
     "rtvs-short-hold": {"controller": "rtvs", "coarse_hold_images": 2},
-    "rtvs-ratio-0.8": {"controller": "rtvs", "match_ratio": 0.8},
+    "rtvs-ratio-0.75": {"controller": "rtvs", "match_ratio": 0.75},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},

@@ -83,8 +83,9 @@ def make_detector(name: str, features: int = 1000):
 
 
 #: Lowe's ratio test: a match is kept when its nearest descriptor is nearer than this fraction
-#: of the second nearest.
-MATCH_RATIO = 0.75
+#: of the second nearest (0.8, Lowe's own: under blur, noise and a moved light, more matches
+#: of a view get through; RANSAC removes the false ones the looser test admits).
+MATCH_RATIO = 0.8
 
 
 def match(current: Features, goal: Features, norm: int, ratio: float = MATCH_RATIO
