@@ -76,7 +76,9 @@ def test_every_controller_reduces_flow_error(near_scene, controller):
     law = make_law(controller, intrinsics(near_scene), goal, step_scale, LawOptions(), **kwargs)
     X = near_scene.X_WC_initial
     before, image = _flow_error(near_scene, X, goal)
-    for _ in range(6):
+    # (the coarse front end holds the camera still while the worker matches the entry image:
+    # twice the estimate latency; then 6 steps that move)
+    for _ in range(2 * LawOptions().coarse_latency + 6):
         v, info = law(image)
         assert np.all(np.abs(v) <= 1.0) and info["t_control"] >= 0
         X = apply_twist(X, v * step_scale, 1.0)
@@ -158,7 +160,9 @@ def test_controller_holds_its_twist_between_ticks():
 
     scene = load_scene("gallery_easy")
     goal, depth = render_at(scene, scene.X_WC_goal)
-    options = ServoOptions(controller="dfvs", dt=0.1)  # ticks at 0, 0.1, 0.2, ...
+    # ticks at 0, 0.1, 0.2, ...; the dense flow alone, so the first tick moves (the coarse
+    # front end holds still while the entry image is matched)
+    options = ServoOptions(controller="dfvs", dt=0.1, front_end="flow")
     diagram = build_servo_diagram(scene, options, goal, depth)
     simulator = Simulator(diagram)
     controller = diagram.GetSubsystemByName("controller")

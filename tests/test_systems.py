@@ -109,7 +109,9 @@ def test_visual_servo_controller_tick_and_status(servo_images):
 
     scene, goal, start = servo_images
     scale = np.r_[np.full(3, 0.05), np.full(3, 0.05)]
-    law = make_law("dfvs", intrinsics(scene), goal, scale, LawOptions())
+    # (the dense flow alone: the coarse front end's first ticks hold still, matching the entry
+    # image in its worker)
+    law = make_law("dfvs", intrinsics(scene), goal, scale, LawOptions(front_end="flow"))
     h, w = goal.shape[:2]
     system = VisualServoController(law=law, goal_image=goal, dt=0.1, velocity_scale=scale / 0.1,
                                    max_steps=10, width=w, height=h)
