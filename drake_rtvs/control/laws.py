@@ -530,7 +530,7 @@ class FlowLaw:
             self._held = coarse.MatchPool.empty()  # entering: the hold starts at this image
         if self._held is not None and self._estimate is None:
             if self._pending is None and self._held.images < o.coarse_hold_images:
-                # one more image from the same pose, its matches pooled, off the loop
+                # this image (the entry image first), its matches pooled, off the loop
                 self._pending = _PendingEstimate(
                     self._workers().submit(self._held_job, self._held, image), self._steps,
                     inverse_depth().copy(), [], image, full=True, held=True)
