@@ -5,7 +5,9 @@
 A pair's label is the shortest path *found* from a few sampled hand-down IK branches per end;
 re-solving with other branches shows how far that is from a fixed value (the label noise a
 network trained on it cannot get below). Prints, per ``--starts`` and IK seed, the re-solved /
-stored ratio: median, the median and 90th percentile of its distance from 1, min and max.
+stored ratio: median, the median and 90th percentile of its distance from 1, min and max; and
+the same of the second seed's re-solve over the first's (how repeatable the labels of that many
+starts are).
 """
 
 import argparse
@@ -31,17 +33,25 @@ def main() -> None:
     solved = np.flatnonzero(data["success"].astype(bool))[:args.pairs]
     for starts in args.starts:
         solver = CellArcLengthSolver(cell, starts=starts, ik_seeds=meta["ik_seeds"])
+        resolved = []
         for seed in args.seeds:
             solver.reseed(seed, meta["seed"])
-            again = np.array([solver.solve_pair(data["x_start"][k], data["x_goal"][k]).arc_length
-                              for k in solved])
-            ratio = again / data["arc_length"][solved]
-            off = 100 * np.abs(ratio - 1)
-            print(f"{meta['cell']} ({meta['starts']} starts stored), {len(solved)} pairs, "
-                  f"{starts} starts, IK seed {seed}: re-solved / stored median "
-                  f"{np.nanmedian(ratio):.3f}, off by median {np.nanmedian(off):.2f}% / p90 "
-                  f"{np.nanpercentile(off, 90):.2f}%, min {np.nanmin(ratio):.3f}, max "
-                  f"{np.nanmax(ratio):.3f}", flush=True)
+            resolved.append(np.array([solver.solve_pair(data["x_start"][k],
+                                                        data["x_goal"][k]).arc_length
+                                      for k in solved]))
+            _print(f"{meta['cell']} ({meta['starts']} starts stored), {len(solved)} pairs, "
+                   f"{starts} starts, IK seed {seed}: re-solved / stored",
+                   resolved[-1] / data["arc_length"][solved])
+        if len(resolved) > 1:
+            _print(f"{meta['cell']}, {len(solved)} pairs, {starts} starts: IK seed "
+                   f"{args.seeds[1]} / IK seed {args.seeds[0]}", resolved[1] / resolved[0])
+
+
+def _print(what: str, ratio: np.ndarray) -> None:
+    off = 100 * np.abs(ratio - 1)
+    print(f"{what} median {np.nanmedian(ratio):.3f}, off by median {np.nanmedian(off):.2f}% / "
+          f"p90 {np.nanpercentile(off, 90):.2f}%, min {np.nanmin(ratio):.3f}, max "
+          f"{np.nanmax(ratio):.3f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -112,3 +112,35 @@ def test_the_lazy_roadmap_goes_around_a_wall_and_depends_on_its_seed_alone(tmp_p
     np.testing.assert_array_equal(roadmap.path(q_b, q_a), route[::-1])
     # a free straight edge is the path
     np.testing.assert_array_equal(roadmap.path(q_a, q_a + 0.01), [q_a, q_a + 0.01])
+
+
+@pytest.mark.parametrize("robot_name", ["panda", "ur5e"])
+def test_branches_differ_as_arm_postures_not_by_the_hands_roll(robot_name):
+    from drake_base.robots import get_robot
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.ground_truth.cell_dataset import BRANCH_SEPARATION, CellArcLengthSolver
+    from drake_pickplace.ik.grasps import hand_down_error, tool_roll_joints
+
+    robot = get_robot(robot_name)
+    roll = tool_roll_joints(robot)
+    # the wrist's last joint alone turns the hand about its axis
+    assert roll.tolist() == [False] * (robot.num_positions - 1) + [True]
+    solver = CellArcLengthSolver(load_cell(f"{robot_name}_open_table"), starts=8, ik_seeds=64)
+    x = np.array([0.5, 0.1, 0.15])
+    found = solver.branches(x)
+    assert len(found) >= 2
+    q = found[0]
+    # another yaw of the same posture, or a 2 pi turn of a joint, is the same branch
+    yawed = q.copy()
+    yawed[-1] += 1.2 if yawed[-1] + 1.2 <= robot.position_upper[-1] else -1.2
+    assert np.allclose(hand_down_error(robot, yawed, x), hand_down_error(robot, q, x),
+                       atol=1e-9)
+    assert solver.branch_distance(yawed, q) == 0.0
+    turned = q.copy()
+    turned[0] += 2 * np.pi if turned[0] + 2 * np.pi <= robot.position_upper[0] else -2 * np.pi
+    if robot.within_limits(turned):
+        assert solver.branch_distance(turned, q) == pytest.approx(0.0, abs=1e-12)
+    # the branches found are that far apart as postures
+    for i in range(len(found)):
+        for j in range(i):
+            assert solver.branch_distance(found[i], found[j]) >= BRANCH_SEPARATION

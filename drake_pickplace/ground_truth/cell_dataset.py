@@ -5,8 +5,10 @@ in the cell's free space, the shortest collision-free joint path between any gra
 Per pair (:meth:`CellArcLengthSolver.solve_pair`):
 
 1. **Branches**: up to ``starts`` collision-free hand-down IK solutions at each end, at least
-   :data:`BRANCH_SEPARATION` apart (Drake ``InverseKinematics`` from the nominal configuration
-   and random ones); an end with none is unreachable and is drawn again.
+   :data:`BRANCH_SEPARATION` apart as arm postures (the hand's roll, free in the pair program,
+   and 2 pi turns left out: :meth:`CellArcLengthSolver.branch_distance`), from Drake
+   ``InverseKinematics`` started at the nominal configuration and random ones; an end with
+   none is unreachable and is drawn again.
 2. For every pair of branches, the **obstacle-free** pair program (min ||q_a - q_b||^2 with both
    ends on their positions, hand down; SNOPT); where its straight line is collision-free it is
    the path (no collision-free path is shorter near it). Otherwise the start gets a **rough**
@@ -109,6 +111,7 @@ class CellArcLengthSolver:
         from drake_base.robots import get_robot
         from drake_pickplace.cell_collisions import CellCollisionModel
         from drake_pickplace.execution.shortest_path import END_TOLERANCE, ShortestPathProgram
+        from drake_pickplace.ik.grasps import tool_roll_joints
 
         if starts < 1 or ik_seeds < 1 or knots < 2:
             raise ValueError(f"starts and ik_seeds must be at least 1 and knots at least 2, got "
@@ -129,6 +132,7 @@ class CellArcLengthSolver:
             plant.world_frame(), np.array([0.0, 0.0, -1.0]), frame, X_ET[:3, 2], 0.0, tol_r)
         self._tol_p = tol_p
         self._solver = SnoptSolver()
+        self._roll = tool_roll_joints(robot)
 
     def reseed(self, seed, roadmap_seed: int = 0) -> None:
         """Restarts the random IK seeds from ``seed`` (results independent of call order); the
@@ -148,8 +152,8 @@ class CellArcLengthSolver:
     # --- the ends ---------------------------------------------------------------------------
     def branches(self, x: np.ndarray) -> np.ndarray:
         """Up to ``starts`` collision-free hand-down configurations (K, n) with the TCP at
-        ``x``, :data:`BRANCH_SEPARATION` apart: IK from the nominal configuration, then from
-        random ones, ``ik_seeds`` in all."""
+        ``x``, :data:`BRANCH_SEPARATION` apart (:meth:`branch_distance`): IK from the nominal
+        configuration, then from random ones, ``ik_seeds`` in all."""
         robot = self.robot
         x = np.asarray(x, float)
         self._position.evaluator().set_bounds(x - self._tol_p, x + self._tol_p)
@@ -162,12 +166,24 @@ class CellArcLengthSolver:
                 continue
             q = np.clip(result.GetSolution(self._ik.q()), robot.position_lower,
                         robot.position_upper)
-            if (all(np.linalg.norm(q - f) >= BRANCH_SEPARATION for f in found)
+            if (all(self.branch_distance(q, f) >= BRANCH_SEPARATION for f in found)
                     and self._at(q, x) and self.model.collision_free(q)):
                 found.append(q)
                 if len(found) == self.starts:
                     break
         return np.array(found).reshape(-1, robot.num_positions)
+
+    def branch_distance(self, q: np.ndarray, other: np.ndarray) -> float:
+        """How far apart two grasp configurations are as branches: the joint distance with
+        each joint's 2 pi equivalents taken as one (:func:`nearest_equivalent`) and the joints
+        that only roll the hand (:func:`tool_roll_joints`: the grasp's yaw, free at both ends
+        of the pair program) left out. Two branches that differ only there would give the
+        same label: each a start wasted."""
+        from drake_pickplace.ik.joint_space import nearest_equivalent
+
+        robot = self.robot
+        gap = nearest_equivalent(q, other, robot.position_lower, robot.position_upper) - other
+        return float(np.linalg.norm(gap[~self._roll]))
 
     def _at(self, q: np.ndarray, x: np.ndarray) -> bool:
         return _hand_down_at(self.robot, q, x)
