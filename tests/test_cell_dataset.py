@@ -144,3 +144,12 @@ def test_branches_differ_as_arm_postures_not_by_the_hands_roll(robot_name):
     for i in range(len(found)):
         for j in range(i):
             assert solver.branch_distance(found[i], found[j]) >= BRANCH_SEPARATION
+
+
+def test_a_cell_dataset_samples_eight_branches_per_end_unless_told():
+    from drake_pickplace.ground_truth.dataset import CELL_STARTS, FREE_STARTS, DatasetConfig
+
+    assert (CELL_STARTS, FREE_STARTS) == (8, 4)
+    assert DatasetConfig("panda", 2, cell="panda_open_table").starts == CELL_STARTS
+    assert DatasetConfig("panda", 2).starts == FREE_STARTS
+    assert DatasetConfig("panda", 2, cell="panda_open_table", starts=3).starts == 3

@@ -44,7 +44,7 @@ import numpy as np
 
 from drake_base.paths import path_length
 from drake_pickplace.cells import Cell
-from drake_pickplace.ground_truth.dataset import DatasetWriter
+from drake_pickplace.ground_truth.dataset import CELL_STARTS, DatasetWriter
 from drake_pickplace.tasks import TaskBox
 
 #: Knots of each stored path (a shorter path is padded by repeating its last knot).
@@ -103,7 +103,7 @@ class CellArcLengthSolver:
     """Collision-free arc lengths in ``cell`` (see the module's docstring); its programs, its
     collision model and its IK program are built once and reused for every pair."""
 
-    def __init__(self, cell: Cell, starts: int = 4, ik_seeds: int = 128, seed: int = 0,
+    def __init__(self, cell: Cell, starts: int = CELL_STARTS, ik_seeds: int = 128, seed: int = 0,
                  knots: int = PATH_KNOTS):
         from pydrake.multibody.inverse_kinematics import InverseKinematics
         from pydrake.solvers import SnoptSolver

@@ -34,6 +34,11 @@ from drake_pickplace.ik.solvers import SOLVERS
 from drake_pickplace.tasks import BOXES, get_box
 
 ARRAYS = ("x_start", "x_goal", "q_start", "q_goal", "arc_length", "success", "status")
+#: The default ``starts``: solver starts per pair in free space; in a cell, distinct hand-down
+#: IK branches per end (with fewer, a cell's labels are not repeatable: two solves with other
+#: IK seeds differ by 15-19% at the 90th percentile with 4, by 0% with 8;
+#: ``benchmarks/cell_label_repeatability.py``, ``models/datasets/README.md``).
+FREE_STARTS, CELL_STARTS = 4, 8
 
 
 @dataclass(frozen=True)
@@ -46,7 +51,9 @@ class DatasetConfig:
                         cli_required=True)
     box: str = option("seed", help="task-space box the end points are drawn from",
                       choices=lambda: list(BOXES))
-    starts: int = option(4, help="solver starts per pair", type=positive_int)
+    starts: int | None = option(None, help="solver starts per pair (default 4; with --cell: "
+                                           "distinct IK branches per end, default 8)",
+                                type=positive_int)
     ik_seeds: int = option(128, help="random IK seeds per end point that the starts are drawn "
                                      "from", type=positive_int)
     solver: str = option("snopt", help="nonlinear solver", choices=SOLVERS)
@@ -55,8 +62,12 @@ class DatasetConfig:
     cell: str | None = option(None, help="a work cell (a shipped cell's name or a YAML file): "
                                          "collision-free arc lengths between hand-down tool "
                                          "centre point positions in its free space, each with "
-                                         "its path (--starts: IK branches per end and "
-                                         "shortened starts)", metavar="CELL")
+                                         "its path", metavar="CELL")
+
+    def __post_init__(self) -> None:
+        if self.starts is None:
+            object.__setattr__(self, "starts", CELL_STARTS if self.cell is not None
+                               else FREE_STARTS)
 
     def validate(self) -> None:
         if self.cell is not None:
