@@ -35,9 +35,9 @@ from drake_pickplace.tasks import BOXES, get_box
 
 ARRAYS = ("x_start", "x_goal", "q_start", "q_goal", "arc_length", "success", "status")
 #: The default ``starts``: solver starts per pair in free space; in a cell, distinct hand-down
-#: IK branches per end (with fewer, a cell's labels are not repeatable: two solves with other
-#: IK seeds differ by 15-19% at the 90th percentile with 4, by 0% with 8;
-#: ``benchmarks/cell_label_repeatability.py``, ``models/datasets/README.md``).
+#: IK branches per end (on the open tables, two solves with other IK seeds differ by 15% (Panda)
+#: and 19% (UR5e) at the 90th percentile with 4 branches, by 0% with 8;
+#: ``benchmarks/cell_label_repeatability.py``, ``results/cell_value/README.md``).
 FREE_STARTS, CELL_STARTS = 4, 8
 
 
