@@ -3,6 +3,8 @@
 import base64
 import csv
 import re
+import subprocess
+import sys
 
 import pytest
 from test_cell_planning import POST_CELL
@@ -12,12 +14,14 @@ from drake_pickplace.execution.executors import EXECUTORS
 
 @pytest.mark.slow
 def test_demo_writes_tables_and_replay_and_every_row_is_ok(tmp_path):
-    from drake_pickplace.cli import main
-
     out = tmp_path / "demo"
     cell = tmp_path / "post.yaml"  # one object past a post: the demo's cell part, quickly
     cell.write_text(POST_CELL)
-    assert main(["demo", "--out-dir", str(out), "--cell", str(cell)]) == 0
+    # in a process of its own, as a user runs it: OMPL (the oracle's AORRTC) draws from one
+    # process-wide generator, so in the test worker its paths would depend on earlier tests
+    done = subprocess.run([sys.executable, "-m", "drake_pickplace", "demo", "--out-dir",
+                           str(out), "--cell", str(cell)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     for name in ("demo_table.csv", "demo_table.md", "layout.yaml", "plan_delan_metric_ik.npz"):
         assert (out / name).is_file(), name
     html = (out / "replay_delan_metric_ik.html").read_text()
