@@ -52,20 +52,19 @@ def tool_roll_joints(robot: Robot, samples: int = 8, seed: int = 0) -> np.ndarra
     the tool centre point and the hand's axis where they were, at every one of ``samples``
     random configurations (a wrist's last joint, its axis through the tool centre point). With
     the hand down, such a joint sets the grasp's yaw and nothing else."""
-    from drake_base.kinematics import SerialChainKinematics
-
     X_ET = robot.X_ET
-    kinematics = SerialChainKinematics(robot.plant, robot.end_effector_frame(), p_EP=X_ET[:3, 3])
+
+    def tcp_and_axis(q: np.ndarray) -> np.ndarray:
+        R_WE, p_WE = robot.kinematics.rotation_and_position(q)
+        return np.hstack([p_WE + R_WE @ X_ET[:3, 3], R_WE @ X_ET[:3, 2]])
+
     q = robot.random_configurations(samples, np.random.default_rng(seed))
-    R, p = kinematics.rotation_and_position(q)
-    axis = R @ X_ET[:3, 2]
+    reference = tcp_and_axis(q)
     mask = np.zeros(robot.num_positions, bool)
     for j in range(robot.num_positions):
         turned = q.copy()
         turned[:, j] += 1.0
-        R_j, p_j = kinematics.rotation_and_position(turned)
-        mask[j] = (np.allclose(p_j, p, atol=1e-9) and np.allclose(R_j @ X_ET[:3, 2], axis,
-                                                                   atol=1e-9))
+        mask[j] = np.allclose(tcp_and_axis(turned), reference, atol=1e-9)
     return mask
 
 
