@@ -88,7 +88,8 @@ def _cmd_servo(args) -> int:
                            coarse_hold_images=args.coarse_hold_images,
                            match_ratio=args.match_ratio,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
-                           dcem_precondition=args.dcem_precondition, dt=args.dt,
+                           dcem_precondition=args.dcem_precondition,
+                           dcem_iterations=args.dcem_iterations, dt=args.dt,
                            arm_centring=args.arm_centring, arm_dampers=args.arm_dampers,
                            arm_steering=args.arm_steering,
                            limit_stop_seconds=args.limit_stop_seconds,
@@ -331,6 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rtvs: sample and train DCEM in whitened velocity coordinates, so one "
                         "Adam step gains on every mode of the flow loss alike (--no-...: plain "
                         "DCEM, the thesis)")
+    p.add_argument("--dcem-iterations", type=positive_int, default=defaults.dcem_iterations,
+                   help="rtvs: DCEM's sample-and-train iterations per control step before the "
+                        "velocity is read off (1: the thesis)")
     p.add_argument("--dt", type=positive_float, default=defaults.dt,
                    help="control period (s); the thesis's loop ran at about 0.1")
     p.add_argument("--depth-memory", type=nonnegative_float, default=defaults.depth_memory,

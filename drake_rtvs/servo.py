@@ -74,6 +74,9 @@ class ServoOptions:
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
     dcem_precondition: bool = True
+    #: DCEM's sample-and-train iterations per control step (``DcemOptions.iterations``; 1: the
+    #: thesis).
+    dcem_iterations: int = 3
     #: Converged once below the threshold and no 10% gain over this many steps (0: at the first
     #: crossing, the thesis).
     settle_steps: int = 30
@@ -139,7 +142,8 @@ class ServoOptions:
                           coarse_hold_images=self.coarse_hold_images,
                           match_ratio=self.match_ratio,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
-                                           precondition=self.dcem_precondition))
+                                           precondition=self.dcem_precondition,
+                                           iterations=self.dcem_iterations))
 
 
 @dataclass(kw_only=True)

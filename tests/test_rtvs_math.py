@@ -340,3 +340,32 @@ def test_dcem_copy_learns_on_its_own_parameters():
     W, _ = clone.net.layers[0]
     np.testing.assert_array_equal(W.ravel(), clone.net.theta[: W.size])
     assert np.any(clone.net.theta != before)
+
+
+def _tracking_cosine(iterations: int, seed: int) -> float:
+    """The mean cosine between DCEM's applied velocity and the least-squares one, over 100
+    steps whose goal flow is moved at random each step, as actuation noise moves it near the
+    goal (after 50 steps on a fixed flow)."""
+    rng = np.random.default_rng(seed)
+    rows, cols, Z, _ = _points(rng, 200)
+    L = interaction_matrix(K, rows, cols, 1 / Z) * 0.05
+    controller = DcemController(DcemOptions(seed=seed, precondition=True,
+                                            iterations=iterations))
+    v_true = rng.normal(0.0, 0.1, 6)
+    cosines = []
+    for k in range(150):
+        if k >= 50:
+            v_true = 0.5 * v_true + rng.normal(0.0, 0.05, 6)
+        v, _ = controller.step(L, 10 * L @ v_true)
+        if k >= 50:
+            cosines.append(v @ v_true / (np.linalg.norm(v) * np.linalg.norm(v_true) + 1e-12))
+    return float(np.mean(cosines))
+
+
+def test_more_dcem_iterations_track_a_moving_goal_flow():
+    torch.set_num_threads(1)
+    for seed in (0, 1, 2):
+        one, three = _tracking_cosine(1, seed), _tracking_cosine(3, seed)
+        assert three > one + 0.05, (seed, one, three)  # measured: +0.14 to +0.21
+    with pytest.raises(ValueError, match="iterations"):
+        DcemController(DcemOptions(iterations=0))

@@ -51,6 +51,11 @@ class DcemOptions:
     top_k: int = 3
     learning_rate: float = 0.005
     horizon: float = 10.0
+    #: Sample-and-train iterations per MPC step (each: draw, one Adam step on the DirectionNN,
+    #: refit the sampling distribution) before the velocity is read off; the thesis trains 1.
+    #: More let the network track a goal flow that changes between steps (actuation noise
+    #: moves it by about as much as the step near the goal).
+    iterations: int = 1
     sigma_init: float = 1.0
     sigma_min: float = 0.01
     seed: int = 0
@@ -200,18 +205,18 @@ class DcemController:
         self.options = o = options or DcemOptions()
         if o.apply not in APPLY_MODES:
             raise ValueError(f"unknown DCEM velocity {o.apply!r}; choose one of {APPLY_MODES}")
+        if not (isinstance(o.iterations, int) and o.iterations >= 1):
+            raise ValueError(f"DCEM iterations must be an integer >= 1, got {o.iterations!r}")
         self._rng = np.random.default_rng(o.seed)
         torch.manual_seed(o.seed)
         self.net = MlpAdam(DirectionNN(), o.learning_rate)
         self.mu = np.zeros(6)
         self.sigma = np.full(6, o.sigma_init)
 
-    def step(self, L: np.ndarray, target_flow: np.ndarray) -> tuple[np.ndarray, float]:
-        """One MPC step: returns (the applied velocity in [-1, 1]^6, its flow loss)."""
+    def _iterate(self, trained: FlowQuadratic) -> tuple[np.ndarray, np.ndarray]:
+        """One sample-and-train iteration on the loss ``trained`` of the network's output: the
+        samples' velocities and losses (the distribution refitted to the elite)."""
         o = self.options
-        loss_of = FlowQuadratic(L, target_flow)
-        P = whitening(loss_of.A_np) if o.precondition else None
-        trained = loss_of if P is None else loss_of.transformed(P)  # the loss of the NN's output
         beta = self.mu + self.sigma * self._rng.standard_normal((o.samples, 6))
         v, activations = self.net.forward(beta)
         losses = trained.losses(v, o.horizon)
@@ -221,10 +226,20 @@ class DcemController:
         elite = beta[order[: o.top_k]]
         self.mu = elite.mean(0)
         self.sigma = np.maximum(elite.std(0), o.sigma_min)
+        return v[order], losses[order]
+
+    def step(self, L: np.ndarray, target_flow: np.ndarray) -> tuple[np.ndarray, float]:
+        """One MPC step: returns (the applied velocity in [-1, 1]^6, its flow loss)."""
+        o = self.options
+        loss_of = FlowQuadratic(L, target_flow)
+        P = whitening(loss_of.A_np) if o.precondition else None
+        trained = loss_of if P is None else loss_of.transformed(P)  # the loss of the NN's output
+        for _ in range(o.iterations):
+            v, losses = self._iterate(trained)
         if o.apply == "best":
             if P is None:
-                return v[order[0]], float(losses[order[0]])
-            v = clamp_velocity(P @ v[order[0]])
+                return v[0], float(losses[0])
+            v = clamp_velocity(P @ v[0])
             return v, float(loss_of.losses(v[None], o.horizon)[0])
         direction = self.net.forward(self.mu[None])[0][0]
         v = loss_of.line_minimum(direction if P is None else P @ direction, o.horizon)

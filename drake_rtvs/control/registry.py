@@ -11,7 +11,7 @@ CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
 THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt": 0.1,
           "dcem_precondition": False, "depth_memory": 0.0, "flow_converged_px": 0.0,
           "stall_seconds": 0.0, "flow_input": "grey", "outlier_factor": 0.0,
-          "limit_stop_seconds": 0.0, "depth_in_worker": False}
+          "limit_stop_seconds": 0.0, "depth_in_worker": False, "dcem_iterations": 1}
 
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (a 0.02 s
 #: control period, coarse phase on half-resolution SIFT matches in a worker thread, DCEM
@@ -52,6 +52,7 @@ VARIANTS.update({
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},
+    "rtvs-one-iteration": {"controller": "rtvs", "dcem_iterations": 1},
     "rtvs-two-view": {"controller": "rtvs", "depth_memory": 0.0},
     "dfvs-two-view": {"controller": "dfvs", "depth_memory": 0.0},
     "rtvs-arm-centring": {"controller": "rtvs", "arm_centring": 1.0},
