@@ -82,6 +82,7 @@ def _cmd_servo(args) -> int:
         check_writable(check_video_path(args.video, "--video"), "--video")
     options = ServoOptions(controller=args.controller, depth=args.depth, flow=args.flow,
                            flow_input=args.flow_input, outlier_factor=args.outlier_factor,
+                           consistency_factor=args.consistency_factor,
                            depth_in_worker=args.depth_in_worker, max_steps=args.max_steps,
                            noise=args.noise, seed=args.seed,
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
@@ -272,6 +273,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="leave out the grid points whose flow residual, after a least-squares "
                         "fit of the camera motion, exceeds this many times the median "
                         "(occluders, depth outliers); 0: every point, the thesis")
+    p.add_argument("--consistency-factor", type=nonnegative_float,
+                   default=defaults.consistency_factor,
+                   help="leave out the grid points whose flow to the goal moved from its "
+                        "prediction (the last flow less the commanded step's image motion) by "
+                        "more than this many times the median: an occluder's guessed flow "
+                        "jumps; 0: every point, the thesis")
     p.add_argument("--depth-in-worker", action=argparse.BooleanOptionalAction,
                    default=defaults.depth_in_worker,
                    help="compute each image's flow depth in a worker thread and use it from "

@@ -55,6 +55,10 @@ class ServoOptions:
     #: times the median) left out of the law (``LawOptions.outlier_factor``; 0: none, the
     #: thesis).
     outlier_factor: float = 3.0
+    #: Grid points whose flow to the goal jumped from its prediction by more than this many
+    #: times the median jump left out of the law (``LawOptions.consistency_factor``; 0:
+    #: none, the thesis).
+    consistency_factor: float = 3.0
     dt: float = 0.02  # control period (s); the thesis's loop ran at about 10 Hz (0.1 s)
     max_speed: float = 0.5  # m/s at |v| = 1
     max_rate: float = 0.5  # rad/s at |v| = 1
@@ -137,6 +141,7 @@ class ServoOptions:
         """The control law's options for these loop options."""
         return LawOptions(depth=self.depth, depth_memory=self.depth_memory, flow=self.flow,
                           flow_input=self.flow_input, outlier_factor=self.outlier_factor,
+                          consistency_factor=self.consistency_factor,
                           depth_in_worker=self.depth_in_worker,
                           seed=self.seed, front_end=self.front_end,
                           coarse_hold_images=self.coarse_hold_images,

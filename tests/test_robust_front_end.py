@@ -78,6 +78,24 @@ def test_points_the_interaction_model_cannot_explain_are_left_out():
     assert len(explained_points(L, rng.normal(0, 5, len(target)), 0.1)[1]) == len(target)
 
 
+def test_points_whose_flow_jumps_from_its_prediction_are_left_out():
+    from drake_rtvs.control.laws import consistent_points
+
+    rng = np.random.default_rng(1)
+    n = 2000
+    predicted = rng.normal(0, 3.0, 2 * n)
+    measured = predicted + rng.normal(0, 0.2, 2 * n)  # what the camera's motion explains
+    occluded = np.zeros(n, bool)
+    occluded[:600] = True  # an occluder's guessed flow: new every frame
+    measured[np.repeat(occluded, 2)] += rng.normal(0, 6.0, 2 * occluded.sum())
+    keep = consistent_points(measured, predicted, 3.0)
+    assert keep[~occluded].mean() > 0.95 and keep[occluded].mean() < 0.1
+    # a prediction not finite keeps its point; too few consistent points keep every point
+    predicted[:2] = np.nan
+    assert consistent_points(measured, predicted, 3.0)[0]
+    assert consistent_points(rng.normal(0, 5, 2 * n), predicted, 0.01).all()
+
+
 def test_a_disagreeing_coarse_estimate_waits_for_a_second_that_agrees(goal_image):
     from drake_rtvs import ServoOptions
     from drake_rtvs.control.registry import make_law

@@ -130,6 +130,12 @@ class LawOptions:
     #: the step's critical path (False: in the step, before the law, the thesis). The step
     #: waits for it, so a run does not depend on the thread's timing.
     depth_in_worker: bool = False
+    #: The dense phase's check of each grid point's flow to the goal against its prediction
+    #: from the last step (the last flow less the commanded step's image motion, ``L v``):
+    #: points whose flow moved by more than this many times the median move are left out of
+    #: the law this step. What the camera's motion explains agrees from step to step; an
+    #: occluder's flow, a guess, jumps (0: every point, the thesis).
+    consistency_factor: float = 0.0
 
 
 def _as_is(image: np.ndarray) -> np.ndarray:
@@ -223,6 +229,19 @@ def explained_points(L: np.ndarray, target: np.ndarray, factor: float,
     return L[rows], target[rows]
 
 
+def consistent_points(measured: np.ndarray, predicted: np.ndarray, factor: float,
+                      floor_px: float = 0.5) -> np.ndarray:
+    """The grid points (N,) whose ``measured`` flow (2N,) lies within ``factor`` times the
+    median distance (and at least ``floor_px``) of its ``predicted`` flow (2N,); every point
+    when fewer than half would remain, or where the prediction is not finite."""
+    distance = np.hypot(*(measured - predicted).reshape(-1, 2).T)
+    finite = np.isfinite(distance)
+    if not finite.any():
+        return np.ones(len(distance), bool)
+    keep = ~finite | (distance <= max(factor * float(np.median(distance[finite])), floor_px))
+    return keep if keep.sum() >= 0.5 * len(keep) else np.ones(len(keep), bool)
+
+
 def levenberg_marquardt_matrix(L: np.ndarray, mu: float) -> np.ndarray:
     """(H + mu diag(H))^-1 L^T with H = L^T L: the Levenberg-Marquardt law of DFVS and
     photometric servoing is v = gain times this times the error (a trace-relative ridge keeps
@@ -269,6 +288,8 @@ class FlowLaw:
                              f"{', '.join(FLOW_INPUTS)}")
         if o.outlier_factor < 0:
             raise ValueError(f"outlier_factor {o.outlier_factor} must be >= 0")
+        if o.consistency_factor < 0:
+            raise ValueError(f"consistency_factor {o.consistency_factor} must be >= 0")
         self._flow_image = normalised_grey if o.flow_input == "normalised" else _as_is
         self._goal_flow_image = self._flow_image(goal_image)
         self.rows, self.cols = pixel_grid(intrinsics, o.stride)
@@ -288,6 +309,8 @@ class FlowLaw:
         self._steps = 0
         self._failures = 0  # coarse estimates failed in a row
         self._fine_best, self._fine_since = np.nan, 0  # the dense phase's progress
+        # the flow to the goal the last dense step predicted for this image (consistency_factor)
+        self._flow_prediction: np.ndarray | None = None
         self._goal_features_full = None
         self._depth_pipeline = DepthPipeline(self._depth_update, self._flow_image) \
             if o.depth_in_worker and o.depth != "true" else None
@@ -379,6 +402,7 @@ class FlowLaw:
         depth_of = self._depth_of(image, flow_image, depth)
         lost = False
         if self.phase == "coarse":
+            self._flow_prediction = None
             step = self.coarse_step(image, depth_of)
             if step is not None:
                 v, info = step
@@ -390,7 +414,12 @@ class FlowLaw:
                 flow_image = self._flow_image(image)
                 pipeline.request(image, flow_image, self.last_step)
         rho = depth_of()
-        L, target, t_flow = self.prepare(flow_image, rho, goal_flow)
+        L_grid, target_grid, t_flow = self.prepare(flow_image, rho, goal_flow)
+        L, target = L_grid, target_grid
+        if self.options.consistency_factor > 0 and self._flow_prediction is not None:
+            rows = np.repeat(consistent_points(target_grid, self._flow_prediction,
+                                               self.options.consistency_factor), 2)
+            L, target = L[rows], target[rows]
         if self.options.outlier_factor > 0:
             L, target = explained_points(L, target, self.options.outlier_factor)
         t_flow += depth_of.seconds + t_goal
@@ -405,6 +434,8 @@ class FlowLaw:
         start = time.perf_counter()
         v, loss = self.fine_step(L, target)
         v = self.record_step(v)
+        if self.options.consistency_factor > 0 and self.phase == "fine":
+            self._flow_prediction = target_grid - L_grid @ v
         return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start,
                    "loss": loss, "motion_px": motion, "lost": lost}
 

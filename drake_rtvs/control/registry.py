@@ -11,13 +11,15 @@ CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
 THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt": 0.1,
           "dcem_precondition": False, "depth_memory": 0.0, "flow_converged_px": 0.0,
           "stall_seconds": 0.0, "flow_input": "grey", "outlier_factor": 0.0,
-          "limit_stop_seconds": 0.0, "depth_in_worker": False, "dcem_iterations": 1}
+          "limit_stop_seconds": 0.0, "depth_in_worker": False, "dcem_iterations": 1,
+          "consistency_factor": 0.0}
 
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (a 0.02 s
 #: control period, coarse phase on half-resolution SIFT matches in a worker thread, DCEM
 #: whitened, three of its iterations a step and its mean velocity applied, the multi-view flow
 #: depth, settling, a settled image motion converging too, the flow on normalised images, the
-#: points the interaction model cannot explain left out), the thesis's RTVS and DFVS (0.1 s,
+#: points the interaction model cannot explain or whose flow jumps from its prediction left
+#: out), the thesis's RTVS and DFVS (0.1 s,
 #: dense flow alone, plain DCEM's best sample trained one iteration a step, two-view depth, the
 #: first photometric crossing, the arm's limits outside the loop), one row per addition, each
 #: the default without it (``rtvs-10hz``: a 0.1 s period; ``rtvs-no-precond``: plain DCEM;
@@ -27,6 +29,7 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: instead of SIFT matches; ``rtvs-sift-sync``: the coarse pose from every full-resolution
 #: image in the loop, the accuracy reference of the worker thread's; ``rtvs-grey-flow``: the
 #: flow on the grey images as they are; ``rtvs-all-points``: every grid point in the law;
+#: ``rtvs-no-consistency``: the points whose flow jumped from its prediction kept;
 #: ``rtvs-depth-in-step``: the flow depth computed in the step, not one step late in a worker;
 #: ``rtvs-light-flow``: DIS with 2 variational refinement iterations, not 5 (``dis-light``);
 #: ``rtvs-short-hold``: entering the coarse phase without a pose, the camera holds still for
@@ -46,6 +49,7 @@ VARIANTS.update({
     "rtvs-sift-sync": {"controller": "rtvs", "front_end": "sift-coarse"},
     "rtvs-grey-flow": {"controller": "rtvs", "flow_input": "grey"},
     "rtvs-all-points": {"controller": "rtvs", "outlier_factor": 0.0},
+    "rtvs-no-consistency": {"controller": "rtvs", "consistency_factor": 0.0},
     "rtvs-depth-in-step": {"controller": "rtvs", "depth_in_worker": False},
     "rtvs-light-flow": {"controller": "rtvs", "flow": "dis-light"},
     "rtvs-short-hold": {"controller": "rtvs", "coarse_hold_images": 2},
