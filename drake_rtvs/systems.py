@@ -282,7 +282,8 @@ class VisualServoController(LeafSystem):
         limit_steps, limit_error, limit_motion = limit_update(
             at_limit, error, old["motion_px"], 0 if first else int(old["limit_steps"]),
             old["limit_error"], old["limit_motion_px"])
-        progress = dict(lost_steps=int(old["lost_steps"]), motion=old["motion_px"],
+        progress = dict(lost_steps=int(old["lost_steps"]),
+                        motion=np.nan if first else old["motion_px"],
                         initial_motion=old["initial_motion_px"], since_progress=since,
                         stall_limit=self._stall_steps,
                         limit_grew=grew_at_limit(limit_steps, self._limit_stop_steps, error,

@@ -131,3 +131,25 @@ def test_visual_servo_controller_tick_and_status(servo_images):
     update = system.EvalUniquePeriodicDiscreteUpdate(other)
     np.testing.assert_array_equal(update.get_vector(0).CopyToVector(), 0.0)
     assert update.get_vector(1)[RECORD_FIELDS.index("status")] == ServoStatus.CONVERGED
+
+
+def test_the_first_tick_does_not_converge_on_an_unmeasured_image_motion(servo_images):
+    """Stopping at the first crossing (settle_steps 0) with the image-motion stop on: before
+    the law has measured any motion, the run cannot count as converged by it."""
+    from drake_rtvs.control.laws import LawOptions
+    from drake_rtvs.control.registry import make_law
+    from drake_rtvs.perception.photometric import ServoStatus
+    from drake_rtvs.scenes.scene_builder import intrinsics
+    from drake_rtvs.systems import RECORD_FIELDS, VisualServoController
+
+    scene, goal, start = servo_images
+    scale = np.r_[np.full(3, 0.05), np.full(3, 0.05)]
+    law = make_law("dfvs", intrinsics(scene), goal, scale, LawOptions(front_end="flow"))
+    h, w = goal.shape[:2]
+    system = VisualServoController(law=law, goal_image=goal, dt=0.1, velocity_scale=scale / 0.1,
+                                   max_steps=10, width=w, height=h, settle_steps=0,
+                                   flow_converged_px=0.5)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("color_image").FixValue(context, _rgba(start))
+    update = system.EvalUniquePeriodicDiscreteUpdate(context)
+    assert update.get_vector(1)[RECORD_FIELDS.index("status")] == ServoStatus.RUNNING
