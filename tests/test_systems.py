@@ -100,21 +100,32 @@ def _rgba(rgb: np.ndarray) -> ImageRgba8U:
     return image
 
 
-def test_visual_servo_controller_tick_and_status(servo_images):
+_SCALE = np.r_[np.full(3, 0.05), np.full(3, 0.05)]
+
+
+def _dense_flow_controller(servo_images, **kwargs):
+    """A DFVS controller of the scene's goal image, 0.1 s a step, at most 10 steps. (The dense
+    flow alone: the coarse front end's first ticks hold still, matching the entry image in
+    its worker.)"""
     from drake_rtvs.control.laws import LawOptions
     from drake_rtvs.control.registry import make_law
-    from drake_rtvs.perception.photometric import ServoStatus
     from drake_rtvs.scenes.scene_builder import intrinsics
-    from drake_rtvs.systems import RECORD_FIELDS, VisualServoController
+    from drake_rtvs.systems import VisualServoController
 
-    scene, goal, start = servo_images
-    scale = np.r_[np.full(3, 0.05), np.full(3, 0.05)]
-    # (the dense flow alone: the coarse front end's first ticks hold still, matching the entry
-    # image in its worker)
-    law = make_law("dfvs", intrinsics(scene), goal, scale, LawOptions(front_end="flow"))
+    scene, goal, _ = servo_images
+    law = make_law("dfvs", intrinsics(scene), goal, _SCALE, LawOptions(front_end="flow"))
     h, w = goal.shape[:2]
-    system = VisualServoController(law=law, goal_image=goal, dt=0.1, velocity_scale=scale / 0.1,
-                                   max_steps=10, width=w, height=h)
+    return VisualServoController(law=law, goal_image=goal, dt=0.1, velocity_scale=_SCALE / 0.1,
+                                 max_steps=10, width=w, height=h, **kwargs)
+
+
+def test_visual_servo_controller_tick_and_status(servo_images):
+    from drake_rtvs.perception.photometric import ServoStatus
+    from drake_rtvs.systems import RECORD_FIELDS
+
+    _, goal, start = servo_images
+    scale = _SCALE
+    system = _dense_flow_controller(servo_images)
     context, other = system.CreateDefaultContext(), system.CreateDefaultContext()
     system.GetInputPort("color_image").FixValue(context, _rgba(start))
     assert system.status(context) == ServoStatus.RUNNING
@@ -136,19 +147,11 @@ def test_visual_servo_controller_tick_and_status(servo_images):
 def test_the_first_tick_does_not_converge_on_an_unmeasured_image_motion(servo_images):
     """Stopping at the first crossing (settle_steps 0) with the image-motion stop on: before
     the law has measured any motion, the run cannot count as converged by it."""
-    from drake_rtvs.control.laws import LawOptions
-    from drake_rtvs.control.registry import make_law
     from drake_rtvs.perception.photometric import ServoStatus
-    from drake_rtvs.scenes.scene_builder import intrinsics
-    from drake_rtvs.systems import RECORD_FIELDS, VisualServoController
+    from drake_rtvs.systems import RECORD_FIELDS
 
-    scene, goal, start = servo_images
-    scale = np.r_[np.full(3, 0.05), np.full(3, 0.05)]
-    law = make_law("dfvs", intrinsics(scene), goal, scale, LawOptions(front_end="flow"))
-    h, w = goal.shape[:2]
-    system = VisualServoController(law=law, goal_image=goal, dt=0.1, velocity_scale=scale / 0.1,
-                                   max_steps=10, width=w, height=h, settle_steps=0,
-                                   flow_converged_px=0.5)
+    _, _, start = servo_images
+    system = _dense_flow_controller(servo_images, settle_steps=0, flow_converged_px=0.5)
     context = system.CreateDefaultContext()
     system.GetInputPort("color_image").FixValue(context, _rgba(start))
     update = system.EvalUniquePeriodicDiscreteUpdate(context)

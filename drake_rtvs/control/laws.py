@@ -222,11 +222,14 @@ def explained_points(L: np.ndarray, target: np.ndarray, factor: float,
     v = np.linalg.solve(H + 1e-9 * np.trace(H) * np.eye(L.shape[1]), L.T @ target)
     r = target - L @ v
     residual = np.hypot(r[0::2], r[1::2])
-    keep = residual <= max(factor * float(np.median(residual)), floor_px)
-    if keep.sum() < 0.5 * len(keep):
-        return L, target
+    keep = _most_or_every(residual <= max(factor * float(np.median(residual)), floor_px))
     rows = np.repeat(keep, 2)
     return L[rows], target[rows]
+
+
+def _most_or_every(keep: np.ndarray) -> np.ndarray:
+    """``keep`` (N,) when it keeps at least half of the points, every point otherwise."""
+    return keep if keep.sum() >= 0.5 * len(keep) else np.ones(len(keep), bool)
 
 
 def consistent_points(measured: np.ndarray, predicted: np.ndarray, factor: float,
@@ -238,8 +241,8 @@ def consistent_points(measured: np.ndarray, predicted: np.ndarray, factor: float
     finite = np.isfinite(distance)
     if not finite.any():
         return np.ones(len(distance), bool)
-    keep = ~finite | (distance <= max(factor * float(np.median(distance[finite])), floor_px))
-    return keep if keep.sum() >= 0.5 * len(keep) else np.ones(len(keep), bool)
+    return _most_or_every(
+        ~finite | (distance <= max(factor * float(np.median(distance[finite])), floor_px)))
 
 
 def levenberg_marquardt_matrix(L: np.ndarray, mu: float) -> np.ndarray:
