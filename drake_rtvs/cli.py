@@ -88,6 +88,8 @@ def _cmd_servo(args) -> int:
                            front_end=args.front_end, dcem_velocity=args.dcem_velocity,
                            coarse_hold_images=args.coarse_hold_images,
                            match_ratio=args.match_ratio,
+                           goal_blur_sigmas=tuple(args.goal_blur_sigmas),
+                           contrast_threshold=args.contrast_threshold,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition,
                            dcem_iterations=args.dcem_iterations, dt=args.dt,
@@ -327,6 +329,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--match-ratio", type=float, default=defaults.match_ratio,
                    help="sift-* / orb-*: Lowe's ratio of the coarse phase's feature matches, in "
                         "(0, 1]; higher keeps more matches (and more wrong ones)")
+    p.add_argument("--goal-blur-sigmas", type=positive_float, nargs="*",
+                   default=list(defaults.goal_blur_sigmas), metavar="SIGMA",
+                   help="sift-* / orb-*: also detect the goal's features on copies of it "
+                        "blurred by Gaussians of these sigmas (px), which a blurred or "
+                        "defocused image matches (none: the goal image alone)")
+    p.add_argument("--contrast-threshold", type=positive_float,
+                   default=defaults.contrast_threshold,
+                   help="sift-*: SIFT's contrast threshold in the coarse phase (lower keeps "
+                        "the weaker keypoints of a blurred, noisy or dim image)")
     p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
                    help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
                         "flow loss's minimum) or best (the best sample, the thesis)")

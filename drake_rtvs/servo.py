@@ -18,7 +18,7 @@ from drake_rtvs.control.dcem import DcemOptions
 from drake_rtvs.control.laws import LawOptions
 from drake_rtvs.control.registry import make_law
 from drake_rtvs.eye_in_hand import ARM_EVENTS, camera_kinematics
-from drake_rtvs.perception.coarse import MATCH_RATIO
+from drake_rtvs.perception.coarse import CONTRAST_THRESHOLD, MATCH_RATIO
 from drake_rtvs.perception.photometric import DIVERGE_REASONS, ServoStatus
 from drake_rtvs.scenes.scene import Scene
 from drake_rtvs.scenes.scene_builder import (
@@ -74,6 +74,11 @@ class ServoOptions:
     coarse_hold_images: int = 8
     #: Lowe's ratio of the coarse phase's feature matches (``LawOptions.match_ratio``).
     match_ratio: float = MATCH_RATIO
+    #: The goal's features also detected on blurred copies of it, Gaussians of these sigmas
+    #: (px; ``LawOptions.goal_blur_sigmas``; empty: the goal image alone), and SIFT's contrast
+    #: threshold in the coarse phase (``LawOptions.contrast_threshold``).
+    goal_blur_sigmas: tuple[float, ...] = ()
+    contrast_threshold: float = CONTRAST_THRESHOLD
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
@@ -118,6 +123,10 @@ class ServoOptions:
 
         self.perturb = parse_perturbations(self.perturb)
         self.hand_eye_error = tuple(float(x) for x in self.hand_eye_error)
+        self.goal_blur_sigmas = tuple(float(x) for x in self.goal_blur_sigmas)
+        if not all(x > 0 for x in self.goal_blur_sigmas) or not self.contrast_threshold > 0:
+            raise ValueError(f"goal_blur_sigmas must be > 0 px and contrast_threshold > 0, got "
+                             f"{self.goal_blur_sigmas} and {self.contrast_threshold}")
         if len(self.hand_eye_error) != 2 or min(self.hand_eye_error) < 0:
             raise ValueError(f"hand_eye_error must be (metres, degrees) >= 0, got "
                              f"{self.hand_eye_error}")
@@ -146,6 +155,8 @@ class ServoOptions:
                           seed=self.seed, front_end=self.front_end,
                           coarse_hold_images=self.coarse_hold_images,
                           match_ratio=self.match_ratio,
+                          goal_blur_sigmas=self.goal_blur_sigmas,
+                          contrast_threshold=self.contrast_threshold,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition,
                                            iterations=self.dcem_iterations))

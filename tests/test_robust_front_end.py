@@ -215,3 +215,43 @@ def test_a_higher_match_ratio_keeps_more_matches_and_a_bad_one_is_refused(goal_i
     options = ServoOptions(match_ratio=1.5)
     with pytest.raises(ValueError, match="match_ratio 1.5"):
         make_law("rtvs", k, goal_image, options.step_scale, options.law_options())
+
+
+def test_a_blurred_image_matches_the_goals_blurred_copies(goal_image):
+    import cv2
+
+    from drake_rtvs import ServoOptions, load_scene, render_at
+    from drake_rtvs.perception.coarse import (
+        Features,
+        goal_features,
+        make_detector,
+        match,
+        matched_pixels,
+        relative_pose,
+        rotation_vector,
+    )
+    from drake_rtvs.scenes.scene_builder import intrinsics
+    from drake_rtvs.se3 import pose_from_xyz_rpy
+
+    detect, norm = make_detector("sift", 1000, contrast_threshold=0.02)
+    sharp = detect(goal_image)
+    # a keypoint's repeats do not fail each other's ratio test: the goal's features twice
+    twice = Features(np.concatenate([sharp.points] * 2), np.concatenate([sharp.descriptors] * 2))
+    assert len(match(sharp, twice, norm)[0]) == 0  # (Lowe's second nearest: its own repeat)
+    repeated = Features(twice.points, twice.descriptors, repeat_px=3.0)
+    assert len(match(sharp, repeated, norm)[0]) >= 0.9 * len(match(sharp, sharp, norm)[0])
+    # a blurred, dimmed view of the goal from elsewhere
+    scene = load_scene("lounge")
+    X_GC = pose_from_xyz_rpy([0.5, -0.2, -0.6], [4.0, -9.0, 2.0])
+    image = _dimmed(cv2.GaussianBlur(render_at(scene, scene.X_WC_goal @ X_GC)[0], (7, 7), 0),
+                    0.5, 0.7)
+    bank = goal_features(goal_image, detect, (1.0, 2.0))
+    assert bank.repeat_px > 0 and len(bank.points) > 2 * len(sharp.points)
+    plain, blurred = (matched_pixels(image, detect, g, norm) for g in (sharp, bank))
+    assert len(blurred[0]) > 1.2 * len(plain[0])
+    pose = relative_pose(*blurred, intrinsics(scene))
+    R_CG = X_GC[:3, :3].T
+    assert np.degrees(np.linalg.norm(rotation_vector(pose.rotation.T @ R_CG))) < 2.0
+    for bad in ({"goal_blur_sigmas": (1.0, 0.0)}, {"contrast_threshold": 0.0}):
+        with pytest.raises(ValueError, match="goal_blur_sigmas must be > 0 px"):
+            ServoOptions(**bad)

@@ -117,6 +117,13 @@ class LawOptions:
     coarse_hold_images: int = 8
     #: Lowe's ratio of the coarse phase's feature matches (in (0, 1]; higher keeps more).
     match_ratio: float = coarse.MATCH_RATIO
+    #: The goal's features also detected on its copies blurred by Gaussians of these sigmas
+    #: (px at full resolution; :func:`~drake_rtvs.perception.coarse.goal_features`): a
+    #: blurred or defocused image matches them (empty: the goal image alone).
+    goal_blur_sigmas: tuple[float, ...] = ()
+    #: SIFT's contrast threshold in the coarse phase's detection (lower keeps the weaker
+    #: keypoints of a blurred, noisy or dim image).
+    contrast_threshold: float = coarse.CONTRAST_THRESHOLD
     #: The images the dense flows compare (:data:`~drake_rtvs.perception.flow.FLOW_INPUTS`):
     #: "grey" (the RGB images as they are, the thesis) or "normalised" (robust to a changed
     #: brightness, shading, noise and blur; the flow function then gets grey images).
@@ -325,12 +332,16 @@ class FlowLaw:
                                  f"coarse_latency {o.coarse_latency} >= 0 and "
                                  f"coarse_hold_images {o.coarse_hold_images} >= 1, "
                                  f"match_ratio {o.match_ratio} in (0, 1]")
+            if not all(sigma > 0 for sigma in o.goal_blur_sigmas):
+                raise ValueError(f"goal_blur_sigmas must be > 0 px, got {o.goal_blur_sigmas}")
             name, _, _ = o.front_end.partition("-")
-            self._detect, self._norm = coarse.make_detector(name, o.features)
+            self._detect, self._norm = coarse.make_detector(name, o.features,
+                                                            o.contrast_threshold)
             scale = o.coarse_scale if self.asynchronous else 1.0
             small = goal_image if scale == 1.0 else cv2.resize(
                 goal_image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-            self._goal_features = self._detect(small)
+            self._goal_features = coarse.goal_features(
+                small, self._detect, [scale * sigma for sigma in o.goal_blur_sigmas])
             self.phase = "coarse"
         self.previous: np.ndarray | None = None
         self._previous_flow_image: np.ndarray | None = None
@@ -493,7 +504,8 @@ class FlowLaw:
 
     def _full_goal_features(self) -> coarse.Features:
         if self._goal_features_full is None:
-            self._goal_features_full = self._detect(self.goal)
+            self._goal_features_full = coarse.goal_features(self.goal, self._detect,
+                                                            self.options.goal_blur_sigmas)
         return self._goal_features_full
 
     def _estimate_job(self, image, full: bool = False):

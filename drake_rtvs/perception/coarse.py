@@ -20,15 +20,23 @@ import numpy as np
 from drake_rtvs.perception.flow import grey, per_thread
 from drake_rtvs.perception.interaction import Intrinsics
 
-#: Detectors by front-end name (``*-coarse``) and the norm their descriptors are matched with.
-DETECTORS = {"sift": (lambda n: cv2.SIFT_create(n), cv2.NORM_L2),
-             "orb": (lambda n: cv2.ORB_create(n), cv2.NORM_HAMMING)}
+#: SIFT's contrast threshold (OpenCV's default): a keypoint's extremum of the difference of
+#: Gaussians must exceed it (intensities in [0, 1], divided by the layers per octave).
+CONTRAST_THRESHOLD = 0.04
+#: Detectors by front-end name (``*-coarse``), made from (features, contrast threshold; SIFT
+#: only), and the norm their descriptors are matched with.
+DETECTORS = {"sift": (lambda n, c: cv2.SIFT_create(n, contrastThreshold=c), cv2.NORM_L2),
+             "orb": (lambda n, c: cv2.ORB_create(n), cv2.NORM_HAMMING)}
 
 
 @dataclass(frozen=True)
 class Features:
     points: np.ndarray  # (N, 2) pixel coordinates (u, v)
     descriptors: np.ndarray | None
+    #: Keypoints repeat within this distance (px; :func:`goal_features` of a goal at several
+    #: blurs): the ratio test's second neighbour is the nearest one further from the first
+    #: (0: the second nearest, Lowe's).
+    repeat_px: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -67,12 +75,15 @@ def stretched_grey(image: np.ndarray) -> np.ndarray:
     return cv2.convertScaleAbs(shifted, alpha=255.0 / max(float(high - low), 1.0))
 
 
-def make_detector(name: str, features: int = 1000):
+def make_detector(name: str, features: int = 1000,
+                  contrast_threshold: float = CONTRAST_THRESHOLD):
     """``detect(rgb) -> Features`` for a detector of :data:`DETECTORS`, and its norm. (A closure:
     copies of a law share it, as they share the flow; OpenCV's detectors cannot be copied, nor
     called from two threads at once, so each thread that calls it has a detector of its own.)"""
+    if not contrast_threshold > 0:
+        raise ValueError(f"contrast_threshold must be > 0, got {contrast_threshold}")
     factory, norm = DETECTORS[name]
-    detector = per_thread(lambda: factory(features))
+    detector = per_thread(lambda: factory(features, contrast_threshold))
 
     def detect(image: np.ndarray) -> Features:
         keypoints, descriptors = detector().detectAndCompute(stretched_grey(image), None)
@@ -80,6 +91,28 @@ def make_detector(name: str, features: int = 1000):
                         descriptors)
 
     return detect, norm
+
+
+#: A goal detected at several blurs (:func:`goal_features`) repeats a keypoint within this
+#: distance (px), and the ratio test looks this many neighbours deep for one further away.
+REPEAT_PX = 3.0
+REPEAT_NEIGHBOURS = 8
+
+
+def goal_features(goal_image: np.ndarray, detect, blur_sigmas=()) -> Features:
+    """The goal image's features, and with ``blur_sigmas`` (px) those of its copies blurred
+    by Gaussians of these sigmas as well: the descriptors of a blurred or defocused current
+    image lie nearer a blurred copy's than the sharp goal's. Matched with :func:`match`, the
+    repeats of a keypoint do not fail each other's ratio test."""
+    features = [detect(goal_image)] + [detect(cv2.GaussianBlur(goal_image, (0, 0), sigma))
+                                       for sigma in blur_sigmas]
+    if len(features) == 1:
+        return features[0]
+    described = [f for f in features if f.descriptors is not None and len(f.points)]
+    if not described:
+        return Features(np.zeros((0, 2)), None, REPEAT_PX)
+    return Features(np.concatenate([f.points for f in described]),
+                    np.concatenate([f.descriptors for f in described]), REPEAT_PX)
 
 
 #: Lowe's ratio test: a match is kept when its nearest descriptor is nearer than this fraction
@@ -95,12 +128,35 @@ def match(current: Features, goal: Features, norm: int, ratio: float = MATCH_RAT
     if current.descriptors is None or goal.descriptors is None or len(goal.points) < 2 \
             or len(current.points) < 2:
         return empty, empty
+    if goal.repeat_px > 0:
+        return _match_repeated(current, goal, norm, ratio)
     pairs = cv2.BFMatcher(norm).knnMatch(current.descriptors, goal.descriptors, k=2)
     good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < ratio * p[1].distance]
     if not good:
         return empty, empty
     return (current.points[[m.queryIdx for m in good]],
             goal.points[[m.trainIdx for m in good]])
+
+
+def _match_repeated(current: Features, goal: Features, norm: int, ratio: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`match` where the goal's keypoints repeat within ``goal.repeat_px``: the ratio
+    test against the nearest descriptor of another place (none within
+    :data:`REPEAT_NEIGHBOURS`: no match)."""
+    k = min(REPEAT_NEIGHBOURS, len(goal.points))
+    pairs = [p for p in cv2.BFMatcher(norm).knnMatch(current.descriptors, goal.descriptors,
+                                                     k=k) if len(p) == k]
+    if not pairs:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    train = np.array([[m.trainIdx for m in p] for p in pairs])
+    distance = np.array([[m.distance for m in p] for p in pairs])
+    query = np.array([p[0].queryIdx for p in pairs])
+    apart = np.linalg.norm(goal.points[train] - goal.points[train[:, :1]], axis=2) \
+        > goal.repeat_px
+    second = np.where(apart.any(axis=1), distance[np.arange(len(train)), apart.argmax(axis=1)],
+                      np.nan)
+    good = distance[:, 0] < ratio * second  # (nan: no other place among the neighbours)
+    return current.points[query[good]], goal.points[train[good, 0]]
 
 
 #: The robust estimator of the essential matrix: MAGSAC++ (OpenCV's USAC), more accurate than
