@@ -172,3 +172,25 @@ def test_the_eye_in_hand_protocol_runs_arm_starts(tmp_path):
     assert [line.split(",")[1] for line in robots[1:]] == ["panda", "ur5e"]
     assert "1 cm / 0.5 deg" in (out / "summary.md").read_text()
     assert all("refused_steps" in r["arm_events"] for r in result["runs"])
+
+
+def test_the_runs_go_start_by_start_over_the_scenes(tmp_path, monkeypatch):
+    """An interrupted call's finished runs cover every scene alike: each scene's first start
+    runs before any scene's second."""
+    import drake_base.parallel
+
+    order = []
+
+    class Stop(Exception):
+        pass
+
+    def record(jobs, *args, **kwargs):
+        order.extend(path.name for path in jobs)
+        raise Stop
+
+    monkeypatch.setattr(drake_base.parallel, "run_resumable", record)
+    with pytest.raises(Stop):
+        run_protocol(["gallery_easy", "photo_wall"], ["dfvs", "rtvs"], tmp_path, starts=2,
+                     max_steps=3, workers=1)
+    assert [name.split("__")[1] for name in order] == ["0000"] * 4 + ["0001"] * 4
+    assert {name.split("__")[0] for name in order[:4]} == {"gallery_easy", "photo_wall"}

@@ -23,7 +23,8 @@ with its Wilson 95% interval, overall, by distance x angle bins and (eye-in-hand
 and the in-run step time (``t_flow + t_control``: all of a step's computation but the
 rendering) as its median, 99th percentile and maximum. Runs resume from
 ``OUT_DIR/protocol.parts/`` (also with another ``--starts``: a scene's first starts are the same
-for any count) and run on the local cores or a dask cluster.
+for any count) and run on the local cores or a dask cluster, start by start over the scenes, so
+that an interrupted call's finished runs cover every scene alike.
 """
 
 from __future__ import annotations
@@ -303,18 +304,23 @@ def run_protocol(scenes, controllers=CONTROLLERS, out_dir="out/rtvs_protocol", s
     sampled = [s for scene in loaded
                for s in sample_starts(scene, starts, seed, distance_m, angle_deg, min_overlap)]
     names = {scene.name: str(scene.path) for scene in loaded}
-    jobs = {parts / f"{s.scene}__{s.index:04d}__{c}.pkl":
+    paths = {(s.scene, s.index, c): parts / f"{s.scene}__{s.index:04d}__{c}.pkl"
+             for s in sampled for c in controllers}
+    # Start by start over the scenes (each scene's first start, then each one's second, ...):
+    # the parts of an interrupted call cover every scene alike. Rows side by side: one
+    # machine state.
+    jobs = {paths[s.scene, s.index, c]:
             (protocol_job, (names[s.scene], s.index, s.X_WC, c, max_steps, seed, perturbation,
                             s.q))
-            for s in sampled for c in controllers}  # (rows side by side: one machine state)
+            for s in sorted(sampled, key=lambda s: s.index) for c in controllers}
 
     def save(path: Path, run: dict) -> None:
         with atomic_path(path) as tmp:
             tmp.write_bytes(pickle.dumps(run))
 
     run_resumable(jobs, save, workers, engine, scheduler, desc="protocol runs")
-    runs = sorted((pickle.loads(path.read_bytes()) for path in jobs),  # (by row, then start)
-                  key=lambda run: controllers.index(run["controller"]))
+    runs = sorted((pickle.loads(path.read_bytes()) for path in paths.values()),
+                  key=lambda run: controllers.index(run["controller"]))  # (by row, then start)
     write_report(sampled, runs, controllers, out, loaded, distance_m, angle_deg)
     shutil.rmtree(parts, ignore_errors=True)
     return {"starts": sampled, "runs": runs}
