@@ -61,7 +61,9 @@ def test_sequence_is_exact_up_to_the_threshold_then_ortools():
     assert solve_sequence(small).termination == "exact"
     large = solve_sequence(_asymmetric_costs(EXACT_MAX_OBJECTS + 1, rng))
     assert large.termination == "solution-limit" and large.termination in TERMINATIONS
-    backstop = solve_routing(_asymmetric_costs(40, rng), time_limit=0.01, solution_limit=10**6)
+    # the backstop ends a search that a million solutions would not (0.5 s: long enough for the
+    # first solution on a loaded machine; 0.01 s was not, with four processes on two cores)
+    backstop = solve_routing(_asymmetric_costs(40, rng), time_limit=0.5, solution_limit=10**6)
     assert backstop.termination == "time-limit"
 
 
