@@ -18,7 +18,7 @@ from drake_rtvs.control.dcem import DcemOptions
 from drake_rtvs.control.laws import LawOptions
 from drake_rtvs.control.registry import make_law
 from drake_rtvs.eye_in_hand import ARM_EVENTS, camera_kinematics
-from drake_rtvs.perception.coarse import CONTRAST_THRESHOLD, MATCH_RATIO
+from drake_rtvs.perception.coarse import MATCH_RATIO
 from drake_rtvs.perception.photometric import DIVERGE_REASONS, ServoStatus
 from drake_rtvs.scenes.scene import Scene
 from drake_rtvs.scenes.scene_builder import (
@@ -76,9 +76,10 @@ class ServoOptions:
     match_ratio: float = MATCH_RATIO
     #: The goal's features also detected on blurred copies of it, Gaussians of these sigmas
     #: (px; ``LawOptions.goal_blur_sigmas``; empty: the goal image alone), and SIFT's contrast
-    #: threshold in the coarse phase (``LawOptions.contrast_threshold``).
-    goal_blur_sigmas: tuple[float, ...] = ()
-    contrast_threshold: float = CONTRAST_THRESHOLD
+    #: threshold in the coarse phase (``LawOptions.contrast_threshold``; half OpenCV's
+    #: ``coarse.CONTRAST_THRESHOLD``): a blurred, noisy or dim image keeps its matches.
+    goal_blur_sigmas: tuple[float, ...] = (0.75, 1.5)
+    contrast_threshold: float = 0.02
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.

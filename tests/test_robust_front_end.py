@@ -255,3 +255,18 @@ def test_a_blurred_image_matches_the_goals_blurred_copies(goal_image):
     for bad in ({"goal_blur_sigmas": (1.0, 0.0)}, {"contrast_threshold": 0.0}):
         with pytest.raises(ValueError, match="goal_blur_sigmas must be > 0 px"):
             ServoOptions(**bad)
+
+
+def test_the_loop_matches_the_goals_blurred_copies_and_its_row_without_does_not(goal_image):
+    from drake_rtvs import ServoOptions
+    from drake_rtvs.control.registry import VARIANTS, make_law
+    from drake_rtvs.perception.interaction import Intrinsics
+
+    k = Intrinsics(fx=256.0, fy=256.0, cx=255.5, cy=191.5, width=512, height=384)
+    sharp_row = {key: value for key, value in VARIANTS["rtvs-no-goal-blur"].items()
+                 if key != "controller"}
+    laws = [make_law("rtvs", k, goal_image, o.step_scale, o.law_options())
+            for o in (ServoOptions(), ServoOptions(**sharp_row))]
+    default, sharp = (law._goal_features for law in laws)
+    assert default.repeat_px > 0 and sharp.repeat_px == 0
+    assert len(default.points) > 2 * len(sharp.points)

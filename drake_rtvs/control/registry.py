@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from drake_rtvs.perception.coarse import CONTRAST_THRESHOLD
+
 #: The controllers; ``rtvs`` is the method, the others the thesis's baselines (Table 3.2).
 CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
 
@@ -35,8 +37,10 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: ``rtvs-short-hold``: entering the coarse phase without a pose, the camera holds still for
 #: one more image, not 7 more with their matches pooled; ``rtvs-ratio-0.75``: the coarse
 #: phase's matches by Lowe's ratio 0.75, not 0.8 (fewer matches under perturbed images);
-#: ``rtvs-blurred-goal``: the goal's features also from copies of it blurred by 0.75 and 1.5 px,
-#: and SIFT's contrast threshold halved (a blurred, noisy or dim image keeps its matches);
+#: ``rtvs-no-goal-blur``: the goal's features from the goal image alone, not also from copies
+#: of it blurred by 0.75 and 1.5 px, at SIFT's default contrast threshold, not half of it;
+#: ``rtvs-blurred-goal``: today's default under the name it was measured by before it became
+#: the default;
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -56,8 +60,9 @@ VARIANTS.update({
     "rtvs-light-flow": {"controller": "rtvs", "flow": "dis-light"},
     "rtvs-short-hold": {"controller": "rtvs", "coarse_hold_images": 2},
     "rtvs-ratio-0.75": {"controller": "rtvs", "match_ratio": 0.75},
-    "rtvs-blurred-goal": {"controller": "rtvs", "goal_blur_sigmas": (0.75, 1.5),
-                          "contrast_threshold": 0.02},
+    "rtvs-no-goal-blur": {"controller": "rtvs", "goal_blur_sigmas": (),
+                          "contrast_threshold": CONTRAST_THRESHOLD},
+    "rtvs-blurred-goal": {"controller": "rtvs"},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},
