@@ -17,11 +17,11 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
           "consistency_factor": 0.0}
 
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (a 0.02 s
-#: control period, coarse phase on half-resolution SIFT matches in a worker thread, DCEM
-#: whitened, three of its iterations a step and its mean velocity applied, the multi-view flow
-#: depth, settling, a settled image motion converging too, the flow on normalised images, the
-#: points the interaction model cannot explain or whose flow jumps from its prediction left
-#: out), the thesis's RTVS and DFVS (0.1 s,
+#: control period, coarse phase on half-resolution SIFT matches in a worker thread (the goal's
+#: features also from blurred copies of it), DCEM whitened, three of its iterations a step and
+#: its mean velocity applied, the multi-view flow depth, settling, a settled image motion
+#: converging too, the flow on normalised images, the points the interaction model cannot
+#: explain or whose flow jumps from its prediction left out), the thesis's RTVS and DFVS (0.1 s,
 #: dense flow alone, plain DCEM's best sample trained one iteration a step, two-view depth, the
 #: first photometric crossing, the arm's limits outside the loop), one row per addition, each
 #: the default without it (``rtvs-10hz``: a 0.1 s period; ``rtvs-no-precond``: plain DCEM;
