@@ -142,6 +142,7 @@ class MlpAdam:
                                     ).astype(float)
         self.grad = np.zeros_like(self.theta)
         self._m, self._v = np.zeros_like(self.theta), np.zeros_like(self.theta)
+        self._work = np.zeros((2, len(self.theta)))  # (Adam's scratch: no temporaries)
         self._shapes = [(wo, wi, bo) for (wo, wi), (bo,) in shapes]
         self.lr, self.betas, self.eps, self.t = learning_rate, betas, eps, 0
         self._make_views()
@@ -187,15 +188,25 @@ class MlpAdam:
                 g = (g @ self.layers[i][0]) * (x > 0)
 
     def adam_step(self) -> None:
-        """One Adam update of ``theta`` from ``grad``."""
+        """One Adam update of ``theta`` from ``grad`` (in place, in the order of
+        m = b1 m + (1 - b1) g, v = b2 v + (1 - b2) g g,
+        theta -= (lr / (1 - b1^t)) m / (sqrt(v / (1 - b2^t)) + eps))."""
         b1, b2 = self.betas
         self.t += 1
+        scaled, denominator = self._work
+        np.multiply(self.grad, 1 - b1, out=scaled)
         self._m *= b1
-        self._m += (1 - b1) * self.grad
+        self._m += scaled
+        np.multiply(self.grad, 1 - b2, out=scaled)
+        scaled *= self.grad
         self._v *= b2
-        self._v += (1 - b2) * self.grad * self.grad
-        denominator = np.sqrt(self._v / (1 - b2**self.t)) + self.eps
-        self.theta -= (self.lr / (1 - b1**self.t)) * self._m / denominator
+        self._v += scaled
+        np.divide(self._v, 1 - b2**self.t, out=denominator)
+        np.sqrt(denominator, out=denominator)
+        denominator += self.eps
+        np.multiply(self._m, self.lr / (1 - b1**self.t), out=scaled)
+        scaled /= denominator
+        self.theta -= scaled
 
 
 class DcemController:
