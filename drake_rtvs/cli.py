@@ -52,6 +52,16 @@ def _cmd_make_scenes(args) -> int:
     return 0
 
 
+def _cmd_make_rooms(args) -> int:
+    from pathlib import Path
+
+    from drake_rtvs.scenes.random_rooms import write_random_rooms
+
+    for path in write_random_rooms(args.count, args.seed, Path(args.out_dir)):
+        print(f"wrote {path}")
+    return 0
+
+
 def _cmd_make_eye_in_hand_scene(args) -> int:
     from drake_base.cli_options import from_args
     from drake_rtvs.scenes.eye_in_hand_scene import EyeInHandSceneConfig, write_eye_in_hand_scene
@@ -250,6 +260,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = add_subcommand(sub, "make-scenes", "regenerate the shipped scenes and their textures")
     p.add_argument("--out-dir", default="models/scenes", help="folder for the scene files")
     p.set_defaults(func=_cmd_make_scenes)
+
+    p = add_subcommand(sub, "make-rooms",
+                       "write random textured rooms, textures and starts the shipped scenes "
+                       "never use, for held-out evaluation (scene files for servo, benchmark "
+                       "and protocol)")
+    p.add_argument("--count", type=int, default=8, help="rooms to write")
+    p.add_argument("--seed", type=int, default=0, help="seed of the rooms and their starts")
+    p.add_argument("--out-dir", default="out/rooms", help="folder for the scene files")
+    p.set_defaults(func=_cmd_make_rooms)
 
     p = add_subcommand(sub, "make-eye-in-hand-scene",
                        "write an eye-in-hand scene for any arm: a desk under the goal camera "

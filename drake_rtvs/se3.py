@@ -40,6 +40,14 @@ def pose_from_xyz_rpy(xyz, rpy_deg) -> np.ndarray:
     return RigidTransform(RollPitchYaw(np.deg2rad(rpy_deg)), np.asarray(xyz, float)).GetAsMatrix4()
 
 
+def xyz_rpy_from_pose(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(position, Drake RollPitchYaw angles in degrees) of a pose: the inverse of
+    :func:`pose_from_xyz_rpy`."""
+    transform = RigidTransform(np.asarray(X, float))
+    return transform.translation().copy(), np.rad2deg(
+        RollPitchYaw(transform.rotation()).vector())
+
+
 def pose_error(X_a: np.ndarray, X_b: np.ndarray) -> tuple[float, float]:
     """(translation error in m, rotation error in degrees) between two poses."""
     dt = float(np.linalg.norm(X_a[:3, 3] - X_b[:3, 3]))
