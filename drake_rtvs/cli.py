@@ -100,6 +100,7 @@ def _cmd_servo(args) -> int:
                            match_ratio=args.match_ratio,
                            goal_blur_sigmas=tuple(args.goal_blur_sigmas),
                            contrast_threshold=args.contrast_threshold,
+                           min_keypoints=args.min_keypoints,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition,
                            dcem_iterations=args.dcem_iterations, dt=args.dt,
@@ -357,6 +358,9 @@ def build_parser() -> argparse.ArgumentParser:
                    default=defaults.contrast_threshold,
                    help="sift-*: SIFT's contrast threshold in the coarse phase (lower keeps "
                         "the weaker keypoints of a blurred, noisy or dim image)")
+    p.add_argument("--min-keypoints", type=_nonnegative_int, default=defaults.min_keypoints,
+                   help="sift-*: an image on which SIFT finds fewer keypoints is detected again "
+                        "at half and a quarter of the contrast threshold (0: once)")
     p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
                    help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
                         "flow loss's minimum) or best (the best sample, the thesis)")

@@ -80,6 +80,9 @@ class ServoOptions:
     #: ``coarse.CONTRAST_THRESHOLD``): a blurred, noisy or dim image keeps its matches.
     goal_blur_sigmas: tuple[float, ...] = (0.75, 1.5)
     contrast_threshold: float = 0.02
+    #: An image on which the coarse phase's SIFT finds fewer keypoints is detected again at
+    #: half and a quarter of the contrast threshold (``LawOptions.min_keypoints``; 0: once).
+    min_keypoints: int = 0
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
@@ -128,6 +131,8 @@ class ServoOptions:
         if not all(x > 0 for x in self.goal_blur_sigmas) or not self.contrast_threshold > 0:
             raise ValueError(f"goal_blur_sigmas must be > 0 px and contrast_threshold > 0, got "
                              f"{self.goal_blur_sigmas} and {self.contrast_threshold}")
+        if self.min_keypoints < 0:
+            raise ValueError(f"min_keypoints must be >= 0, got {self.min_keypoints}")
         if len(self.hand_eye_error) != 2 or min(self.hand_eye_error) < 0:
             raise ValueError(f"hand_eye_error must be (metres, degrees) >= 0, got "
                              f"{self.hand_eye_error}")
@@ -158,6 +163,7 @@ class ServoOptions:
                           match_ratio=self.match_ratio,
                           goal_blur_sigmas=self.goal_blur_sigmas,
                           contrast_threshold=self.contrast_threshold,
+                          min_keypoints=self.min_keypoints,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition,
                                            iterations=self.dcem_iterations))

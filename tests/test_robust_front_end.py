@@ -270,3 +270,21 @@ def test_the_loop_matches_the_goals_blurred_copies_and_its_row_without_does_not(
     default, sharp = (law._goal_features for law in laws)
     assert default.repeat_px > 0 and sharp.repeat_px == 0
     assert len(default.points) > 2 * len(sharp.points)
+
+
+def test_a_view_with_few_keypoints_is_detected_again_at_lower_contrast(goal_image):
+    import cv2
+
+    from drake_rtvs.perception.coarse import make_detector
+
+    once, _ = make_detector("sift", 1000, 0.02)
+    adaptive, _ = make_detector("sift", 1000, 0.02, min_keypoints=400)
+    textured = cv2.resize(goal_image, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
+    assert len(once(textured).points) >= 400  # (detected once: the same keypoints)
+    np.testing.assert_array_equal(adaptive(textured).points, once(textured).points)
+    # a plain view: the same picture at a tenth of its contrast, heavily blurred
+    plain = cv2.GaussianBlur(_dimmed(textured, 1.0, 0.1), (0, 0), 3.0)
+    few, more = len(once(plain).points), len(adaptive(plain).points)
+    assert few < 400 and more > 1.5 * few
+    with pytest.raises(ValueError, match="min_keypoints"):
+        make_detector("sift", 1000, 0.02, min_keypoints=-1)

@@ -124,6 +124,9 @@ class LawOptions:
     #: SIFT's contrast threshold in the coarse phase's detection (lower keeps the weaker
     #: keypoints of a blurred, noisy or dim image).
     contrast_threshold: float = coarse.CONTRAST_THRESHOLD
+    #: An image on which the coarse phase's SIFT finds fewer keypoints is detected again at
+    #: lower contrast thresholds (:func:`~drake_rtvs.perception.coarse.make_detector`; 0: once).
+    min_keypoints: int = 0
     #: The images the dense flows compare (:data:`~drake_rtvs.perception.flow.FLOW_INPUTS`):
     #: "grey" (the RGB images as they are, the thesis) or "normalised" (robust to a changed
     #: brightness, shading, noise and blur; the flow function then gets grey images).
@@ -336,7 +339,8 @@ class FlowLaw:
                 raise ValueError(f"goal_blur_sigmas must be > 0 px, got {o.goal_blur_sigmas}")
             name, _, _ = o.front_end.partition("-")
             self._detect, self._norm = coarse.make_detector(name, o.features,
-                                                            o.contrast_threshold)
+                                                            o.contrast_threshold,
+                                                            o.min_keypoints)
             scale = o.coarse_scale if self.asynchronous else 1.0
             small = goal_image if scale == 1.0 else cv2.resize(
                 goal_image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)

@@ -40,7 +40,9 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: ``rtvs-no-goal-blur``: the goal's features from the goal image alone, not also from copies
 #: of it blurred by 0.75 and 1.5 px, at SIFT's default contrast threshold, not half of it;
 #: ``rtvs-blurred-goal``: today's default under the name it was measured by before it became
-#: the default;
+#: the default; ``rtvs-adaptive-contrast`` (an addition, not yet the default): an image on
+#: which the coarse phase's SIFT finds fewer than 400 of its 1000 keypoints detected again at
+#: half and a quarter of the contrast threshold (plain, low-contrast views);
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -63,6 +65,7 @@ VARIANTS.update({
     "rtvs-no-goal-blur": {"controller": "rtvs", "goal_blur_sigmas": (),
                           "contrast_threshold": CONTRAST_THRESHOLD},
     "rtvs-blurred-goal": {"controller": "rtvs"},
+    "rtvs-adaptive-contrast": {"controller": "rtvs", "min_keypoints": 400},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},

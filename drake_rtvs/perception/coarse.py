@@ -75,18 +75,35 @@ def stretched_grey(image: np.ndarray) -> np.ndarray:
     return cv2.convertScaleAbs(shifted, alpha=255.0 / max(float(high - low), 1.0))
 
 
+#: With ``min_keypoints``, an image with fewer keypoints is detected again at the contrast
+#: threshold over these factors, in turn, until it has enough (:func:`make_detector`).
+CONTRAST_STEPS = (2.0, 4.0)
+
+
 def make_detector(name: str, features: int = 1000,
-                  contrast_threshold: float = CONTRAST_THRESHOLD):
-    """``detect(rgb) -> Features`` for a detector of :data:`DETECTORS`, and its norm. (A closure:
-    copies of a law share it, as they share the flow; OpenCV's detectors cannot be copied, nor
-    called from two threads at once, so each thread that calls it has a detector of its own.)"""
+                  contrast_threshold: float = CONTRAST_THRESHOLD, min_keypoints: int = 0):
+    """``detect(rgb) -> Features`` for a detector of :data:`DETECTORS`, and its norm. With
+    ``min_keypoints`` > 0 (SIFT), an image on which fewer keypoints are found is detected again
+    at lower contrast thresholds (:data:`CONTRAST_STEPS`) until one finds that many, the last
+    one kept: a plain or low-contrast view keeps its weak keypoints, a textured one is detected
+    once, as without it. (A closure: copies of a law share it, as they share the flow; OpenCV's
+    detectors cannot be copied, nor called from two threads at once, so each thread that
+    calls it has detectors of its own.)"""
     if not contrast_threshold > 0:
         raise ValueError(f"contrast_threshold must be > 0, got {contrast_threshold}")
+    if min_keypoints < 0:
+        raise ValueError(f"min_keypoints must be >= 0, got {min_keypoints}")
     factory, norm = DETECTORS[name]
-    detector = per_thread(lambda: factory(features, contrast_threshold))
+    thresholds = [contrast_threshold] + ([contrast_threshold / f for f in CONTRAST_STEPS]
+                                         if min_keypoints > 0 and name == "sift" else [])
+    detectors = per_thread(lambda: [factory(features, c) for c in thresholds])
 
     def detect(image: np.ndarray) -> Features:
-        keypoints, descriptors = detector().detectAndCompute(stretched_grey(image), None)
+        prepared = stretched_grey(image)
+        for detector in detectors():
+            keypoints, descriptors = detector.detectAndCompute(prepared, None)
+            if len(keypoints) >= min_keypoints:
+                break
         return Features(np.array([kp.pt for kp in keypoints], float).reshape(-1, 2),
                         descriptors)
 
