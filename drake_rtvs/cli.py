@@ -57,8 +57,13 @@ def _cmd_make_rooms(args) -> int:
 
     from drake_rtvs.scenes.random_rooms import write_random_rooms
 
-    for path in write_random_rooms(args.count, args.seed, Path(args.out_dir)):
+    paths = write_random_rooms(args.count, args.seed, Path(args.out_dir))
+    for path in paths:
         print(f"wrote {path}")
+    if args.sheet:
+        from drake_rtvs.scenes.random_rooms import write_view_sheet
+
+        print(f"wrote {write_view_sheet(paths, Path(args.sheet))} (goal and start views)")
     return 0
 
 
@@ -269,6 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--count", type=int, default=8, help="rooms to write")
     p.add_argument("--seed", type=int, default=0, help="seed of the rooms and their starts")
     p.add_argument("--out-dir", default="out/rooms", help="folder for the scene files")
+    p.add_argument("--sheet", metavar="PNG", help="also write every room's goal and start "
+                                                  "views into this picture")
     p.set_defaults(func=_cmd_make_rooms)
 
     p = add_subcommand(sub, "make-eye-in-hand-scene",

@@ -53,3 +53,16 @@ def test_rooms_are_seeded_valid_scenes_with_protocol_starts(tmp_path):
 def test_a_room_count_below_one_is_refused(tmp_path):
     with pytest.raises(ValueError, match="count"):
         write_random_rooms(0, 0, tmp_path)
+
+
+def test_the_view_sheet_shows_each_rooms_goal_and_start(tmp_path):
+    import cv2
+
+    from drake_rtvs.scenes.random_rooms import write_view_sheet
+
+    paths = write_random_rooms(3, 2, tmp_path)
+    sheet = cv2.imread(str(write_view_sheet(paths, tmp_path / "rooms.png", columns=2)))
+    assert sheet.shape == (2 * 192, 2 * 512, 3)  # two rows of two (goal, start) pairs at 0.5
+    assert sheet[:192].std() > 10 and sheet[192:, 512:].max() == 0  # the blank fourth pair
+    with pytest.raises(ValueError, match="at least one"):
+        write_view_sheet([], tmp_path / "none.png")

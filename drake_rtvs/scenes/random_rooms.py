@@ -171,3 +171,33 @@ def write_random_rooms(count: int, seed: int, folder: Path, ranges: RoomRanges =
                                    "data and procedural noise"))
         paths.append(path)
     return paths
+
+
+def write_view_sheet(paths, out: Path, columns: int = 2, scale: float = 0.5) -> Path:
+    """A PNG of every scene's goal view beside its start view (``columns`` pairs a row, each
+    view at ``scale``): what the rooms look like."""
+    from drake_base.atomic_io import atomic_path
+    from drake_rtvs.scenes.scene import load_scene
+    from drake_rtvs.scenes.scene_builder import SceneRenderer
+
+    if not paths:
+        raise ValueError("write_view_sheet needs at least one scene")
+    pairs = []
+    for path in paths:
+        scene = load_scene(str(path))
+        renderer = SceneRenderer(scene)
+        views = [renderer.render(X)[0][..., :3] for X in (scene.X_WC_goal, scene.X_WC_initial)]
+        pair = cv2.resize(np.hstack(views), None, fx=scale, fy=scale,
+                          interpolation=cv2.INTER_AREA)
+        cv2.putText(pair, scene.name, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255),
+                    1, cv2.LINE_AA)
+        pairs.append(pair)
+    blank = np.zeros_like(pairs[0])
+    pairs += [blank] * (-len(pairs) % columns)
+    sheet = np.vstack([np.hstack(pairs[k:k + columns]) for k in range(0, len(pairs), columns)])
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out, ".png") as tmp:
+        if not cv2.imwrite(str(tmp), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR)):
+            raise OSError(f"could not write {out}")
+    return out
