@@ -18,6 +18,13 @@ def test_held_out_photos_are_not_the_shipped_textures():
     assert not set(HELD_OUT_PHOTOS) & set(TEXTURES)
 
 
+def test_every_held_out_photo_is_the_same_each_time():
+    from drake_rtvs.scenes.random_rooms import photo_texture
+
+    for name in HELD_OUT_PHOTOS:
+        np.testing.assert_array_equal(photo_texture(name, 64), photo_texture(name, 64))
+
+
 def test_procedural_textures_are_textured_and_plain_ones_are_not():
     rng = np.random.default_rng(3)
     noise, plain = procedural_texture(rng, 128), plain_texture(rng, 128)

@@ -39,14 +39,20 @@ def _write_textures(folder: Path) -> None:
         cv2.imwrite(str(folder / f"{name}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
 
 
-def _room(back: str, left: str, right: str, floor: str, depth: float = 6.0) -> list[dict]:
-    """Floor, ceiling and three walls of a room in front of the camera (x forward)."""
+def room_objects(back: str, left: str, right: str, floor: str, depth: float = 6.0,
+                 width: float = 6.0, height: float = 3.0,
+                 ceiling: str = "textures/moon.png") -> list[dict]:
+    """Floor, ceiling and three walls of a room in front of the camera (x forward), in this
+    order: the floor's top at z = 0, the back wall ``depth`` ahead."""
+    half = width / 2
     return [
-        {"box": [depth + 2, 6.0, 0.05], "xyz": [depth / 2, 0, -0.025], "texture": floor},
-        {"box": [depth + 2, 6.0, 0.05], "xyz": [depth / 2, 0, 3.0], "texture": "textures/moon.png"},
-        {"box": [0.05, 6.0, 3.0], "xyz": [depth, 0, 1.5], "texture": back},
-        {"box": [depth + 2, 0.05, 3.0], "xyz": [depth / 2, 3.0, 1.5], "texture": left},
-        {"box": [depth + 2, 0.05, 3.0], "xyz": [depth / 2, -3.0, 1.5], "texture": right},
+        {"box": [depth + 2, width, 0.05], "xyz": [depth / 2, 0, -0.025], "texture": floor},
+        {"box": [depth + 2, width, 0.05], "xyz": [depth / 2, 0, height], "texture": ceiling},
+        {"box": [0.05, width, height], "xyz": [depth, 0, height / 2], "texture": back},
+        {"box": [depth + 2, 0.05, height], "xyz": [depth / 2, half, height / 2],
+         "texture": left},
+        {"box": [depth + 2, 0.05, height], "xyz": [depth / 2, -half, height / 2],
+         "texture": right},
     ]
 
 
@@ -55,8 +61,10 @@ def _box(size, xyz, texture, yaw=0.0) -> dict:
             "texture": f"textures/{texture}.png"}
 
 
-def _pose(xyz, tilt=0.0, turn=0.0, roll=0.0) -> dict:
-    return {"xyz": list(xyz), "rpy_deg": [-90.0 - tilt, roll, -90.0 + turn]}
+def camera_pose(xyz, tilt=0.0, turn=0.0, roll=0.0) -> dict:
+    """A camera looking along +x, tilted down by ``tilt`` and turned left by ``turn``
+    (degrees), as a scene file's pose."""
+    return {"xyz": [float(v) for v in xyz], "rpy_deg": [-90.0 - tilt, roll, -90.0 + turn]}
 
 
 T = "textures/{}.png".format
@@ -64,77 +72,77 @@ T = "textures/{}.png".format
 SCENES = {
     "gallery_easy": dict(
         description="Photo wall and two boxes; a short, mostly translational move.",
-        objects=_room(T("astronaut"), T("brick"), T("brick"), T("gravel"))
+        objects=room_objects(T("astronaut"), T("brick"), T("brick"), T("gravel"))
         + [_box([0.6, 0.6, 0.9], [3.2, 0.8, 0.45], "coffee"),
            _box([0.5, 0.5, 0.5], [4.0, -1.0, 0.25], "chelsea", 20)],
-        initial=_pose([0.6, 0.25, 1.3], 8, 4), goal=_pose([0.9, 0.0, 1.4], 10, 0)),
+        initial=camera_pose([0.6, 0.25, 1.3], 8, 4), goal=camera_pose([0.9, 0.0, 1.4], 10, 0)),
     "photo_wall": dict(
         description="A flat textured back wall: low parallax, moderate translation.",
-        objects=_room(T("ihc"), T("gravel"), T("gravel"), T("grass")),
-        initial=_pose([0.3, 0.5, 1.2], 5, 8), goal=_pose([1.0, 0.1, 1.5], 8, -2)),
+        objects=room_objects(T("ihc"), T("gravel"), T("gravel"), T("grass")),
+        initial=camera_pose([0.3, 0.5, 1.2], 5, 8), goal=camera_pose([1.0, 0.1, 1.5], 8, -2)),
     "boxes_depth": dict(
         description="Boxes at 1.5 to 4 m in front of a photo wall: strong depth variation.",
-        objects=_room(T("rocket"), T("brick"), T("ihc"), T("gravel"))
+        objects=room_objects(T("rocket"), T("brick"), T("ihc"), T("gravel"))
         + [_box([0.5, 0.5, 1.0], [2.0, 0.6, 0.5], "astronaut", 15),
            _box([0.6, 0.6, 0.6], [2.8, -0.7, 0.3], "coffee", -10),
            _box([0.8, 0.4, 1.4], [4.0, 0.2, 0.7], "chelsea")],
-        initial=_pose([0.2, -0.4, 1.1], 10, -6), goal=_pose([1.0, 0.3, 1.3], 12, 6)),
+        initial=camera_pose([0.2, -0.4, 1.1], 10, -6), goal=camera_pose([1.0, 0.3, 1.3], 12, 6)),
     "lounge": dict(
         description="A furnished room; translation and rotation about the vertical axis.",
-        objects=_room(T("coffee"), T("astronaut"), T("chelsea"), T("gravel"))
+        objects=room_objects(T("coffee"), T("astronaut"), T("chelsea"), T("gravel"))
         + [_box([1.6, 0.8, 0.45], [3.5, 0.0, 0.225], "ihc"),
            _box([0.4, 0.4, 1.8], [4.6, 1.8, 0.9], "rocket"),
            _box([0.5, 0.5, 0.8], [2.6, -1.6, 0.4], "chelsea", 30)],
-        initial=_pose([0.0, 0.6, 1.4], 12, 12), goal=_pose([1.2, -0.2, 1.2], 8, -5)),
+        initial=camera_pose([0.0, 0.6, 1.4], 12, 12), goal=camera_pose([1.2, -0.2, 1.2], 8, -5)),
     "corridor": dict(
         description="A long room seen down its length: a large forward translation.",
-        objects=_room(T("astronaut"), T("coins"), T("camera"), T("grass"), depth=8.0)
+        objects=room_objects(T("astronaut"), T("coins"), T("camera"), T("grass"), depth=8.0)
         + [_box([0.5, 0.5, 1.2], [5.0, 1.5, 0.6], "coffee"),
            _box([0.5, 0.5, 1.2], [5.0, -1.5, 0.6], "rocket")],
-        initial=_pose([0.0, 0.3, 1.5], 5, 6), goal=_pose([1.8, -0.2, 1.3], 6, -8)),
+        initial=camera_pose([0.0, 0.3, 1.5], 5, 6), goal=camera_pose([1.8, -0.2, 1.3], 6, -8)),
     "rotation_heavy": dict(
         description="Mostly rotation: the view turns by about 30 degrees.",
-        objects=_room(T("rocket"), T("chelsea"), T("coffee"), T("gravel"))
+        objects=room_objects(T("rocket"), T("chelsea"), T("coffee"), T("gravel"))
         + [_box([0.6, 0.6, 0.9], [3.0, 1.2, 0.45], "astronaut"),
            _box([0.6, 0.6, 0.9], [3.0, -1.2, 0.45], "rocket")],
-        initial=_pose([0.5, 0.2, 1.3], 15, 18, 5), goal=_pose([0.8, 0.0, 1.4], 5, -8)),
+        initial=camera_pose([0.5, 0.2, 1.3], 15, 18, 5), goal=camera_pose([0.8, 0.0, 1.4], 5, -8)),
     "low_texture": dict(
         description="Grey, repetitive textures (brick, gravel, grass): weak, ambiguous flow.",
-        objects=_room(T("brick"), T("gravel"), T("grass"), T("gravel"))
+        objects=room_objects(T("brick"), T("gravel"), T("grass"), T("gravel"))
         + [_box([0.7, 0.7, 0.7], [3.0, 0.5, 0.35], "camera"),
            _box([0.6, 0.6, 1.0], [3.8, -0.9, 0.5], "coins")],
-        initial=_pose([0.2, 0.5, 1.2], 6, 10), goal=_pose([1.2, 0.0, 1.35], 10, -3)),
+        initial=camera_pose([0.2, 0.5, 1.2], 6, 10), goal=camera_pose([1.2, 0.0, 1.35], 10, -3)),
     "far_overlap": dict(
         description="The hardest: large translation and rotation, partial overlap at start.",
-        objects=_room(T("ihc"), T("astronaut"), T("rocket"), T("gravel"))
+        objects=room_objects(T("ihc"), T("astronaut"), T("rocket"), T("gravel"))
         + [_box([0.8, 0.8, 0.8], [3.2, 0.0, 0.4], "coffee", 25),
            _box([0.5, 0.5, 1.5], [4.2, 1.4, 0.75], "chelsea")],
-        initial=_pose([0.0, -0.7, 1.5], 4, -14), goal=_pose([1.6, 0.5, 1.2], 12, 10)),
+        initial=camera_pose([0.0, -0.7, 1.5], 4, -14), goal=camera_pose([1.6, 0.5, 1.2], 12, 10)),
     # The far starts (thesis Table 3.3 averages 1.66 m / 21.4 deg; DFVS reports 3 m / 40 deg).
     "gallery_far": dict(
         description="The gallery from across the room: 3 m and a 35-degree turn.",
-        objects=_room(T("astronaut"), T("coffee"), T("rocket"), T("gravel"))
+        objects=room_objects(T("astronaut"), T("coffee"), T("rocket"), T("gravel"))
         + [_box([0.6, 0.6, 0.9], [3.2, 0.8, 0.45], "chelsea"),
            _box([0.5, 0.5, 0.5], [4.0, -1.0, 0.25], "ihc", 20)],
-        initial=_pose([-0.6, 1.4, 1.6], 4, -28), goal=_pose([2.0, -0.3, 1.3], 12, 5)),
+        initial=camera_pose([-0.6, 1.4, 1.6], 4, -28), goal=camera_pose([2.0, -0.3, 1.3], 12, 5)),
     "corner_turn": dict(
         description="Into a corner: a 2.3 m move and a 40-degree turn toward the side wall.",
-        objects=_room(T("rocket"), T("chelsea"), T("astronaut"), T("grass"))
+        objects=room_objects(T("rocket"), T("chelsea"), T("astronaut"), T("grass"))
         + [_box([0.7, 0.7, 1.2], [4.3, 1.6, 0.6], "coffee", 10),
            _box([0.5, 0.5, 0.7], [3.0, 2.0, 0.35], "ihc")],
-        initial=_pose([0.0, -1.2, 1.4], 6, 5), goal=_pose([1.8, 0.2, 1.3], 12, 42)),
+        initial=camera_pose([0.0, -1.2, 1.4], 6, 5), goal=camera_pose([1.8, 0.2, 1.3], 12, 42)),
     "wide_sweep": dict(
         description="Across the room: 2.6 m sideways with a 30-degree turn back to the centre.",
-        objects=_room(T("coffee"), T("ihc"), T("astronaut"), T("gravel"))
+        objects=room_objects(T("coffee"), T("ihc"), T("astronaut"), T("gravel"))
         + [_box([0.8, 0.5, 1.0], [3.6, 0.0, 0.5], "rocket"),
            _box([0.5, 0.5, 1.4], [4.4, -1.6, 0.7], "chelsea", -15)],
-        initial=_pose([0.6, 1.9, 1.5], 8, -18), goal=_pose([1.2, -0.6, 1.2], 14, 16)),
+        initial=camera_pose([0.6, 1.9, 1.5], 8, -18), goal=camera_pose([1.2, -0.6, 1.2], 14, 16)),
     "hall_approach": dict(
         description="Down a long hall: 3.2 m forward with a 28-degree turn and a tilt.",
-        objects=_room(T("chelsea"), T("rocket"), T("coffee"), T("grass"), depth=8.0)
+        objects=room_objects(T("chelsea"), T("rocket"), T("coffee"), T("grass"), depth=8.0)
         + [_box([0.6, 0.6, 1.0], [5.5, 1.2, 0.5], "astronaut"),
            _box([0.6, 0.6, 0.6], [4.5, -1.4, 0.3], "ihc", 30)],
-        initial=_pose([-0.4, 0.8, 1.6], 2, -14), goal=_pose([2.8, -0.3, 1.2], 15, 12)),
+        initial=camera_pose([-0.4, 0.8, 1.6], 2, -14), goal=camera_pose([2.8, -0.3, 1.2], 15, 12)),
 }
 
 

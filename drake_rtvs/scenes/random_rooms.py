@@ -12,6 +12,7 @@ an ordinary scene: ``servo``, ``benchmark`` and ``protocol`` take it as they tak
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from pathlib import Path
 
 import cv2
@@ -24,6 +25,8 @@ from drake_base.atomic_io import save_text
 HELD_OUT_PHOTOS = {"cell": "cell", "clock": "clock", "colorwheel": "colorwheel",
                    "hubble": "hubble_deep_field", "page": "page", "retina": "retina",
                    "text": "text", "blobs": "binary_blobs", "logo": "logo"}
+#: Arguments of a photo's loader: ``binary_blobs`` draws its blobs at random unless seeded.
+PHOTO_ARGUMENTS = {"blobs": {"rng": 0}}
 #: Texture side (px) of a written texture.
 TEXTURE_SIZE = 512
 
@@ -73,7 +76,8 @@ def photo_texture(name: str, size: int = TEXTURE_SIZE) -> np.ndarray:
     """A :data:`HELD_OUT_PHOTOS` image as RGB, its longer side at most ``size``."""
     import skimage.data
 
-    image = np.asarray(getattr(skimage.data, HELD_OUT_PHOTOS[name])())
+    image = np.asarray(getattr(skimage.data, HELD_OUT_PHOTOS[name])(
+        **PHOTO_ARGUMENTS.get(name, {})))
     if image.dtype == bool:
         image = image.astype(np.uint8) * 255
     if image.ndim == 2:
@@ -93,20 +97,16 @@ def _surface_texture(rng: np.random.Generator, ranges: RoomRanges, folder: Path,
         image, name = plain_texture(rng), f"{stem}_plain"
     elif draw < ranges.plain_share + ranges.photo_share:
         name = str(rng.choice(sorted(HELD_OUT_PHOTOS)))
-        image = photo_texture(name)
+        image = None  # (loaded only when no earlier room wrote it)
     else:
         image, name = procedural_texture(rng), f"{stem}_noise"
     path = folder / "textures" / f"{name}.png"
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
+        image = photo_texture(name) if image is None else image
         if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
             raise OSError(f"could not write texture {path}")
     return f"textures/{name}.png"
-
-
-def _pose(xyz, tilt: float, turn: float, roll: float) -> dict:
-    """A camera looking along +x, tilted down by ``tilt`` and turned left by ``turn`` (deg)."""
-    return {"xyz": [float(v) for v in xyz], "rpy_deg": [-90.0 - tilt, roll, -90.0 + turn]}
 
 
 def random_room(index: int, seed: int, folder: Path, ranges: RoomRanges = RoomRanges()
@@ -114,32 +114,28 @@ def random_room(index: int, seed: int, folder: Path, ranges: RoomRanges = RoomRa
     """Room ``index`` of ``seed`` (its textures written into ``folder/textures``), as the
     scene dictionary :func:`~drake_rtvs.scenes.make_scenes.scene_yaml` writes; its initial
     pose is the goal's until :func:`write_random_rooms` draws the start."""
+    from drake_rtvs.scenes.make_scenes import camera_pose, room_objects
+
     rng = np.random.default_rng([seed, index])
     stem = f"room_{seed}_{index:02d}"
     u = lambda pair: float(rng.uniform(*pair))  # noqa: E731
     depth, width, height = u(ranges.depth_m), u(ranges.width_m), u(ranges.height_m)
     half = width / 2
-    tex = iter(_surface_texture(rng, ranges, folder, f"{stem}_{k}") for k in range(100))
-    objects = [
-        {"box": [depth + 2, width, 0.05], "xyz": [depth / 2, 0, -0.025], "texture": next(tex)},
-        {"box": [depth + 2, width, 0.05], "xyz": [depth / 2, 0, height], "texture": next(tex)},
-        {"box": [0.05, width, height], "xyz": [depth, 0, height / 2], "texture": next(tex)},
-        {"box": [depth + 2, 0.05, height], "xyz": [depth / 2, half, height / 2],
-         "texture": next(tex)},
-        {"box": [depth + 2, 0.05, height], "xyz": [depth / 2, -half, height / 2],
-         "texture": next(tex)},
-    ]
+    surfaces = itertools.count()
+    texture = lambda: _surface_texture(rng, ranges, folder, f"{stem}_{next(surfaces)}")  # noqa: E731
+    floor, ceiling, back, left, right = (texture() for _ in range(5))
+    objects = room_objects(back, left, right, floor, depth, width, height, ceiling)
     goal_xyz = np.array([u((0.3, min(2.0, depth - 3.5))), u((-(half - 1.5), half - 1.5)),
                          u(ranges.goal_height_m)])
-    goal = _pose(goal_xyz, u(ranges.goal_tilt_deg), u(ranges.goal_turn_deg),
-                 u(ranges.goal_roll_deg))
+    goal = camera_pose(goal_xyz, u(ranges.goal_tilt_deg), u(ranges.goal_turn_deg),
+                       u(ranges.goal_roll_deg))
     for _ in range(int(rng.integers(ranges.boxes[0], ranges.boxes[1] + 1))):
         size = [u(ranges.box_size_m), u(ranges.box_size_m), u(ranges.box_height_m)]
         for _try in range(50):  # in front of the goal camera, clear of it and of the walls
             xy = np.array([u((goal_xyz[0] + 1.2, depth - 0.6)), u((-(half - 0.6), half - 0.6))])
             if np.linalg.norm(xy - goal_xyz[:2]) > 1.2 + 0.5 * np.hypot(*size[:2]):
                 objects.append({"box": size, "xyz": [*xy, size[2] / 2],
-                                "rpy_deg": [0, 0, u((-45.0, 45.0))], "texture": next(tex)})
+                                "rpy_deg": [0, 0, u((-45.0, 45.0))], "texture": texture()})
                 break
     description = (f"A random room ({depth:.1f} x {width:.1f} x {height:.1f} m, "
                    f"{len(objects) - 5} boxes), seed {seed}, room {index}.")
@@ -158,17 +154,23 @@ def write_random_rooms(count: int, seed: int, folder: Path, ranges: RoomRanges =
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")
     folder = Path(folder)
+    text = lambda room: scene_yaml(room, "drake-rtvs make-rooms",  # noqa: E731
+                                   "scikit-image's sample data and procedural noise")
     paths = []
     for index in range(count):
         room = random_room(index, seed, folder, ranges)
         path = folder / f"room_{seed}_{index:02d}.yaml"
-        save_text(path, scene_yaml(room, "drake-rtvs make-rooms", "scikit-image's sample "
-                                   "data and procedural noise"))
-        start = sample_starts(load_scene(str(path)), 1, seed)[0]
-        xyz, rpy = xyz_rpy_from_pose(start.X_WC)
+        # (the start needs the room as a scene: loaded from a draft beside it, under the room's
+        # own name, which seeds the protocol's starts; the room file is written once, whole)
+        draft = folder / f".{path.stem}.draft.yaml"
+        try:
+            save_text(draft, text(room))
+            scene = dataclasses.replace(load_scene(str(draft)), name=path.stem)
+            xyz, rpy = xyz_rpy_from_pose(sample_starts(scene, 1, seed)[0].X_WC)
+        finally:
+            draft.unlink(missing_ok=True)
         room["initial"] = {"xyz": list(xyz), "rpy_deg": list(rpy)}
-        save_text(path, scene_yaml(room, "drake-rtvs make-rooms", "scikit-image's sample "
-                                   "data and procedural noise"))
+        save_text(path, text(room))
         paths.append(path)
     return paths
 
