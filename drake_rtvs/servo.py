@@ -83,6 +83,9 @@ class ServoOptions:
     #: An image on which the coarse phase's SIFT finds fewer keypoints is detected again at
     #: half and a quarter of the contrast threshold (``LawOptions.min_keypoints``; 0: once).
     min_keypoints: int = 0
+    #: The normalised flow input smoothed more on a noisy image, its noise estimated from the
+    #: image and averaged down, the goal smoothed alike (``LawOptions.match_noise``).
+    match_noise: bool = False
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
@@ -163,7 +166,7 @@ class ServoOptions:
                           match_ratio=self.match_ratio,
                           goal_blur_sigmas=self.goal_blur_sigmas,
                           contrast_threshold=self.contrast_threshold,
-                          min_keypoints=self.min_keypoints,
+                          min_keypoints=self.min_keypoints, match_noise=self.match_noise,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition,
                                            iterations=self.dcem_iterations))

@@ -66,6 +66,7 @@ VARIANTS.update({
                           "contrast_threshold": CONTRAST_THRESHOLD},
     "rtvs-blurred-goal": {"controller": "rtvs"},
     "rtvs-adaptive-contrast": {"controller": "rtvs", "min_keypoints": 400},
+    "rtvs-noise-matched": {"controller": "rtvs", "match_noise": True},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},
