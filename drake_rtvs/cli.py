@@ -105,7 +105,8 @@ def _cmd_servo(args) -> int:
                            match_ratio=args.match_ratio,
                            goal_blur_sigmas=tuple(args.goal_blur_sigmas),
                            contrast_threshold=args.contrast_threshold,
-                           min_keypoints=args.min_keypoints,
+                           min_keypoints=args.min_keypoints, match_noise=args.match_noise,
+                           planar_fraction=args.planar_fraction,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition,
                            dcem_iterations=args.dcem_iterations, dt=args.dt,
@@ -188,6 +189,13 @@ def add_perturbation_arguments(p) -> None:
     p.add_argument("--hand-eye-error", type=metres_degrees, default=(0.0, 0.0), metavar="M,DEG",
                    help="eye-in-hand: the camera mount the arm's differential IK uses is off by "
                         "M metres and DEG degrees")
+
+
+def _unit_fraction(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
+    return value
 
 
 def _nonnegative_int(text: str) -> int:
@@ -368,6 +376,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--min-keypoints", type=_nonnegative_int, default=defaults.min_keypoints,
                    help="sift-*: an image on which SIFT finds fewer keypoints is detected again "
                         "at half and a quarter of the contrast threshold (0: once)")
+    p.add_argument("--planar-fraction", type=_unit_fraction, default=defaults.planar_fraction,
+                   help="sift-*: the coarse pose from a plane's homography where one explains "
+                        "at least this fraction of the essential matrix's inliers (0: never)")
+    p.add_argument("--match-noise", action=argparse.BooleanOptionalAction,
+                   default=defaults.match_noise,
+                   help="--flow-input normalised: smooth a noisy image more, its pixel noise "
+                        "estimated from the image, and the goal alike")
     p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
                    help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
                         "flow loss's minimum) or best (the best sample, the thesis)")

@@ -158,6 +158,10 @@ class LawOptions:
     #: raised with it; a clean image keeps :data:`~drake_rtvs.perception.flow.SMOOTHING_SIGMA`
     #: (False: that smoothing always).
     match_noise: bool = False
+    #: The coarse pose from a plane's homography where one explains at least this fraction of
+    #: the essential matrix's inliers (:func:`~drake_rtvs.perception.coarse.relative_pose`;
+    #: 0: the essential matrix always).
+    planar_fraction: float = 0.0
 
 
 class DepthPipeline:
@@ -519,7 +523,8 @@ class FlowLaw:
         features = self._detect(image)
         current_px, goal_px = coarse.match(features, self._goal_features, self._norm,
                                            self.options.match_ratio)
-        pose = coarse.relative_pose(current_px, goal_px, self.intrinsics)
+        pose = coarse.relative_pose(current_px, goal_px, self.intrinsics,
+                                    planar_fraction=self.options.planar_fraction)
         self._lost = pose is None
         if pose is None:
             self.phase = "fine"
@@ -547,16 +552,16 @@ class FlowLaw:
         k, o = self.intrinsics, self.options
         if full:
             return coarse.estimate_pose(image, self._detect, self._full_goal_features(),
-                                        self._norm, k, 1.0, o.match_ratio)
+                                        self._norm, k, 1.0, o.match_ratio, o.planar_fraction)
         return coarse.estimate_pose(image, self._detect, self._goal_features, self._norm, k,
-                                    o.coarse_scale, o.match_ratio)
+                                    o.coarse_scale, o.match_ratio, o.planar_fraction)
 
     def _held_job(self, pool: coarse.MatchPool, image):
         """(``pool`` with ``image``'s full-resolution matches, the pose of the pool)."""
         pool = pool.added(*coarse.matched_pixels(image, self._detect,
                                                  self._full_goal_features(), self._norm,
                                                  ratio=self.options.match_ratio))
-        return pool, pool.pose(self.intrinsics)
+        return pool, pool.pose(self.intrinsics, self.options.planar_fraction)
 
     def _coarse_estimate(self, pose, inverse_depth, moves) -> coarse.CoarseEstimate | None:
         """The estimate of ``pose`` (its distance from ``inverse_depth`` of its image), moved by

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from drake_rtvs.perception.coarse import CONTRAST_THRESHOLD
+from drake_rtvs.perception.coarse import CONTRAST_THRESHOLD, PLANAR_FRACTION
 
 #: The controllers; ``rtvs`` is the method, the others the thesis's baselines (Table 3.2).
 CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
@@ -67,6 +67,7 @@ VARIANTS.update({
     "rtvs-blurred-goal": {"controller": "rtvs"},
     "rtvs-adaptive-contrast": {"controller": "rtvs", "min_keypoints": 400},
     "rtvs-noise-matched": {"controller": "rtvs", "match_noise": True},
+    "rtvs-planar": {"controller": "rtvs", "planar_fraction": PLANAR_FRACTION},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},

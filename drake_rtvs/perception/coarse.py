@@ -181,10 +181,19 @@ def _match_repeated(current: Features, goal: Features, norm: int, ratio: float
 ESSENTIAL_METHOD = cv2.USAC_MAGSAC
 
 
+#: A view counts as planar when a homography explains at least this fraction of the essential
+#: matrix's inliers (``planar_fraction`` of :func:`relative_pose`; the row ``rtvs-planar``).
+PLANAR_FRACTION = 0.7
+
+
 def relative_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
-                  min_inliers: int = 15, threshold_px: float = 1.0) -> CoarsePose | None:
+                  min_inliers: int = 15, threshold_px: float = 1.0,
+                  planar_fraction: float = 0.0) -> CoarsePose | None:
     """The goal's pose relative to the current camera from matched pixels, or None when fewer
-    than ``min_inliers`` matches support an essential matrix."""
+    than ``min_inliers`` matches support an essential matrix. With ``planar_fraction`` > 0, a
+    view where a homography explains at least that fraction of the essential matrix's inliers
+    (a plane's matches, where the essential matrix's translation is ill-determined) takes the
+    homography's pose instead (:func:`planar_pose`)."""
     if len(current_px) < max(min_inliers, 5):
         return None
     K = _matrix(k)
@@ -200,6 +209,10 @@ def relative_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
     inliers = mask.ravel() > 0
     if inliers.sum() < min_inliers:
         return None
+    if planar_fraction > 0:
+        planar = planar_pose(current_px, goal_px, k, threshold_px)
+        if planar is not None and planar.inliers >= planar_fraction * inliers.sum():
+            return planar
     X = points[:3, inliers] / points[3, inliers]
     # recoverPose: p_G = R p_C + t; the goal camera sits at -R^T t in the current frame.
     direction = -R.T @ t.ravel()
@@ -208,6 +221,48 @@ def relative_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
     return CoarsePose(rotation=R.T, direction=direction / np.linalg.norm(direction),
                       unit_depths=X[2], pixels=current_px[inliers], matches=len(current_px),
                       inliers=int(inliers.sum()), displacement_px=displacement)
+
+
+def planar_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
+                threshold_px: float = 1.0, min_inliers: int = 15) -> CoarsePose | None:
+    """The goal's pose from a homography of the matched pixels (the matches of one plane), or
+    None. Of the homography's decompositions that put its inliers in front of both cameras,
+    the one whose plane faces the current camera most squarely is taken (two remain for a
+    plane, and a view of a wall is taken nearly face on); ``unit_depths`` are for a unit
+    baseline, as :func:`relative_pose`'s."""
+    if len(current_px) < max(min_inliers, 4):
+        return None
+    K = _matrix(k)
+    H, mask = cv2.findHomography(current_px, goal_px, ESSENTIAL_METHOD, threshold_px)
+    if H is None:
+        return None
+    inliers = mask.ravel() > 0
+    if inliers.sum() < min_inliers:
+        return None
+    rays = np.c_[current_px[inliers], np.ones(inliers.sum())] @ np.linalg.inv(K).T
+    best = None
+    for R, t, n in zip(*cv2.decomposeHomographyMat(H, K)[1:]):
+        # the plane n . X = 1 in the current camera; X_G = R X + t (t in plane distances)
+        t, n = t.ravel(), n.ravel()
+        with np.errstate(divide="ignore"):
+            depths = 1.0 / (rays @ n)
+        in_goal = (R @ (depths[:, None] * rays).T).T + t
+        if np.mean(depths > 0) < 0.9 or np.mean(in_goal[:, 2] > 0) < 0.9 \
+                or not np.linalg.norm(t) > 1e-9:
+            continue
+        if best is None or abs(n[2]) > abs(best[2][2]):
+            best = (R, t, n, depths)
+    if best is None:
+        return None
+    R, t, _, depths = best
+    direction = -R.T @ t
+    baseline = float(np.linalg.norm(t))
+    displacement = float(np.median(np.linalg.norm(current_px[inliers] - goal_px[inliers],
+                                                  axis=1)))
+    return CoarsePose(rotation=R.T, direction=direction / np.linalg.norm(direction),
+                      unit_depths=depths / baseline, pixels=current_px[inliers],
+                      matches=len(current_px), inliers=int(inliers.sum()),
+                      displacement_px=displacement)
 
 
 def goal_distance(pose: CoarsePose, metric_depth_at) -> float:
@@ -295,12 +350,14 @@ def matched_pixels(image: np.ndarray, detect, goal_features: Features, norm: int
 
 
 def estimate_pose(image: np.ndarray, detect, goal_features: Features, norm: int,
-                  k: Intrinsics, scale: float = 1.0, ratio: float = MATCH_RATIO
-                  ) -> CoarsePose | None:
+                  k: Intrinsics, scale: float = 1.0, ratio: float = MATCH_RATIO,
+                  planar_fraction: float = 0.0) -> CoarsePose | None:
     """The coarse pose of the goal from ``image``: its matches (:func:`matched_pixels`) and the
-    essential matrix solved in full-resolution pixels. Safe to run in a worker thread (OpenCV
-    releases the GIL)."""
-    return relative_pose(*matched_pixels(image, detect, goal_features, norm, scale, ratio), k)
+    essential matrix (or a plane's homography: ``planar_fraction``, :func:`relative_pose`)
+    solved in full-resolution pixels. Safe to run in a worker thread (OpenCV releases the
+    GIL)."""
+    return relative_pose(*matched_pixels(image, detect, goal_features, norm, scale, ratio), k,
+                         planar_fraction=planar_fraction)
 
 
 @dataclass(frozen=True)
@@ -327,6 +384,6 @@ class MatchPool:
         keep = np.sort(first)
         return MatchPool(current[keep], goal[keep], self.images + 1)
 
-    def pose(self, k: Intrinsics) -> CoarsePose | None:
+    def pose(self, k: Intrinsics, planar_fraction: float = 0.0) -> CoarsePose | None:
         """The goal's pose from the pooled matches (:func:`relative_pose`)."""
-        return relative_pose(self.current, self.goal, k)
+        return relative_pose(self.current, self.goal, k, planar_fraction=planar_fraction)
