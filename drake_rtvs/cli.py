@@ -105,7 +105,7 @@ def _cmd_servo(args) -> int:
                            match_ratio=args.match_ratio,
                            goal_blur_sigmas=tuple(args.goal_blur_sigmas),
                            contrast_threshold=args.contrast_threshold,
-                           min_keypoints=args.min_keypoints, match_noise=args.match_noise,
+                           min_keypoints=args.min_keypoints,
                            planar_fraction=args.planar_fraction,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition,
@@ -379,10 +379,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planar-fraction", type=_unit_fraction, default=defaults.planar_fraction,
                    help="sift-*: the coarse pose from a plane's homography where one explains "
                         "at least this fraction of the essential matrix's inliers (0: never)")
-    p.add_argument("--match-noise", action=argparse.BooleanOptionalAction,
-                   default=defaults.match_noise,
-                   help="--flow-input normalised: smooth a noisy image more, its pixel noise "
-                        "estimated from the image, and the goal alike")
     p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
                    help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
                         "flow loss's minimum) or best (the best sample, the thesis)")

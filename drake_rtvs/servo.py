@@ -83,9 +83,6 @@ class ServoOptions:
     #: An image on which the coarse phase's SIFT finds fewer keypoints is detected again at
     #: half and a quarter of the contrast threshold (``LawOptions.min_keypoints``; 0: once).
     min_keypoints: int = 0
-    #: The normalised flow input smoothed more on a noisy image, its noise estimated from the
-    #: image and averaged down, the goal smoothed alike (``LawOptions.match_noise``).
-    match_noise: bool = False
     #: The coarse pose from a plane's homography where one explains at least this fraction of
     #: the essential matrix's inliers (``LawOptions.planar_fraction``; 0: never).
     planar_fraction: float = 0.0
@@ -171,7 +168,7 @@ class ServoOptions:
                           match_ratio=self.match_ratio,
                           goal_blur_sigmas=self.goal_blur_sigmas,
                           contrast_threshold=self.contrast_threshold,
-                          min_keypoints=self.min_keypoints, match_noise=self.match_noise,
+                          min_keypoints=self.min_keypoints,
                           planar_fraction=self.planar_fraction,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition,

@@ -247,6 +247,37 @@ def test_coarse_pose_from_matches():
     assert relative_pose(current[:10], goal[:10], K) is None  # too few matches
 
 
+def test_a_planar_view_takes_the_pose_of_its_homography():
+    from drake_rtvs.perception.coarse import PLANAR_FRACTION, planar_pose, relative_pose
+
+    rng = np.random.default_rng(4)
+    rows, cols = rng.uniform(0, K.height, 200), rng.uniform(0, K.width, 200)
+    x, y = (cols - K.cx) / K.fx, (rows - K.cy) / K.fy
+    Z = 2.5 / (1.0 + 0.2 * x - 0.1 * y)  # a wall seen a little obliquely
+    p_C = np.stack([x * Z, y * Z, Z], axis=1)
+    X_CG = pose_from_xyz_rpy([0.5, -0.2, 0.8], [6, -12, 4])
+    current, goal = project(np.eye(4), p_C, K), project(X_CG, p_C, K)
+    goal = goal + rng.normal(0.0, 0.3, goal.shape)  # keypoints a third of a pixel off
+    pose = planar_pose(current, goal, K)
+    assert pose is not None and pose.inliers > 180
+    direction = X_CG[:3, 3] / np.linalg.norm(X_CG[:3, 3])
+    assert np.degrees(np.arccos(pose.direction @ direction)) < 3.0
+    R = pose.rotation @ X_CG[:3, :3].T
+    assert np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))) < 1.0
+    # unit-baseline depths: the plane's depths over the distance between the cameras
+    np.testing.assert_allclose(np.median(pose.unit_depths),
+                               np.median(Z) / np.linalg.norm(X_CG[:3, 3]), rtol=0.05)
+    planar = relative_pose(current, goal, K, planar_fraction=PLANAR_FRACTION)
+    np.testing.assert_array_equal(planar.direction, pose.direction)
+    # a scene in depth: no homography explains it, the essential matrix's pose stands
+    _, _, _, q_C = _points(rng, 150)
+    current, goal = project(np.eye(4), q_C, K), project(X_CG, q_C, K)
+    general = relative_pose(current, goal, K, threshold_px=0.5, planar_fraction=PLANAR_FRACTION)
+    plain = relative_pose(current, goal, K, threshold_px=0.5)
+    np.testing.assert_array_equal(general.direction, plain.direction)
+    assert planar_pose(current[:3], goal[:3], K) is None  # too few matches
+
+
 def test_line_minimum_vanishes_with_the_flow():
     rng = np.random.default_rng(4)
     rows, cols, Z, _ = _points(rng, 100)

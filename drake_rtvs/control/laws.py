@@ -22,20 +22,13 @@ import numpy as np
 
 from drake_rtvs.control.dcem import DcemController, DcemOptions, clamp_velocity
 from drake_rtvs.perception import coarse
-from drake_rtvs.perception.flow import (
-    FLOW_INPUTS,
-    SMOOTHING_SIGMA,
-    grey,
-    make_flow,
-    normalised_grey,
-)
+from drake_rtvs.perception.flow import FLOW_INPUTS, make_flow, normalised_grey
 from drake_rtvs.perception.flow_depth import (
     DEPTH_MODES,
     AccumulatedInverseDepth,
     inverse_depth_from_image,
     normalise,
 )
-from drake_rtvs.perception.image_noise import noise_sigma, smoothing_for
 from drake_rtvs.perception.interaction import (
     Intrinsics,
     interaction_matrix,
@@ -153,15 +146,14 @@ class LawOptions:
     #: the law this step. What the camera's motion explains agrees from step to step; an
     #: occluder's flow, a guess, jumps (0: every point, the thesis).
     consistency_factor: float = 0.0
-    #: The normalised flow input's smoothing raised to average each image's estimated pixel
-    #: noise down (:func:`~drake_rtvs.perception.image_noise.smoothing_for`), the goal's
-    #: raised with it; a clean image keeps :data:`~drake_rtvs.perception.flow.SMOOTHING_SIGMA`
-    #: (False: that smoothing always).
-    match_noise: bool = False
     #: The coarse pose from a plane's homography where one explains at least this fraction of
     #: the essential matrix's inliers (:func:`~drake_rtvs.perception.coarse.relative_pose`;
     #: 0: the essential matrix always).
     planar_fraction: float = 0.0
+
+
+def _as_is(image: np.ndarray) -> np.ndarray:
+    return image
 
 
 class DepthPipeline:
@@ -315,8 +307,8 @@ class FlowLaw:
             raise ValueError(f"outlier_factor {o.outlier_factor} must be >= 0")
         if o.consistency_factor < 0:
             raise ValueError(f"consistency_factor {o.consistency_factor} must be >= 0")
-        self._goal_flow_images: dict[float, np.ndarray] = {}  # by smoothing
-        self._goal_flow_image = self._goal_flow_at(SMOOTHING_SIGMA)
+        self._flow_image = normalised_grey if o.flow_input == "normalised" else _as_is
+        self._goal_flow_image = self._flow_image(goal_image)
         self.rows, self.cols = pixel_grid(intrinsics, o.stride)
         self.phase = "fine"
         self._lost = False  # the coarse phase found no pose this step
@@ -384,27 +376,6 @@ class FlowLaw:
             self._pool = ThreadPoolExecutor(2, thread_name_prefix="rtvs-front-end")
         return self._pool
 
-    def _smoothing_of(self, image) -> float:
-        """The normalised flow input's smoothing (px) for ``image`` (its noise matched, with
-        :attr:`LawOptions.match_noise`)."""
-        if not self.options.match_noise or self.options.flow_input != "normalised":
-            return SMOOTHING_SIGMA
-        return smoothing_for(noise_sigma(grey(image)), SMOOTHING_SIGMA)
-
-    def _flow_image(self, image, smoothing: float | None = None) -> np.ndarray:
-        """``image`` as the flows see it (:attr:`LawOptions.flow_input`), at ``smoothing``
-        (None: its own, :meth:`_smoothing_of`)."""
-        if self.options.flow_input != "normalised":
-            return image
-        return normalised_grey(image, self._smoothing_of(image) if smoothing is None
-                               else smoothing)
-
-    def _goal_flow_at(self, smoothing: float) -> np.ndarray:
-        """The goal as the flows see it at ``smoothing`` (each computed once)."""
-        if smoothing not in self._goal_flow_images:
-            self._goal_flow_images[smoothing] = self._flow_image(self.goal, smoothing)
-        return self._goal_flow_images[smoothing]
-
     def _goal_flow_first(self, flow_image):
         """(The flow to the goal as a job, or None: computed in :meth:`prepare`; the seconds it
         took here.) In the dense phase, it is computed in a worker beside the loop's depth flow
@@ -444,11 +415,9 @@ class FlowLaw:
         self._steps += 1
         start = time.perf_counter()
         pipeline = self._depth_pipeline
-        smoothing = self._smoothing_of(image)
-        self._goal_flow_image = self._goal_flow_at(smoothing)
         # (in the coarse phase the worker prepares the image its depth flow compares)
         flow_image = None if pipeline is not None and self.phase == "coarse" \
-            else self._flow_image(image, smoothing)
+            else self._flow_image(image)
         if self.asynchronous and self.phase == "fine":
             self._fine_recheck()
         goal_flow, t_goal = self._goal_flow_first(flow_image)
@@ -464,7 +433,7 @@ class FlowLaw:
                 return self.record_step(v), info
             lost = self._lost
             if flow_image is None:  # handed over: the dense flow compares this image's
-                flow_image = self._flow_image(image, smoothing)
+                flow_image = self._flow_image(image)
                 pipeline.request(image, flow_image, self.last_step)
         rho = depth_of()
         L_grid, target_grid, t_flow = self.prepare(flow_image, rho, goal_flow)

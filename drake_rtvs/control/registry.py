@@ -43,6 +43,8 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: the default; ``rtvs-adaptive-contrast`` (an addition, not yet the default): an image on
 #: which the coarse phase's SIFT finds fewer than 400 of its 1000 keypoints detected again at
 #: half and a quarter of the contrast threshold (plain, low-contrast views);
+#: ``rtvs-planar`` (an addition): the coarse pose from a plane's homography where one explains
+#: most of the essential matrix's inliers (a wall seen alone);
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -66,7 +68,6 @@ VARIANTS.update({
                           "contrast_threshold": CONTRAST_THRESHOLD},
     "rtvs-blurred-goal": {"controller": "rtvs"},
     "rtvs-adaptive-contrast": {"controller": "rtvs", "min_keypoints": 400},
-    "rtvs-noise-matched": {"controller": "rtvs", "match_noise": True},
     "rtvs-planar": {"controller": "rtvs", "planar_fraction": PLANAR_FRACTION},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
