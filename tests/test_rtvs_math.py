@@ -276,6 +276,10 @@ def test_a_planar_view_takes_the_pose_of_its_homography():
     plain = relative_pose(current, goal, K, threshold_px=0.5)
     np.testing.assert_array_equal(general.direction, plain.direction)
     assert planar_pose(current[:3], goal[:3], K) is None  # too few matches
+    from drake_rtvs import ServoOptions
+
+    with pytest.raises(ValueError, match="planar_fraction"):
+        ServoOptions(planar_fraction=1.5)
 
 
 def test_line_minimum_vanishes_with_the_flow():
