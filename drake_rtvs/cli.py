@@ -106,7 +106,7 @@ def _cmd_servo(args) -> int:
                            goal_blur_sigmas=tuple(args.goal_blur_sigmas),
                            contrast_threshold=args.contrast_threshold,
                            min_keypoints=args.min_keypoints,
-                           planar_fraction=args.planar_fraction, flow_filter=args.flow_filter,
+                           planar_fraction=args.planar_fraction,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition,
                            dcem_iterations=args.dcem_iterations, dt=args.dt,
@@ -195,13 +195,6 @@ def _unit_fraction(text: str) -> float:
     value = float(text)
     if not 0.0 <= value <= 1.0:
         raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
-    return value
-
-
-def _filter_weight(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text}")
     return value
 
 
@@ -386,9 +379,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planar-fraction", type=_unit_fraction, default=defaults.planar_fraction,
                    help="sift-*: the coarse pose from a plane's homography where one explains "
                         "at least this fraction of the essential matrix's inliers (0: never)")
-    p.add_argument("--flow-filter", type=_filter_weight, default=defaults.flow_filter,
-                   help="the dense phase's flow to the goal blended with its prediction from "
-                        "the last step, this weight on the prediction (0: the measurement alone)")
     p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
                    help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
                         "flow loss's minimum) or best (the best sample, the thesis)")

@@ -86,9 +86,6 @@ class ServoOptions:
     #: The coarse pose from a plane's homography where one explains at least this fraction of
     #: the essential matrix's inliers (``LawOptions.planar_fraction``; 0: never).
     planar_fraction: float = 0.0
-    #: The dense phase's flow to the goal blended with its prediction from the last step, this
-    #: weight on the prediction (``LawOptions.flow_filter``; 0: the measurement alone).
-    flow_filter: float = 0.0
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
@@ -139,9 +136,8 @@ class ServoOptions:
                              f"{self.goal_blur_sigmas} and {self.contrast_threshold}")
         if self.min_keypoints < 0:
             raise ValueError(f"min_keypoints must be >= 0, got {self.min_keypoints}")
-        if not 0.0 <= self.planar_fraction <= 1.0 or not 0.0 <= self.flow_filter < 1.0:
-            raise ValueError(f"planar_fraction must be in [0, 1] and flow_filter in [0, 1), got "
-                             f"{self.planar_fraction} and {self.flow_filter}")
+        if not 0.0 <= self.planar_fraction <= 1.0:
+            raise ValueError(f"planar_fraction must be in [0, 1], got {self.planar_fraction}")
         if len(self.hand_eye_error) != 2 or min(self.hand_eye_error) < 0:
             raise ValueError(f"hand_eye_error must be (metres, degrees) >= 0, got "
                              f"{self.hand_eye_error}")
@@ -173,7 +169,7 @@ class ServoOptions:
                           goal_blur_sigmas=self.goal_blur_sigmas,
                           contrast_threshold=self.contrast_threshold,
                           min_keypoints=self.min_keypoints,
-                          planar_fraction=self.planar_fraction, flow_filter=self.flow_filter,
+                          planar_fraction=self.planar_fraction,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition,
                                            iterations=self.dcem_iterations))

@@ -288,31 +288,3 @@ def test_a_view_with_few_keypoints_is_detected_again_at_lower_contrast(goal_imag
     assert few < 400 and more > 1.5 * few
     with pytest.raises(ValueError, match="min_keypoints"):
         make_detector("sift", 1000, 0.02, min_keypoints=-1)
-
-
-def test_the_filtered_flow_reads_less_noise_at_the_goal():
-    from drake_rtvs import load_scene, render_at
-    from drake_rtvs.control.laws import LawOptions
-    from drake_rtvs.control.registry import make_law
-    from drake_rtvs.scenes.scene_builder import intrinsics
-    from drake_rtvs.servo import ServoOptions
-
-    scene = load_scene("lounge")
-    goal, depth = render_at(scene, scene.X_WC_goal)[:2]
-    goal = _dimmed(goal[..., :3], 1.0, 0.3)  # a faint view, where the noise tells
-    k, scale = intrinsics(scene), ServoOptions().step_scale
-    rng = np.random.default_rng(0)
-    images = [np.clip(goal + rng.normal(0, 12.75, goal.shape), 0, 255).astype(np.uint8)
-              for _ in range(12)]
-
-    def motions(weight):
-        law = make_law("rtvs", k, goal, scale, LawOptions(
-            front_end="flow", depth="true", flow_input="normalised", consistency_factor=3.0,
-            flow_filter=weight))
-        return [law(image, depth)[1]["motion_px"] for image in images]
-
-    plain, filtered = motions(0.0), motions(0.5)
-    assert plain[0] == filtered[0]  # (nothing to filter with on the first step)
-    assert np.median(filtered[4:]) < 0.8 * np.median(plain[4:])
-    with pytest.raises(ValueError, match="flow_filter"):
-        ServoOptions(flow_filter=1.0)

@@ -150,11 +150,6 @@ class LawOptions:
     #: the essential matrix's inliers (:func:`~drake_rtvs.perception.coarse.relative_pose`;
     #: 0: the essential matrix always).
     planar_fraction: float = 0.0
-    #: The dense phase's flow to the goal filtered from step to step: each step's measured flow
-    #: blended with its prediction from the last step (the filtered flow less the commanded
-    #: step's image motion, ``L v``), this weight on the prediction. Pixel noise, new in every
-    #: image, averages out where the camera's motion is predicted (0: the measurement alone).
-    flow_filter: float = 0.0
 
 
 def _as_is(image: np.ndarray) -> np.ndarray:
@@ -442,13 +437,11 @@ class FlowLaw:
                 pipeline.request(image, flow_image, self.last_step)
         rho = depth_of()
         L_grid, target_grid, t_flow = self.prepare(flow_image, rho, goal_flow)
-        o, prediction = self.options, self._flow_prediction
-        rows = None
-        if o.consistency_factor > 0 and prediction is not None:
-            rows = np.repeat(consistent_points(target_grid, prediction, o.consistency_factor), 2)
-        if o.flow_filter > 0 and prediction is not None:
-            target_grid = (1.0 - o.flow_filter) * target_grid + o.flow_filter * prediction
-        L, target = (L_grid, target_grid) if rows is None else (L_grid[rows], target_grid[rows])
+        L, target = L_grid, target_grid
+        if self.options.consistency_factor > 0 and self._flow_prediction is not None:
+            rows = np.repeat(consistent_points(target_grid, self._flow_prediction,
+                                               self.options.consistency_factor), 2)
+            L, target = L[rows], target[rows]
         if self.options.outlier_factor > 0:
             L, target = explained_points(L, target, self.options.outlier_factor)
         t_flow += depth_of.seconds + t_goal
@@ -463,7 +456,7 @@ class FlowLaw:
         start = time.perf_counter()
         v, loss = self.fine_step(L, target)
         v = self.record_step(v)
-        if (o.consistency_factor > 0 or o.flow_filter > 0) and self.phase == "fine":
+        if self.options.consistency_factor > 0 and self.phase == "fine":
             self._flow_prediction = target_grid - L_grid @ v
         return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start,
                    "loss": loss, "motion_px": motion, "lost": lost}

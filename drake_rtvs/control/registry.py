@@ -44,9 +44,7 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: which the coarse phase's SIFT finds fewer than 400 of its 1000 keypoints detected again at
 #: half and a quarter of the contrast threshold (plain, low-contrast views);
 #: ``rtvs-planar`` (an addition): the coarse pose from a plane's homography where one explains
-#: most of the essential matrix's inliers (a wall seen alone); ``rtvs-flow-filter`` (an
-#: addition): the dense phase's flow to the goal blended half and half with its prediction
-#: from the last step (pixel noise averaged over steps);
+#: most of the essential matrix's inliers (a wall seen alone);
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -71,7 +69,6 @@ VARIANTS.update({
     "rtvs-blurred-goal": {"controller": "rtvs"},
     "rtvs-adaptive-contrast": {"controller": "rtvs", "min_keypoints": 400},
     "rtvs-planar": {"controller": "rtvs", "planar_fraction": PLANAR_FRACTION},
-    "rtvs-flow-filter": {"controller": "rtvs", "flow_filter": 0.5},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},
