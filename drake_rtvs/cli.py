@@ -192,9 +192,9 @@ def add_perturbation_arguments(p) -> None:
 
 
 def _unit_fraction(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
+    value = nonnegative_float(text)
+    if value > 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be in [0, 1]")
     return value
 
 

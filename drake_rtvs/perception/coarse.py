@@ -215,12 +215,21 @@ def relative_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
             return planar
     X = points[:3, inliers] / points[3, inliers]
     # recoverPose: p_G = R p_C + t; the goal camera sits at -R^T t in the current frame.
-    direction = -R.T @ t.ravel()
+    return _coarse_pose(R, t.ravel(), X[2], current_px, goal_px, inliers)
+
+
+def _coarse_pose(R: np.ndarray, t: np.ndarray, unit_depths: np.ndarray,
+                 current_px: np.ndarray, goal_px: np.ndarray,
+                 inliers: np.ndarray) -> CoarsePose:
+    """The pose of the goal camera for X_G = R X_C + t, its ``inliers`` (mask) with their
+    unit-baseline depths."""
+    direction = -R.T @ t
     displacement = float(np.median(np.linalg.norm(current_px[inliers] - goal_px[inliers],
                                                   axis=1)))
     return CoarsePose(rotation=R.T, direction=direction / np.linalg.norm(direction),
-                      unit_depths=X[2], pixels=current_px[inliers], matches=len(current_px),
-                      inliers=int(inliers.sum()), displacement_px=displacement)
+                      unit_depths=unit_depths, pixels=current_px[inliers],
+                      matches=len(current_px), inliers=int(inliers.sum()),
+                      displacement_px=displacement)
 
 
 def planar_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
@@ -255,14 +264,7 @@ def planar_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
     if best is None:
         return None
     R, t, _, depths = best
-    direction = -R.T @ t
-    baseline = float(np.linalg.norm(t))
-    displacement = float(np.median(np.linalg.norm(current_px[inliers] - goal_px[inliers],
-                                                  axis=1)))
-    return CoarsePose(rotation=R.T, direction=direction / np.linalg.norm(direction),
-                      unit_depths=depths / baseline, pixels=current_px[inliers],
-                      matches=len(current_px), inliers=int(inliers.sum()),
-                      displacement_px=displacement)
+    return _coarse_pose(R, t, depths / float(np.linalg.norm(t)), current_px, goal_px, inliers)
 
 
 def goal_distance(pose: CoarsePose, metric_depth_at) -> float:
