@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import gc
 import os
 
 from pydrake.geometry import Meshcat, MeshcatParams
@@ -12,6 +14,25 @@ from drake_base.atomic_io import save_text
 def make_meshcat() -> Meshcat:
     """A Meshcat on localhost with a free port (never a fixed, possibly busy one)."""
     return Meshcat(MeshcatParams(host="localhost", port=0))
+
+
+def freed_on_this_thread(function):
+    """Wraps a function that builds a Meshcat (and a Diagram around it) so that, once it
+    returns, both are freed on the calling thread.
+
+    Drake aborts when a Meshcat is destroyed on a thread other than the one that made it. A
+    Diagram holding a Meshcat lives in a reference cycle (its systems point back at it), so
+    without this the cyclic collector frees it later, on whichever thread happens to trigger a
+    collection: in a Jupyter kernel or a worker pool, often another one."""
+
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        try:
+            return function(*args, **kwargs)
+        finally:
+            gc.collect()
+
+    return wrapper
 
 
 def write_static_html(meshcat: Meshcat, path: str | os.PathLike) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from drake_base.meshcat_replay import freed_on_this_thread
 from drake_base.robots import get_robot
 from drake_pickplace.cells import Cell
 from drake_pickplace.ik.grasps import tcp_pose
@@ -51,6 +52,7 @@ def write_cell_plan_html(cell: Cell, plan, path, frame_rate: float = 30.0) -> No
         _write(cell, robot, plan, path, frame_rate, packages)
 
 
+@freed_on_this_thread
 def _write(cell: Cell, robot, plan, path, frame_rate: float, packages) -> None:
     from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Rgba, Role
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph

@@ -9,6 +9,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_base.meshcat_replay import (
     frame_points,
+    freed_on_this_thread,
     make_meshcat,
     record_frames,
     resample,
@@ -26,6 +27,7 @@ def write_plan_html(robot: Robot, plan, path, frame_rate: float = 30.0) -> None:
         _write_plan_html(robot, plan, path, frame_rate, packages)
 
 
+@freed_on_this_thread
 def _write_plan_html(robot: Robot, plan, path, frame_rate: float, packages) -> None:
     meshcat = make_meshcat()
     builder = DiagramBuilder()

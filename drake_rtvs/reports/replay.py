@@ -9,7 +9,12 @@ from pydrake.geometry import MeshcatAnimation, MeshcatVisualizer, Rgba
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_base.meshcat_replay import frame_points, make_meshcat, write_static_html
+from drake_base.meshcat_replay import (
+    frame_points,
+    freed_on_this_thread,
+    make_meshcat,
+    write_static_html,
+)
 from drake_base.viewer_assets import viewer_models
 from drake_rtvs.scenes.scene import Scene, scene_bounds
 from drake_rtvs.scenes.scene_builder import add_scene
@@ -62,6 +67,7 @@ def over_the_shoulder(X_WC: np.ndarray, X_WC_goal: np.ndarray, bounds=None, back
     return eye, centre + ahead * view
 
 
+@freed_on_this_thread
 def _write_run_html(scene, X_WC, path, dt, frame_rate, q, viewer) -> None:
     meshcat = make_meshcat()
     builder = DiagramBuilder()
