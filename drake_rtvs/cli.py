@@ -107,6 +107,7 @@ def _cmd_servo(args) -> int:
                            contrast_threshold=args.contrast_threshold,
                            min_keypoints=args.min_keypoints,
                            planar_fraction=args.planar_fraction,
+                           carried_support=args.carried_support,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition,
                            dcem_iterations=args.dcem_iterations, dt=args.dt,
@@ -379,6 +380,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planar-fraction", type=_unit_fraction, default=defaults.planar_fraction,
                    help="sift-*: the coarse pose from a plane's homography where one explains "
                         "at least this fraction of the essential matrix's inliers (0: never)")
+    p.add_argument("--carried-support", type=_unit_fraction, default=defaults.carried_support,
+                   help="sift-async: a new coarse pose that disagrees with the carried one is "
+                        "dropped where the carried pose explains at least this fraction of the "
+                        "matches the new one explains (its geometry kept, its scale measured "
+                        "again; 0: every new pose taken)")
     p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
                    help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
                         "flow loss's minimum) or best (the best sample, the thesis)")

@@ -86,6 +86,10 @@ class ServoOptions:
     #: The coarse pose from a plane's homography where one explains at least this fraction of
     #: the essential matrix's inliers (``LawOptions.planar_fraction``; 0: never).
     planar_fraction: float = 0.0
+    #: A new coarse estimate that disagrees with the carried one, where the carried pose
+    #: explains at least this fraction of the matches the new one explains, keeps the carried
+    #: pose's geometry (``LawOptions.carried_support``; 0: never).
+    carried_support: float = 0.0
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
@@ -138,6 +142,8 @@ class ServoOptions:
             raise ValueError(f"min_keypoints must be >= 0, got {self.min_keypoints}")
         if not 0.0 <= self.planar_fraction <= 1.0:
             raise ValueError(f"planar_fraction must be in [0, 1], got {self.planar_fraction}")
+        if not 0.0 <= self.carried_support <= 1.0:
+            raise ValueError(f"carried_support must be in [0, 1], got {self.carried_support}")
         if len(self.hand_eye_error) != 2 or min(self.hand_eye_error) < 0:
             raise ValueError(f"hand_eye_error must be (metres, degrees) >= 0, got "
                              f"{self.hand_eye_error}")
@@ -170,6 +176,7 @@ class ServoOptions:
                           contrast_threshold=self.contrast_threshold,
                           min_keypoints=self.min_keypoints,
                           planar_fraction=self.planar_fraction,
+                          carried_support=self.carried_support,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition,
                                            iterations=self.dcem_iterations))

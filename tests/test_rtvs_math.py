@@ -282,6 +282,91 @@ def test_a_planar_view_takes_the_pose_of_its_homography():
         ServoOptions(planar_fraction=1.5)
 
 
+def _twins(rng):
+    """Matches of a wall seen from two cameras, and both of their homography's poses that put
+    the wall in front of both cameras: the true one first, then its twin."""
+    import cv2
+
+    from drake_rtvs.perception.coarse import pose_on_matches
+
+    rows, cols = rng.uniform(0, K.height, 200), rng.uniform(0, K.width, 200)
+    x, y = (cols - K.cx) / K.fx, (rows - K.cy) / K.fy
+    Z = 2.5 / (1.0 + 0.2 * x - 0.1 * y)
+    p_C = np.stack([x * Z, y * Z, Z], axis=1)
+    X_CG = pose_from_xyz_rpy([0.5, -0.2, 0.8], [6, -12, 4])
+    current, goal = project(np.eye(4), p_C, K), project(X_CG, p_C, K)
+    Kmat = np.array([[K.fx, 0, K.cx], [0, K.fy, K.cy], [0, 0, 1.0]])
+    H, _ = cv2.findHomography(current, goal, 0)
+    poses = []
+    for R, t in zip(*cv2.decomposeHomographyMat(H, Kmat)[1:3]):
+        direction = -R.T @ t.ravel()
+        direction = direction / np.linalg.norm(direction)
+        if pose_on_matches(R.T, direction, current, goal, K) is not None:  # (in front)
+            poses.append((R.T, direction))
+    assert len(poses) == 2
+    truth = X_CG[:3, 3] / np.linalg.norm(X_CG[:3, 3])
+    poses.sort(key=lambda pose: -pose[1] @ truth)
+    return current, goal, X_CG, poses
+
+
+def test_a_pose_is_scored_on_matches_it_was_not_solved_from():
+    from drake_rtvs.perception.coarse import goal_distance, pose_on_matches, sampson_px
+
+    rng = np.random.default_rng(5)
+    _, _, Z, p_C = _points(rng, 150)
+    X_CG = pose_from_xyz_rpy([0.6, -0.3, 0.9], [8, -15, 5])
+    current, goal = project(np.eye(4), p_C, K), project(X_CG, p_C, K)
+    distance = np.linalg.norm(X_CG[:3, 3])
+    direction = X_CG[:3, 3] / distance
+    assert np.max(sampson_px(X_CG[:3, :3], direction, current, goal, K)) < 1e-6
+    pose = pose_on_matches(X_CG[:3, :3], direction, current, goal, K)
+    in_front = int(np.sum((p_C - X_CG[:3, 3]) @ X_CG[:3, :3][:, 2] > 0))  # of the goal camera
+    assert 140 < in_front == pose.inliers and len(pose.matched[0]) == 150
+    depth = dict(zip(map(tuple, np.round(current, 6)), Z))
+    d = goal_distance(pose, lambda px: np.array([depth[tuple(p)] for p in np.round(px, 6)]))
+    assert d == pytest.approx(distance, rel=1e-6)  # the scale, measured on these matches
+    # a direction 20 degrees off explains few of a scene in depth
+    off = se3_exp(np.r_[0, 0, 0, 0, np.radians(20), 0])[:3, :3] @ direction
+    wrong = pose_on_matches(X_CG[:3, :3], off, current, goal, K)
+    assert wrong is None or wrong.inliers < 30
+    assert pose_on_matches(X_CG[:3, :3], np.zeros(3), current, goal, K) is None
+    # a plane: the homography's twin explains every match as well as the truth does
+    current, goal, _, ((R_true, d_true), (R_twin, d_twin)) = _twins(rng)
+    assert np.degrees(np.arccos(d_true @ d_twin)) > 10
+    true_pose = pose_on_matches(R_true, d_true, current, goal, K)
+    twin_pose = pose_on_matches(R_twin, d_twin, current, goal, K)
+    assert true_pose.inliers == twin_pose.inliers == 200
+
+
+def test_a_twin_pose_does_not_outvote_the_carried_one_it_explains_no_better():
+    """``carried_support``: a new coarse pose (the plane's twin solution) that disagrees with the
+    carried estimate, on matches the carried pose explains as well, leaves the carried pose's
+    rotation and direction; without it the twin is taken."""
+    from drake_rtvs.control.laws import LawOptions, _PendingEstimate
+    from drake_rtvs.control.registry import make_law
+    from drake_rtvs.perception.coarse import CARRIED_SUPPORT, CoarseEstimate, pose_on_matches
+
+    rng = np.random.default_rng(6)
+    current, goal, X_CG, ((R_true, d_true), (R_twin, d_twin)) = _twins(rng)
+    twin = pose_on_matches(R_twin, d_twin, current, goal, K)
+    image = rng.integers(0, 256, (K.height, K.width, 3), dtype=np.uint8)
+    results = {}
+    for support in (0.0, CARRIED_SUPPORT):
+        law = make_law("rtvs", K, image, np.full(6, 0.01),
+                       LawOptions(carried_support=support))
+        law._estimate = CoarseEstimate(X_CG, 2.5)
+        pending = _PendingEstimate(None, 0, np.full(len(law.rows), 1 / 2.5), [], image)
+        results[support] = law._checked_estimate(twin, pending).T_CG
+    for support, expected in ((0.0, R_twin), (CARRIED_SUPPORT, R_true)):
+        np.testing.assert_allclose(results[support][:3, :3], expected, atol=1e-6)
+    kept = results[CARRIED_SUPPORT][:3, 3]
+    np.testing.assert_allclose(kept / np.linalg.norm(kept), d_true, atol=1e-6)
+    from drake_rtvs import ServoOptions
+
+    with pytest.raises(ValueError, match="carried_support"):
+        ServoOptions(carried_support=-0.1)
+
+
 def test_line_minimum_vanishes_with_the_flow():
     rng = np.random.default_rng(4)
     rows, cols, Z, _ = _points(rng, 100)

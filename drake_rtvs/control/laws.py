@@ -35,6 +35,7 @@ from drake_rtvs.perception.interaction import (
     pixel_grid,
     sample_flow,
 )
+from drake_rtvs.se3 import se3_exp
 
 #: Front ends of the flow laws: dense flow alone (the thesis), or a coarse pose-based phase on
 #: sparse matches (SIFT or ORB) that hands over to the dense-flow law near the goal. ``*-coarse``
@@ -110,6 +111,15 @@ class LawOptions:
     #: solution of the essential matrix, say, never steers the camera (0: every estimate is
     #: taken).
     coarse_consistency: float = 0.25
+    #: ``*-async``: a new coarse estimate that disagrees with the carried one (as
+    #: ``coarse_consistency`` tells) is first tested on its own matches: where the carried
+    #: pose explains at least this fraction of the matches the new pose explains (Sampson
+    #: distance, :func:`~drake_rtvs.perception.coarse.pose_on_matches`), the matches are no
+    #: evidence against it, and the carried pose's rotation and direction are kept, measured
+    #: again on them (a scale from this image's depth): a twin solution of the essential
+    #: matrix (a plane's) no longer outvotes the pose first seen best (0: the new estimate as
+    #: it is).
+    carried_support: float = 0.0
     #: ``*-async``: entering the coarse phase without a pose, the camera holds still for up to
     #: this many images (the entry image first), their full-resolution matches pooled in the
     #: worker (:class:`~drake_rtvs.perception.coarse.MatchPool`), before it hands over to the
@@ -558,6 +568,29 @@ class FlowLaw:
         else:
             self._candidate = estimate
 
+    def _checked_estimate(self, pose: coarse.CoarsePose | None, pending: _PendingEstimate
+                          ) -> coarse.CoarseEstimate | None:
+        """The estimate of ``pose`` (from ``pending``'s image, carried to this one); where it
+        disagrees with the carried estimate and the carried pose explains its matches as well
+        (``LawOptions.carried_support``), the carried pose's geometry measured on them."""
+        estimate = self._coarse_estimate(pose, pending.inverse_depth, pending.moves)
+        fraction, carried = self.options.carried_support, self._estimate
+        if fraction <= 0 or estimate is None or carried is None or pose.matched is None \
+                or self._agrees(carried, estimate):
+            return estimate
+        T = carried.T_CG  # carried back to pose's image: T_img = exp(m_1) ... exp(m_n) T_now
+        for move in reversed(pending.moves):
+            T = se3_exp(np.asarray(move, float)) @ T
+        if not np.linalg.norm(T[:3, 3]) > 1e-9:
+            return estimate
+        k = self.intrinsics
+        new = coarse.pose_on_matches(pose.rotation, pose.direction, *pose.matched, k)
+        kept = coarse.pose_on_matches(T[:3, :3], T[:3, 3] / np.linalg.norm(T[:3, 3]),
+                                      *pose.matched, k)
+        if kept is not None and (new is None or kept.inliers >= fraction * new.inliers):
+            return self._coarse_estimate(kept, pending.inverse_depth, pending.moves)
+        return estimate
+
     def _agrees(self, carried: coarse.CoarseEstimate, new: coarse.CoarseEstimate) -> bool:
         o, k = self.options, self.intrinsics
         if o.coarse_consistency <= 0:
@@ -580,7 +613,7 @@ class FlowLaw:
         if pending is not None:
             arrived, pose = self._arrived(wait=self._estimate is None and self._held is None)
             if arrived:
-                self._accept(self._coarse_estimate(pose, pending.inverse_depth, pending.moves))
+                self._accept(self._checked_estimate(pose, pending))
         if self._estimate is None and self._pending is None and self._held is None:
             self._held = coarse.MatchPool.empty()  # entering: the hold starts at this image
         if self._held is not None and self._estimate is None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from drake_rtvs.perception.coarse import CONTRAST_THRESHOLD, PLANAR_FRACTION
+from drake_rtvs.perception.coarse import CARRIED_SUPPORT, CONTRAST_THRESHOLD, PLANAR_FRACTION
 
 #: The controllers; ``rtvs`` is the method, the others the thesis's baselines (Table 3.2).
 CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
@@ -44,7 +44,9 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: which the coarse phase's SIFT finds fewer than 400 of its 1000 keypoints detected again at
 #: half and a quarter of the contrast threshold (plain, low-contrast views);
 #: ``rtvs-planar`` (an addition): the coarse pose from a plane's homography where one explains
-#: most of the essential matrix's inliers (a wall seen alone);
+#: most of the essential matrix's inliers (a wall seen alone); ``rtvs-carried-pose`` (an
+#: addition): a new coarse pose that disagrees with the carried one kept out where the carried
+#: pose explains 80% as many of its matches (a plane's twin solution of the essential matrix);
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -69,6 +71,7 @@ VARIANTS.update({
     "rtvs-blurred-goal": {"controller": "rtvs"},
     "rtvs-adaptive-contrast": {"controller": "rtvs", "min_keypoints": 400},
     "rtvs-planar": {"controller": "rtvs", "planar_fraction": PLANAR_FRACTION},
+    "rtvs-carried-pose": {"controller": "rtvs", "carried_support": CARRIED_SUPPORT},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},

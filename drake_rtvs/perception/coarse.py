@@ -44,7 +44,8 @@ class CoarsePose:
     """Goal relative to the current camera: ``rotation`` R_CG, ``direction`` the unit vector to
     the goal camera's position (current camera frame), ``unit_depths`` (M,) the inliers' depths
     in the current camera for a unit baseline, ``pixels`` (M, 2) their pixels in the current
-    image, ``displacement_px`` the inliers' median image motion to the goal."""
+    image, ``displacement_px`` the inliers' median image motion to the goal; ``matched`` every
+    match it was solved from, (current, goal) pixels (N, 2) each."""
 
     rotation: np.ndarray
     direction: np.ndarray
@@ -53,6 +54,7 @@ class CoarsePose:
     matches: int
     inliers: int
     displacement_px: float
+    matched: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def _matrix(k: Intrinsics) -> np.ndarray:
@@ -184,6 +186,9 @@ ESSENTIAL_METHOD = cv2.USAC_MAGSAC
 #: A view counts as planar when a homography explains at least this fraction of the essential
 #: matrix's inliers (``planar_fraction`` of :func:`relative_pose`; the row ``rtvs-planar``).
 PLANAR_FRACTION = 0.7
+#: A carried pose that explains this fraction of the matches a new, disagreeing pose explains
+#: is kept (``LawOptions.carried_support``; the row ``rtvs-carried-pose``).
+CARRIED_SUPPORT = 0.8
 
 
 def relative_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
@@ -229,7 +234,50 @@ def _coarse_pose(R: np.ndarray, t: np.ndarray, unit_depths: np.ndarray,
     return CoarsePose(rotation=R.T, direction=direction / np.linalg.norm(direction),
                       unit_depths=unit_depths, pixels=current_px[inliers],
                       matches=len(current_px), inliers=int(inliers.sum()),
-                      displacement_px=displacement)
+                      displacement_px=displacement, matched=(current_px, goal_px))
+
+
+def sampson_px(rotation: np.ndarray, direction: np.ndarray, current_px: np.ndarray,
+               goal_px: np.ndarray, k: Intrinsics) -> np.ndarray:
+    """Each match's Sampson distance (px, (N,)) from the epipolar geometry of a goal pose:
+    ``rotation`` R_CG and the unit ``direction`` to the goal camera (current camera frame), as
+    :class:`CoarsePose`'s. Scale-free: only the direction of the translation counts."""
+    R = np.asarray(rotation, float).T  # X_G = R X_C + t
+    t = -R @ np.asarray(direction, float)
+    E = np.cross(np.eye(3), t / max(np.linalg.norm(t), 1e-12)) @ R  # [t]x R
+    Kinv = np.linalg.inv(_matrix(k))
+    x_c = np.c_[current_px, np.ones(len(current_px))] @ Kinv.T
+    x_g = np.c_[goal_px, np.ones(len(goal_px))] @ Kinv.T
+    Ex, Etx = x_c @ E.T, x_g @ E
+    residual = np.einsum("ij,ij->i", x_g, Ex)
+    norm = Ex[:, 0] ** 2 + Ex[:, 1] ** 2 + Etx[:, 0] ** 2 + Etx[:, 1] ** 2
+    return 0.5 * (k.fx + k.fy) * np.abs(residual) / np.sqrt(np.maximum(norm, 1e-24))
+
+
+def pose_on_matches(rotation: np.ndarray, direction: np.ndarray, current_px: np.ndarray,
+                    goal_px: np.ndarray, k: Intrinsics, threshold_px: float = 1.0,
+                    min_inliers: int = 15) -> CoarsePose | None:
+    """A given goal pose's geometry (``rotation`` R_CG, unit ``direction``) measured on matches
+    it was not solved from: its inliers (Sampson distance within ``threshold_px``, in front of
+    both cameras) triangulated with a unit baseline, as :func:`relative_pose`'s; None below
+    ``min_inliers``. Two poses scored this way on the same matches compare their support."""
+    current_px = np.asarray(current_px, float).reshape(-1, 2)
+    goal_px = np.asarray(goal_px, float).reshape(-1, 2)
+    if len(current_px) < min_inliers or not np.linalg.norm(direction) > 1e-9:
+        return None
+    R = np.asarray(rotation, float).T
+    t = -R @ (np.asarray(direction, float) / np.linalg.norm(direction))
+    K = _matrix(k)
+    X = cv2.triangulatePoints(K @ np.c_[np.eye(3), np.zeros(3)], K @ np.c_[R, t],
+                              current_px.T, goal_px.T)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        X = X[:3] / X[3]
+    in_front = (X[2] > 0) & ((R @ X)[2] + t[2] > 0)
+    inliers = (sampson_px(rotation, direction, current_px, goal_px, k) <= threshold_px) \
+        & in_front
+    if inliers.sum() < min_inliers:
+        return None
+    return _coarse_pose(R, t, X[2, inliers], current_px, goal_px, inliers)
 
 
 def planar_pose(current_px: np.ndarray, goal_px: np.ndarray, k: Intrinsics,
