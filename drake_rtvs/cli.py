@@ -106,6 +106,7 @@ def _cmd_servo(args) -> int:
                            goal_blur_sigmas=tuple(args.goal_blur_sigmas),
                            contrast_threshold=args.contrast_threshold,
                            min_keypoints=args.min_keypoints,
+                           colour_features=args.colour_features,
                            planar_fraction=args.planar_fraction,
                            carried_support=args.carried_support,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
@@ -377,6 +378,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--min-keypoints", type=_nonnegative_int, default=defaults.min_keypoints,
                    help="sift-*: an image on which SIFT finds fewer keypoints is detected again "
                         "at half and a quarter of the contrast threshold (0: once)")
+    p.add_argument("--colour-features", action=argparse.BooleanOptionalAction,
+                   default=defaults.colour_features,
+                   help="sift-*: the coarse phase's features also from the opponent colour "
+                        "channels, matched channel by channel (a hue pattern of little "
+                        "brightness contrast)")
     p.add_argument("--planar-fraction", type=_unit_fraction, default=defaults.planar_fraction,
                    help="sift-*: the coarse pose from a plane's homography where one explains "
                         "at least this fraction of the essential matrix's inliers (0: never)")

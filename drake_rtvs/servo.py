@@ -83,6 +83,9 @@ class ServoOptions:
     #: An image on which the coarse phase's SIFT finds fewer keypoints is detected again at
     #: half and a quarter of the contrast threshold (``LawOptions.min_keypoints``; 0: once).
     min_keypoints: int = 0
+    #: The coarse phase's SIFT features also from the opponent colour channels
+    #: (``LawOptions.colour_features``; False: the grey image alone).
+    colour_features: bool = False
     #: The coarse pose from a plane's homography where one explains at least this fraction of
     #: the essential matrix's inliers (``LawOptions.planar_fraction``; 0: never).
     planar_fraction: float = 0.0
@@ -175,6 +178,7 @@ class ServoOptions:
                           goal_blur_sigmas=self.goal_blur_sigmas,
                           contrast_threshold=self.contrast_threshold,
                           min_keypoints=self.min_keypoints,
+                          colour_features=self.colour_features,
                           planar_fraction=self.planar_fraction,
                           carried_support=self.carried_support,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,

@@ -288,3 +288,45 @@ def test_a_view_with_few_keypoints_is_detected_again_at_lower_contrast(goal_imag
     assert few < 400 and more > 1.5 * few
     with pytest.raises(ValueError, match="min_keypoints"):
         make_detector("sift", 1000, 0.02, min_keypoints=-1)
+
+
+def _isoluminant(image: np.ndarray) -> np.ndarray:
+    """``image``'s pattern as hue alone: every pixel's colour rotated in the opponent plane
+    by the pattern's grey level, at one brightness (a colour wheel's kind of picture)."""
+    import cv2
+
+    angle = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(float) / 255.0 * 2.0 * np.pi
+    # R, G, B about grey 128 with luminance weights summing to zero for these directions
+    o1, o2 = 60.0 * np.cos(angle), 60.0 * np.sin(angle)
+    r = 128.0 + o1 / np.sqrt(2.0) + o2 / np.sqrt(6.0)
+    g = 128.0 - o1 / np.sqrt(2.0) + o2 / np.sqrt(6.0)
+    b = 128.0 - 2.0 * o2 / np.sqrt(6.0)
+    rgb = np.stack([r, g, b], axis=-1)
+    luminance = rgb @ np.array([0.299, 0.587, 0.114])
+    rgb += (128.0 - luminance)[..., None]  # every pixel at grey level 128
+    return np.clip(rgb, 0, 255).astype(np.uint8)
+
+
+def test_colour_features_find_a_hue_pattern_the_grey_image_does_not_show(goal_image):
+    """``colour_features``: a pattern of hue alone (one brightness everywhere) has almost no
+    grey keypoints; its opponent colour channels have them, and a shifted copy matches them
+    channel by channel at the shift. A grey image keeps its grey keypoints alone."""
+    import cv2
+
+    from drake_rtvs.perception.coarse import detection_channels, make_detector, match
+
+    small = cv2.resize(goal_image, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
+    hue = _isoluminant(small)
+    assert np.ptp(cv2.cvtColor(hue, cv2.COLOR_RGB2GRAY)[8:-8, 8:-8]) <= 3
+    # framed by a white and a black panel, as a picture on a wall: the grey image's range
+    hue[:, :40], hue[:, -40:] = 255, 0
+    grey_only, norm = make_detector("sift", 1000, 0.02)
+    colour, _ = make_detector("sift", 1000, 0.02, colour=True)
+    few, found = grey_only(hue), colour(hue)
+    assert len(few.points) < 40 and len(found.points) > 10 * len(few.points)
+    assert set(np.unique(found.channels)) <= {0, 1, 2} and np.any(found.channels > 0)
+    shifted = np.roll(hue, (5, 9), axis=(0, 1))  # (v, u) + (5, 9)
+    current_px, goal_px = match(colour(shifted), found, norm)
+    assert len(current_px) > 50
+    assert np.median(np.linalg.norm(current_px - goal_px - [9, 5], axis=1)) < 0.5
+    assert len(detection_channels(cv2.cvtColor(small, cv2.COLOR_RGB2GRAY), colour=True)) == 1

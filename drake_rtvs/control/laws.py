@@ -137,6 +137,10 @@ class LawOptions:
     #: An image on which the coarse phase's SIFT finds fewer keypoints is detected again at
     #: lower contrast thresholds (:func:`~drake_rtvs.perception.coarse.make_detector`; 0: once).
     min_keypoints: int = 0
+    #: The coarse phase's features also detected on the opponent colour channels, matched
+    #: channel by channel (:func:`~drake_rtvs.perception.coarse.detection_channels`): a hue
+    #: pattern of little brightness contrast keeps its keypoints (False: the grey image alone).
+    colour_features: bool = False
     #: The images the dense flows compare (:data:`~drake_rtvs.perception.flow.FLOW_INPUTS`):
     #: "grey" (the RGB images as they are, the thesis) or "normalised" (robust to a changed
     #: brightness, shading, noise and blur; the flow function then gets grey images).
@@ -354,7 +358,8 @@ class FlowLaw:
             name, _, _ = o.front_end.partition("-")
             self._detect, self._norm = coarse.make_detector(name, o.features,
                                                             o.contrast_threshold,
-                                                            o.min_keypoints)
+                                                            o.min_keypoints,
+                                                            o.colour_features)
             scale = o.coarse_scale if self.asynchronous else 1.0
             small = goal_image if scale == 1.0 else cv2.resize(
                 goal_image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)

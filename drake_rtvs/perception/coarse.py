@@ -37,6 +37,15 @@ class Features:
     #: blurs): the ratio test's second neighbour is the nearest one further from the first
     #: (0: the second nearest, Lowe's).
     repeat_px: float = 0.0
+    #: (N,) the channel each keypoint was detected on (:func:`detection_channels`), matched
+    #: only with the same channel's; None: one channel.
+    channels: np.ndarray | None = None
+
+    def of_channel(self, channel: int) -> Features:
+        """The features detected on ``channel`` alone."""
+        keep = self.channels == channel
+        return Features(self.points[keep], None if self.descriptors is None
+                        else self.descriptors[keep], self.repeat_px)
 
 
 @dataclass(frozen=True)
@@ -71,7 +80,32 @@ STRETCH_PERCENTILES = (1.0, 99.0)
 def stretched_grey(image: np.ndarray) -> np.ndarray:
     """The grey image detection sees (:data:`DETECTION_SMOOTHING`,
     :data:`STRETCH_PERCENTILES`)."""
-    g = cv2.GaussianBlur(grey(image), (0, 0), DETECTION_SMOOTHING)
+    return _stretched(grey(image))
+
+
+def opponent_colours(image: np.ndarray) -> list[np.ndarray]:
+    """The two opponent colour channels of an RGB image, O1 = (R - G) / sqrt(2) and
+    O2 = (R + G - 2 B) / sqrt(6), each as uint8 about 128 (van de Sande et al., "Evaluating
+    color descriptors", 2010): brightness-free, where a hue edge of equal brightness (a colour
+    wheel, a painted pattern) has no grey edge."""
+    f = np.asarray(image[..., :3], np.float32)
+    r, g, b = f[..., 0], f[..., 1], f[..., 2]
+    return [np.clip(128.0 + o, 0, 255).astype(np.uint8)
+            for o in ((r - g) / np.sqrt(2.0), (r + g - 2.0 * b) / np.sqrt(6.0))]
+
+
+def detection_channels(image: np.ndarray, colour: bool = False) -> list[np.ndarray]:
+    """The images detection sees: the stretched grey image (:func:`stretched_grey`), and with
+    ``colour`` (an RGB image) its opponent colours (:func:`opponent_colours`), each stretched
+    the same way."""
+    channels = [stretched_grey(image)]
+    if colour and image.ndim == 3:
+        channels += [_stretched(c) for c in opponent_colours(image)]
+    return channels
+
+
+def _stretched(channel: np.ndarray) -> np.ndarray:
+    g = cv2.GaussianBlur(channel, (0, 0), DETECTION_SMOOTHING)
     low, high = np.percentile(g[::4, ::4], STRETCH_PERCENTILES)
     shifted = cv2.subtract(g, np.full_like(g, int(low)))  # (saturates at 0)
     return cv2.convertScaleAbs(shifted, alpha=255.0 / max(float(high - low), 1.0))
@@ -83,14 +117,17 @@ CONTRAST_STEPS = (2.0, 4.0)
 
 
 def make_detector(name: str, features: int = 1000,
-                  contrast_threshold: float = CONTRAST_THRESHOLD, min_keypoints: int = 0):
+                  contrast_threshold: float = CONTRAST_THRESHOLD, min_keypoints: int = 0,
+                  colour: bool = False):
     """``detect(rgb) -> Features`` for a detector of :data:`DETECTORS`, and its norm. With
     ``min_keypoints`` > 0 (SIFT), an image on which fewer keypoints are found is detected again
     at lower contrast thresholds (:data:`CONTRAST_STEPS`) until one finds that many, the last
     one kept: a plain or low-contrast view keeps its weak keypoints, a textured one is detected
-    once, as without it. (A closure: copies of a law share it, as they share the flow; OpenCV's
-    detectors cannot be copied, nor called from two threads at once, so each thread that
-    calls it has detectors of its own.)"""
+    once, as without it. With ``colour`` (SIFT), the opponent colour channels are detected too,
+    up to ``features`` each (:func:`detection_channels`; matched channel by channel). (A
+    closure: copies of a law share it, as they share the flow; OpenCV's detectors cannot be
+    copied, nor called from two threads at once, so each thread that calls it has detectors of
+    its own.)"""
     if not contrast_threshold > 0:
         raise ValueError(f"contrast_threshold must be > 0, got {contrast_threshold}")
     if min_keypoints < 0:
@@ -100,8 +137,7 @@ def make_detector(name: str, features: int = 1000,
                                          if min_keypoints > 0 and name == "sift" else [])
     detectors = per_thread(lambda: [factory(features, c) for c in thresholds])
 
-    def detect(image: np.ndarray) -> Features:
-        prepared = stretched_grey(image)
+    def detect_one(prepared: np.ndarray) -> Features:
         for detector in detectors():
             keypoints, descriptors = detector.detectAndCompute(prepared, None)
             if len(keypoints) >= min_keypoints:
@@ -109,7 +145,31 @@ def make_detector(name: str, features: int = 1000,
         return Features(np.array([kp.pt for kp in keypoints], float).reshape(-1, 2),
                         descriptors)
 
+    if not (colour and name == "sift"):
+        return (lambda image: detect_one(stretched_grey(image))), norm
+
+    def detect(image: np.ndarray) -> Features:
+        found = [detect_one(c) for c in detection_channels(image, colour=True)]
+        return _joined(found, 0.0, [np.full(len(f.points), i, np.int8)
+                                    for i, f in enumerate(found)])
+
     return detect, norm
+
+
+def _joined(features: list[Features], repeat_px: float,
+            channels: list[np.ndarray] | None = None) -> Features:
+    """Several detections' features as one (those without descriptors left out); channels:
+    each detection's keypoints' channels (or each one's own)."""
+    if channels is None:
+        channels = [f.channels for f in features]
+    kept = [(f, c) for f, c in zip(features, channels)
+            if f.descriptors is not None and len(f.points)]
+    if not kept:
+        return Features(np.zeros((0, 2)), None, repeat_px)
+    tagged = all(c is not None for _, c in kept)
+    return Features(np.concatenate([f.points for f, _ in kept]),
+                    np.concatenate([f.descriptors for f, _ in kept]), repeat_px,
+                    np.concatenate([c for _, c in kept]) if tagged else None)
 
 
 #: A goal detected at several blurs (:func:`goal_features`) repeats a keypoint within this
@@ -127,11 +187,7 @@ def goal_features(goal_image: np.ndarray, detect, blur_sigmas=()) -> Features:
                                        for sigma in blur_sigmas]
     if len(features) == 1:
         return features[0]
-    described = [f for f in features if f.descriptors is not None and len(f.points)]
-    if not described:
-        return Features(np.zeros((0, 2)), None, REPEAT_PX)
-    return Features(np.concatenate([f.points for f in described]),
-                    np.concatenate([f.descriptors for f in described]), REPEAT_PX)
+    return _joined(features, REPEAT_PX)
 
 
 #: Lowe's ratio test: a match is kept when its nearest descriptor is nearer than this fraction
@@ -142,8 +198,15 @@ MATCH_RATIO = 0.8
 
 def match(current: Features, goal: Features, norm: int, ratio: float = MATCH_RATIO
           ) -> tuple[np.ndarray, np.ndarray]:
-    """Matched pixels (current, goal) by brute-force kNN with Lowe's ratio test."""
+    """Matched pixels (current, goal) by brute-force kNN with Lowe's ratio test (features of
+    several channels: each channel's with its own)."""
     empty = np.zeros((0, 2))
+    if current.channels is not None and goal.channels is not None:
+        pairs = [match(current.of_channel(c), goal.of_channel(c), norm, ratio)
+                 for c in np.unique(current.channels)]
+        if not pairs:
+            return empty, empty
+        return np.concatenate([a for a, _ in pairs]), np.concatenate([b for _, b in pairs])
     if current.descriptors is None or goal.descriptors is None or len(goal.points) < 2 \
             or len(current.points) < 2:
         return empty, empty
