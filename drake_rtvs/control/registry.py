@@ -49,7 +49,7 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: pose explains 80% as many of its matches (a plane's twin solution of the essential matrix);
 #: ``rtvs-colour-features`` (an addition): the coarse phase's SIFT features also from the
 #: opponent colour channels, matched channel by channel (hue patterns of little brightness
-#: contrast);
+#: contrast); ``rtvs-colour-carried-pose``: both of these;
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -76,6 +76,8 @@ VARIANTS.update({
     "rtvs-planar": {"controller": "rtvs", "planar_fraction": PLANAR_FRACTION},
     "rtvs-carried-pose": {"controller": "rtvs", "carried_support": CARRIED_SUPPORT},
     "rtvs-colour-features": {"controller": "rtvs", "colour_features": True},
+    "rtvs-colour-carried-pose": {"controller": "rtvs", "colour_features": True,
+                                 "carried_support": CARRIED_SUPPORT},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},
