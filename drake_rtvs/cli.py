@@ -380,9 +380,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "at half and a quarter of the contrast threshold (0: once)")
     p.add_argument("--colour-features", action=argparse.BooleanOptionalAction,
                    default=defaults.colour_features,
-                   help="sift-*: the coarse phase's features also from the opponent colour "
-                        "channels, matched channel by channel (a hue pattern of little "
-                        "brightness contrast)")
+                   help="sift-*: the coarse phase's full-resolution matching (the hold, a "
+                        "failed estimate's retry) also on the opponent colour channels, "
+                        "matched channel by channel (a hue pattern of little brightness "
+                        "contrast)")
     p.add_argument("--planar-fraction", type=_unit_fraction, default=defaults.planar_fraction,
                    help="sift-*: the coarse pose from a plane's homography where one explains "
                         "at least this fraction of the essential matrix's inliers (0: never)")

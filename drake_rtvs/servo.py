@@ -83,7 +83,7 @@ class ServoOptions:
     #: An image on which the coarse phase's SIFT finds fewer keypoints is detected again at
     #: half and a quarter of the contrast threshold (``LawOptions.min_keypoints``; 0: once).
     min_keypoints: int = 0
-    #: The coarse phase's SIFT features also from the opponent colour channels
+    #: The coarse phase's full-resolution SIFT matching also on the opponent colour channels
     #: (``LawOptions.colour_features``; False: the grey image alone).
     colour_features: bool = False
     #: The coarse pose from a plane's homography where one explains at least this fraction of

@@ -137,9 +137,12 @@ class LawOptions:
     #: An image on which the coarse phase's SIFT finds fewer keypoints is detected again at
     #: lower contrast thresholds (:func:`~drake_rtvs.perception.coarse.make_detector`; 0: once).
     min_keypoints: int = 0
-    #: The coarse phase's features also detected on the opponent colour channels, matched
-    #: channel by channel (:func:`~drake_rtvs.perception.coarse.detection_channels`): a hue
-    #: pattern of little brightness contrast keeps its keypoints (False: the grey image alone).
+    #: The coarse phase's full-resolution matching (the entry hold's images, the retry of a
+    #: failed half-resolution estimate, every image of the synchronous front end) also
+    #: detects features on the opponent colour channels, matched channel by channel
+    #: (:func:`~drake_rtvs.perception.coarse.detection_channels`): a hue pattern of little
+    #: brightness contrast keeps its keypoints. The half-resolution estimates, on the loop's
+    #: latency budget, stay grey (False: the grey image alone).
     colour_features: bool = False
     #: The images the dense flows compare (:data:`~drake_rtvs.perception.flow.FLOW_INPUTS`):
     #: "grey" (the RGB images as they are, the thesis) or "normalised" (robust to a changed
@@ -358,8 +361,14 @@ class FlowLaw:
             name, _, _ = o.front_end.partition("-")
             self._detect, self._norm = coarse.make_detector(name, o.features,
                                                             o.contrast_threshold,
-                                                            o.min_keypoints,
-                                                            o.colour_features)
+                                                            o.min_keypoints)
+            # full-resolution matching (the hold, a failed estimate's retry, every image of
+            # the synchronous front end): with colour_features, the colour channels too
+            self._detect_full = coarse.make_detector(
+                name, o.features, o.contrast_threshold, o.min_keypoints, True)[0] \
+                if o.colour_features else self._detect
+            if not self.asynchronous:
+                self._detect = self._detect_full
             scale = o.coarse_scale if self.asynchronous else 1.0
             small = goal_image if scale == 1.0 else cv2.resize(
                 goal_image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
@@ -528,21 +537,21 @@ class FlowLaw:
 
     def _full_goal_features(self) -> coarse.Features:
         if self._goal_features_full is None:
-            self._goal_features_full = coarse.goal_features(self.goal, self._detect,
+            self._goal_features_full = coarse.goal_features(self.goal, self._detect_full,
                                                             self.options.goal_blur_sigmas)
         return self._goal_features_full
 
     def _estimate_job(self, image, full: bool = False):
         k, o = self.intrinsics, self.options
         if full:
-            return coarse.estimate_pose(image, self._detect, self._full_goal_features(),
+            return coarse.estimate_pose(image, self._detect_full, self._full_goal_features(),
                                         self._norm, k, 1.0, o.match_ratio, o.planar_fraction)
         return coarse.estimate_pose(image, self._detect, self._goal_features, self._norm, k,
                                     o.coarse_scale, o.match_ratio, o.planar_fraction)
 
     def _held_job(self, pool: coarse.MatchPool, image):
         """(``pool`` with ``image``'s full-resolution matches, the pose of the pool)."""
-        pool = pool.added(*coarse.matched_pixels(image, self._detect,
+        pool = pool.added(*coarse.matched_pixels(image, self._detect_full,
                                                  self._full_goal_features(), self._norm,
                                                  ratio=self.options.match_ratio))
         return pool, pool.pose(self.intrinsics, self.options.planar_fraction)

@@ -47,9 +47,9 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: most of the essential matrix's inliers (a wall seen alone); ``rtvs-carried-pose`` (an
 #: addition): a new coarse pose that disagrees with the carried one kept out where the carried
 #: pose explains 80% as many of its matches (a plane's twin solution of the essential matrix);
-#: ``rtvs-colour-features`` (an addition): the coarse phase's SIFT features also from the
-#: opponent colour channels, matched channel by channel (hue patterns of little brightness
-#: contrast); ``rtvs-colour-carried-pose``: both of these;
+#: ``rtvs-colour-features`` (an addition): the coarse phase's full-resolution matching (the
+#: hold, a failed estimate's retry) also on the opponent colour channels, matched channel by
+#: channel (hue patterns of little brightness contrast); ``rtvs-colour-carried-pose``: both;
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
