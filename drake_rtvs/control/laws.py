@@ -374,6 +374,8 @@ class FlowLaw:
                 goal_image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
             self._goal_features = coarse.goal_features(
                 small, self._detect, [scale * sigma for sigma in o.goal_blur_sigmas])
+            if self.asynchronous:  # (before the loop: the entry's first match waits on them)
+                self._full_goal_features()
             self.phase = "coarse"
         self.previous: np.ndarray | None = None
         self._previous_flow_image: np.ndarray | None = None
