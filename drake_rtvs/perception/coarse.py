@@ -300,14 +300,21 @@ def _coarse_pose(R: np.ndarray, t: np.ndarray, unit_depths: np.ndarray,
                       displacement_px=displacement, matched=(current_px, goal_px))
 
 
+def _goal_motion(rotation: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) with X_G = R X_C + t, |t| = 1, of a goal pose given as :class:`CoarsePose`'s
+    ``rotation`` R_CG and ``direction`` (recoverPose's convention)."""
+    R = np.asarray(rotation, float).T
+    d = np.asarray(direction, float)
+    return R, -R @ (d / max(float(np.linalg.norm(d)), 1e-12))
+
+
 def sampson_px(rotation: np.ndarray, direction: np.ndarray, current_px: np.ndarray,
                goal_px: np.ndarray, k: Intrinsics) -> np.ndarray:
     """Each match's Sampson distance (px, (N,)) from the epipolar geometry of a goal pose:
     ``rotation`` R_CG and the unit ``direction`` to the goal camera (current camera frame), as
     :class:`CoarsePose`'s. Scale-free: only the direction of the translation counts."""
-    R = np.asarray(rotation, float).T  # X_G = R X_C + t
-    t = -R @ np.asarray(direction, float)
-    E = np.cross(np.eye(3), t / max(np.linalg.norm(t), 1e-12)) @ R  # [t]x R
+    R, t = _goal_motion(rotation, direction)
+    E = np.cross(np.eye(3), t) @ R  # [t]x R
     Kinv = np.linalg.inv(_matrix(k))
     x_c = np.c_[current_px, np.ones(len(current_px))] @ Kinv.T
     x_g = np.c_[goal_px, np.ones(len(goal_px))] @ Kinv.T
@@ -328,8 +335,7 @@ def pose_on_matches(rotation: np.ndarray, direction: np.ndarray, current_px: np.
     goal_px = np.asarray(goal_px, float).reshape(-1, 2)
     if len(current_px) < min_inliers or not np.linalg.norm(direction) > 1e-9:
         return None
-    R = np.asarray(rotation, float).T
-    t = -R @ (np.asarray(direction, float) / np.linalg.norm(direction))
+    R, t = _goal_motion(rotation, direction)
     K = _matrix(k)
     X = cv2.triangulatePoints(K @ np.c_[np.eye(3), np.zeros(3)], K @ np.c_[R, t],
                               current_px.T, goal_px.T)
