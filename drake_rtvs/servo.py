@@ -18,7 +18,7 @@ from drake_rtvs.control.dcem import DcemOptions
 from drake_rtvs.control.laws import LawOptions
 from drake_rtvs.control.registry import make_law
 from drake_rtvs.eye_in_hand import ARM_EVENTS, camera_kinematics
-from drake_rtvs.perception.coarse import MATCH_RATIO
+from drake_rtvs.perception.coarse import CARRIED_SUPPORT, MATCH_RATIO
 from drake_rtvs.perception.photometric import DIVERGE_REASONS, ServoStatus
 from drake_rtvs.scenes.scene import Scene
 from drake_rtvs.scenes.scene_builder import (
@@ -85,14 +85,14 @@ class ServoOptions:
     min_keypoints: int = 0
     #: The coarse phase's full-resolution SIFT matching also on the opponent colour channels
     #: (``LawOptions.colour_features``; False: the grey image alone).
-    colour_features: bool = False
+    colour_features: bool = True
     #: The coarse pose from a plane's homography where one explains at least this fraction of
     #: the essential matrix's inliers (``LawOptions.planar_fraction``; 0: never).
     planar_fraction: float = 0.0
     #: A new coarse estimate that disagrees with the carried one, where the carried pose
     #: explains at least this fraction of the matches the new one explains, keeps the carried
     #: pose's geometry (``LawOptions.carried_support``; 0: never).
-    carried_support: float = 0.0
+    carried_support: float = CARRIED_SUPPORT
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.

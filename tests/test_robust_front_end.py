@@ -332,22 +332,23 @@ def test_colour_features_find_a_hue_pattern_the_grey_image_does_not_show(goal_im
     assert len(detection_channels(cv2.cvtColor(small, cv2.COLOR_RGB2GRAY), colour=True)) == 1
 
 
-def test_the_colour_row_matches_colour_at_full_resolution_and_grey_at_half(goal_image):
-    """``rtvs-colour-features``: the hold's and the retries' full-resolution matching sees the
-    colour channels; the half-resolution estimates on the loop's latency budget stay grey."""
+def test_the_default_matches_colour_at_full_resolution_and_grey_at_half(goal_image):
+    """The default: the hold's and the retries' full-resolution matching sees the colour
+    channels; the half-resolution estimates on the loop's latency budget stay grey, and the
+    row ``rtvs-grey-features`` matches the grey image alone."""
     from drake_rtvs import ServoOptions
     from drake_rtvs.control.registry import VARIANTS, make_law
     from drake_rtvs.perception.interaction import Intrinsics
 
     k = Intrinsics(fx=256.0, fy=256.0, cx=255.5, cy=191.5, width=512, height=384)
-    row = {key: value for key, value in VARIANTS["rtvs-colour-features"].items()
+    row = {key: value for key, value in VARIANTS["rtvs-grey-features"].items()
            if key != "controller"}
-    default, colour = (make_law("rtvs", k, goal_image, o.step_scale, o.law_options())
-                       for o in (ServoOptions(), ServoOptions(**row)))
+    colour, grey = (make_law("rtvs", k, goal_image, o.step_scale, o.law_options())
+                    for o in (ServoOptions(), ServoOptions(**row)))
     assert colour._goal_features.channels is None
-    np.testing.assert_array_equal(colour._goal_features.points, default._goal_features.points)
+    np.testing.assert_array_equal(colour._goal_features.points, grey._goal_features.points)
     full = colour._full_goal_features()
     assert set(np.unique(full.channels)) == {0, 1, 2}
-    assert default._full_goal_features().channels is None
+    assert grey._full_goal_features().channels is None
     np.testing.assert_array_equal(full.points[full.channels == 0],
-                                  default._full_goal_features().points)
+                                  grey._full_goal_features().points)

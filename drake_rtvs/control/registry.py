@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from drake_rtvs.perception.coarse import CARRIED_SUPPORT, CONTRAST_THRESHOLD, PLANAR_FRACTION
+from drake_rtvs.perception.coarse import CONTRAST_THRESHOLD, PLANAR_FRACTION
 
 #: The controllers; ``rtvs`` is the method, the others the thesis's baselines (Table 3.2).
 CONTROLLER_NAMES = ("rtvs", "dfvs", "deepmpcvs", "mpcnn", "photovs")
@@ -14,7 +14,11 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
           "dcem_precondition": False, "depth_memory": 0.0, "flow_converged_px": 0.0,
           "stall_seconds": 0.0, "flow_input": "grey", "outlier_factor": 0.0,
           "limit_stop_seconds": 0.0, "depth_in_worker": False, "dcem_iterations": 1,
-          "consistency_factor": 0.0}
+          "consistency_factor": 0.0, "colour_features": False, "carried_support": 0.0}
+
+#: The default before the coarse phase's colour features and carried pose (grey features
+#: alone, every new coarse pose taken): the rows measured on it keep it.
+GREY_UNCARRIED = {"colour_features": False, "carried_support": 0.0}
 
 #: The benchmark's rows, as ``ServoOptions`` fields: each controller with the defaults (a 0.02 s
 #: control period, coarse phase on half-resolution SIFT matches in a worker thread (the goal's
@@ -39,17 +43,17 @@ THESIS = {"front_end": "flow", "dcem_velocity": "best", "settle_steps": 0, "dt":
 #: phase's matches by Lowe's ratio 0.75, not 0.8 (fewer matches under perturbed images);
 #: ``rtvs-no-goal-blur``: the goal's features from the goal image alone, not also from copies
 #: of it blurred by 0.75 and 1.5 px, at SIFT's default contrast threshold, not half of it;
-#: ``rtvs-blurred-goal``: today's default under the name it was measured by before it became
-#: the default; ``rtvs-adaptive-contrast`` (an addition, not yet the default): an image on
+#: ``rtvs-grey-features``: the coarse phase's full-resolution matching (the hold, a failed
+#: estimate's retry) on the grey image alone, not also on the opponent colour channels
+#: matched channel by channel (hue patterns of little brightness contrast);
+#: ``rtvs-no-carried-pose``: every new coarse pose taken, not one that disagrees with the
+#: carried pose kept out where the carried pose explains 80% as many of its matches (a
+#: plane's twin solution of the essential matrix); ``rtvs-adaptive-contrast`` (an addition to
+#: the earlier default, grey features and every pose taken, not the default): an image on
 #: which the coarse phase's SIFT finds fewer than 400 of its 1000 keypoints detected again at
 #: half and a quarter of the contrast threshold (plain, low-contrast views);
-#: ``rtvs-planar`` (an addition): the coarse pose from a plane's homography where one explains
-#: most of the essential matrix's inliers (a wall seen alone); ``rtvs-carried-pose`` (an
-#: addition): a new coarse pose that disagrees with the carried one kept out where the carried
-#: pose explains 80% as many of its matches (a plane's twin solution of the essential matrix);
-#: ``rtvs-colour-features`` (an addition): the coarse phase's full-resolution matching (the
-#: hold, a failed estimate's retry) also on the opponent colour channels, matched channel by
-#: channel (hue patterns of little brightness contrast); ``rtvs-colour-carried-pose``: both;
+#: ``rtvs-planar`` (an addition to the earlier default): the coarse pose from a plane's
+#: homography where one explains most of the essential matrix's inliers (a wall seen alone);
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -71,13 +75,11 @@ VARIANTS.update({
     "rtvs-ratio-0.75": {"controller": "rtvs", "match_ratio": 0.75},
     "rtvs-no-goal-blur": {"controller": "rtvs", "goal_blur_sigmas": (),
                           "contrast_threshold": CONTRAST_THRESHOLD},
-    "rtvs-blurred-goal": {"controller": "rtvs"},
-    "rtvs-adaptive-contrast": {"controller": "rtvs", "min_keypoints": 400},
-    "rtvs-planar": {"controller": "rtvs", "planar_fraction": PLANAR_FRACTION},
-    "rtvs-carried-pose": {"controller": "rtvs", "carried_support": CARRIED_SUPPORT},
-    "rtvs-colour-features": {"controller": "rtvs", "colour_features": True},
-    "rtvs-colour-carried-pose": {"controller": "rtvs", "colour_features": True,
-                                 "carried_support": CARRIED_SUPPORT},
+    "rtvs-grey-features": {"controller": "rtvs", "colour_features": False},
+    "rtvs-no-carried-pose": {"controller": "rtvs", "carried_support": 0.0},
+    "rtvs-adaptive-contrast": {"controller": "rtvs", **GREY_UNCARRIED, "min_keypoints": 400},
+    "rtvs-planar": {"controller": "rtvs", **GREY_UNCARRIED,
+                    "planar_fraction": PLANAR_FRACTION},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},
@@ -94,14 +96,22 @@ VARIANTS.update({
     "rtvs-true": {"controller": "rtvs", "depth": "true"},
 })
 
-#: The rows of results/rtvs/{multiview,precond,rate50}, measured before their additions became
-#: the default, kept under their names so those commands still reproduce them; not among
-#: :data:`BENCHMARK_ROWS` (``rtvs-50hz`` is now ``rtvs`` itself).
+#: The rows of results/rtvs/{multiview,precond,rate50} and results/rtvs_protocol, measured
+#: before their additions became the default, kept under their names so those commands still
+#: reproduce them; not among :data:`BENCHMARK_ROWS` (``rtvs-50hz`` and
+#: ``rtvs-colour-carried-pose`` are now ``rtvs`` itself; ``rtvs-blurred-goal`` is the
+#: default before the colour features and the carried pose; ``rtvs-carried-pose`` and
+#: ``rtvs-colour-features`` each its one addition, now ``rtvs-grey-features`` and
+#: ``rtvs-no-carried-pose``).
 EARLIER_ROWS = {
     "rtvs-multiview": {"controller": "rtvs", "dt": 0.1, "dcem_precondition": False},
     "dfvs-multiview": {"controller": "dfvs", "dt": 0.1},
     "rtvs-precond": {"controller": "rtvs", "dt": 0.1, "depth_memory": 0.0},
     "rtvs-50hz": {"controller": "rtvs"},
+    "rtvs-blurred-goal": {"controller": "rtvs", **GREY_UNCARRIED},
+    "rtvs-carried-pose": {"controller": "rtvs", "colour_features": False},
+    "rtvs-colour-features": {"controller": "rtvs", "carried_support": 0.0},
+    "rtvs-colour-carried-pose": {"controller": "rtvs"},
 }
 #: The benchmark's rows by default.
 BENCHMARK_ROWS = tuple(VARIANTS)
