@@ -7,7 +7,6 @@ import os
 import shutil
 import subprocess
 import sys
-import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -75,8 +74,10 @@ def venv(built, tmp_path_factory) -> Path:
     python = venv / "bin" / "python"
     site = _run([python, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
                 cwd=venv).stdout.strip()
-    # A plain path line: this environment's .pth files (its editable finder) are not run.
-    Path(site, "project_dependencies.pth").write_text(sysconfig.get_path("purelib") + "\n")
+    # Plain path lines, one per site folder of this environment (a thin .venv reads its
+    # dependencies from a shared one): their .pth files (the editable finder) are not run.
+    folders = [p for p in sys.path if Path(p).name == "site-packages"]
+    Path(site, "project_dependencies.pth").write_text("".join(f"{p}\n" for p in folders))
     _run([python, "-m", "pip", "install", "--no-deps", "--no-index", "--ignore-installed",
           "--disable-pip-version-check", wheel], cwd=venv)
     return venv

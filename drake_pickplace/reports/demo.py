@@ -1,11 +1,16 @@
 """The README's main demo: a 10-object Panda task, every sequencer and executor, one replay;
 then the same method in a shipped work cell (table, obstacles, the hand, the objects carried),
-against the collision-aware oracle, audited, with the cell's replay."""
+against the collision-aware oracle, audited, with the cell's replay.
+
+The cell's oracle, the demo's longest plan, runs in a process of its own from the start, beside
+the rest (a fresh process also keeps its OMPL paths independent of what ran before)."""
 
 from __future__ import annotations
 
 import time
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import replace
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +40,16 @@ def run_demo(out_dir, objects: int = 10, seed: int = 0, robot_name: str = "panda
     start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if cell is None:
+        return _run_demo(out, objects, seed, robot_name, start)
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        oracle = pool.submit(plan_cell, cell, "oracle")
+        result = _run_demo(out, objects, seed, robot_name, start, cell, oracle)
+    return result
+
+
+def _run_demo(out: Path, objects: int, seed: int, robot_name: str, start: float,
+              cell: str | None = None, oracle: Future | None = None) -> dict:
     robot = get_robot(robot_name)
     layout = random_layout(robot, objects, SEED_BOX, np.random.default_rng(seed))
     layout.save(out / "layout.yaml")
@@ -73,23 +88,34 @@ def run_demo(out_dir, objects: int = 10, seed: int = 0, robot_name: str = "panda
         print(f"replay: {out / 'replay_delan_metric_ik.html'}")
     result = {"rows": rows, "plans": plans}
     if cell is not None:
-        result["cell_rows"] = run_cell_demo(out, cell)
+        result["cell_rows"] = run_cell_demo(out, cell, oracle)
     print(f"demo finished in {time.perf_counter() - start:.1f} s; outputs in {out}")
     return result
 
 
-def run_cell_demo(out: Path, cell_name: str = DEMO_CELL) -> list[list]:
-    """Plans ``cell_name`` with each of :data:`CELL_EXECUTORS` (the DeLaN order), every plan
-    audited; writes ``cell_table`` (status last: ``arrived`` or why it failed), the metric-IK
-    plan and its replay ``replay_cell_metric_ik.html``; returns the rows."""
+def plan_cell(cell_name: str, executor: str):
+    """The plan of the cell ``cell_name`` (a shipped name or a cell file) by ``executor``, the
+    DeLaN order, audited (a job for a process of its own)."""
     from drake_pickplace.cells import load_cell
     from drake_pickplace.execution.cell_planning import CellPlanner
+
+    return CellPlanner(load_cell(cell_name), executor).plan()
+
+
+def run_cell_demo(out: Path, cell_name: str = DEMO_CELL,
+                  oracle: Future | None = None) -> list[list]:
+    """Plans ``cell_name`` with each of :data:`CELL_EXECUTORS` (the DeLaN order), every plan
+    audited; writes ``cell_table`` (status last: ``arrived`` or why it failed), the metric-IK
+    plan and its replay ``replay_cell_metric_ik.html``; returns the rows. ``oracle``: the
+    oracle's plan, already under way elsewhere (:func:`plan_cell`); planned here when None."""
+    from drake_pickplace.cells import load_cell
     from drake_pickplace.reports.cell_replay import write_cell_plan_html
 
     cell = load_cell(cell_name)
     header = ["executor", "joint_arc_rad", "vs_oracle", "execution_s", "min_clearance_mm",
               "planned_transits", "status"]
-    plans = {executor: CellPlanner(cell, executor).plan() for executor in CELL_EXECUTORS}
+    plans = {executor: plan_cell(cell_name, executor) if oracle is None or executor != "oracle"
+             else oracle.result() for executor in CELL_EXECUTORS}
     reference = plans["oracle"].arc_length if plans["oracle"].status == "arrived" else np.nan
     rows = []
     for executor, plan in plans.items():
