@@ -352,3 +352,47 @@ def test_the_default_matches_colour_at_full_resolution_and_grey_at_half(goal_ima
     assert grey._full_goal_features().channels is None
     np.testing.assert_array_equal(full.points[full.channels == 0],
                                   grey._full_goal_features().points)
+
+
+def test_the_running_average_spans_the_frames_its_smear_allows():
+    from drake_rtvs.control.laws import MAX_AVERAGED_FRAMES, running_average_frames
+
+    frames, spans = 0, []
+    for _ in range(MAX_AVERAGED_FRAMES + 3):  # near standstill: one more a step, up to the cap
+        frames = running_average_frames(frames, 0.001, 0.25)
+        spans.append(frames)
+    assert spans[:3] == [1, 2, 3] and spans[-1] == MAX_AVERAGED_FRAMES
+    assert running_average_frames(frames, 0.05, 0.25) == 5  # a faster step: 5 x 0.05 px
+    assert running_average_frames(frames, 1.0, 0.25) == 1  # a step of a pixel: the image alone
+
+
+def test_the_dense_phase_averages_noisy_images_at_a_standstill_and_not_in_motion(goal_image):
+    from drake_rtvs import ServoOptions
+    from drake_rtvs.control.registry import VARIANTS, make_law
+    from drake_rtvs.perception.interaction import Intrinsics
+
+    k = Intrinsics(fx=256.0, fy=256.0, cx=255.5, cy=191.5, width=512, height=384)
+    options = ServoOptions(**{key: value for key, value in VARIANTS["rtvs-frame-average"].items()
+                              if key != "controller"}, front_end="flow")
+    law = make_law("rtvs", k, goal_image, options.step_scale, options.law_options())
+    assert law.phase == "fine"
+    rng = np.random.default_rng(0)
+    clean = normalised_grey(goal_image).astype(np.float32)
+
+    def noisy():
+        return np.clip(clean + rng.normal(0, 20, clean.shape), 0, 255).astype(np.uint8)
+
+    first = law._frame_average(noisy())  # no step measured yet: the image itself
+    noise_alone = float(np.std(first - clean))
+    for _ in range(12):
+        law._step_motion_px = 0.001  # standing still
+        averaged = law._frame_average(noisy())
+    assert law._averaged_frames == 13
+    assert float(np.std(averaged - clean)) < 0.4 * noise_alone  # about 1 / sqrt(13)
+    law._step_motion_px = 2.0  # moving two pixels a step: no averaging
+    alone = law._frame_average(noisy())
+    assert law._averaged_frames == 1
+    assert float(np.std(alone - clean)) > 0.9 * noise_alone
+    law._step_motion_px = None  # after a coarse step: starts again from the image
+    law._frame_average(noisy())
+    assert law._averaged_frames == 1
