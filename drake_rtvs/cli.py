@@ -109,7 +109,6 @@ def _cmd_servo(args) -> int:
                            colour_features=args.colour_features,
                            planar_fraction=args.planar_fraction,
                            carried_support=args.carried_support,
-                           frame_average_px=args.frame_average_px,
                            settle_steps=args.settle_steps, depth_memory=args.depth_memory,
                            dcem_precondition=args.dcem_precondition,
                            dcem_iterations=args.dcem_iterations, dt=args.dt,
@@ -393,11 +392,6 @@ def build_parser() -> argparse.ArgumentParser:
                         "dropped where the carried pose explains at least this fraction of the "
                         "matches the new one explains (its geometry kept, its scale measured "
                         "again; 0: every new pose taken)")
-    p.add_argument("--frame-average-px", type=nonnegative_float,
-                   default=defaults.frame_average_px,
-                   help="the dense phase's flow to the goal on a running average of the recent "
-                        "flow images, as many as keep the image's smear within this many pixels "
-                        "(sensor noise near the goal; 0: one image, the thesis)")
     p.add_argument("--dcem-velocity", choices=APPLY_MODES, default=defaults.dcem_velocity,
                    help="rtvs's applied velocity: mean (the DCEM mean's direction, scaled to the "
                         "flow loss's minimum) or best (the best sample, the thesis)")

@@ -93,9 +93,6 @@ class ServoOptions:
     #: explains at least this fraction of the matches the new one explains, keeps the carried
     #: pose's geometry (``LawOptions.carried_support``; 0: never).
     carried_support: float = CARRIED_SUPPORT
-    #: The dense phase's flow to the goal on a running average of the recent flow images,
-    #: within this image smear (px; ``LawOptions.frame_average_px``; 0: one image).
-    frame_average_px: float = 0.0
     #: DCEM's applied velocity: the mean's ("mean") or the best sample's ("best", the thesis).
     dcem_velocity: str = "mean"
     #: DCEM in whitened velocity coordinates (``DcemOptions.precondition``); False: the thesis.
@@ -184,7 +181,6 @@ class ServoOptions:
                           colour_features=self.colour_features,
                           planar_fraction=self.planar_fraction,
                           carried_support=self.carried_support,
-                          frame_average_px=self.frame_average_px,
                           dcem=DcemOptions(seed=self.seed, apply=self.dcem_velocity,
                                            precondition=self.dcem_precondition,
                                            iterations=self.dcem_iterations))

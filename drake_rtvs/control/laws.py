@@ -167,29 +167,6 @@ class LawOptions:
     #: the essential matrix's inliers (:func:`~drake_rtvs.perception.coarse.relative_pose`;
     #: 0: the essential matrix always).
     planar_fraction: float = 0.0
-    #: The dense phase's flow to the goal compares a running average of the recent flow
-    #: images, as many as keep the image's smear within this many pixels (the frames averaged
-    #: times the image motion of the commanded step, at most :data:`MAX_AVERAGED_FRAMES`):
-    #: near the goal, where the steps are small and the sensor noise is most of what the flow
-    #: sees, the noise falls with the square root of the frames; the depth flow keeps the
-    #: single images (0: one image, the thesis).
-    frame_average_px: float = 0.0
-
-
-#: The most flow images the dense phase averages (``LawOptions.frame_average_px``): the sensor
-#: noise falls to a quarter at most.
-MAX_AVERAGED_FRAMES = 16
-#: The image smear (px) of the row ``rtvs-frame-average``'s running average.
-FRAME_AVERAGE_PX = 0.25
-
-
-def running_average_frames(previous_frames: int, step_motion_px: float, smear_px: float,
-                           limit: int = MAX_AVERAGED_FRAMES) -> int:
-    """The frames the running average of the flow images spans after one more image: one
-    more than before, at most as many as keep ``step_motion_px`` (the image motion of a
-    step) times the frames within ``smear_px``, between 1 and ``limit``."""
-    reach = smear_px / max(float(step_motion_px), 1e-9)
-    return int(min(previous_frames + 1, np.clip(np.floor(reach), 1, limit)))
 
 
 def _as_is(image: np.ndarray) -> np.ndarray:
@@ -347,8 +324,6 @@ class FlowLaw:
             raise ValueError(f"outlier_factor {o.outlier_factor} must be >= 0")
         if o.consistency_factor < 0:
             raise ValueError(f"consistency_factor {o.consistency_factor} must be >= 0")
-        if not o.frame_average_px >= 0:
-            raise ValueError(f"frame_average_px {o.frame_average_px} must be >= 0")
         self._flow_image = normalised_grey if o.flow_input == "normalised" else _as_is
         self._goal_flow_image = self._flow_image(goal_image)
         self.rows, self.cols = pixel_grid(intrinsics, o.stride)
@@ -370,11 +345,6 @@ class FlowLaw:
         self._fine_best, self._fine_since = np.nan, 0  # the dense phase's progress
         # the flow to the goal the last dense step predicted for this image (consistency_factor)
         self._flow_prediction: np.ndarray | None = None
-        # the running average of the flow images (frame_average_px): the average, the frames
-        # it spans, and the image motion of the last dense step (None after a coarse step)
-        self._average: np.ndarray | None = None
-        self._averaged_frames = 0
-        self._step_motion_px: float | None = None
         self._goal_features_full = None
         self._depth_pipeline = DepthPipeline(self._depth_update, self._flow_image) \
             if o.depth_in_worker and o.depth != "true" else None
@@ -476,13 +446,11 @@ class FlowLaw:
             else self._flow_image(image)
         if self.asynchronous and self.phase == "fine":
             self._fine_recheck()
-        goal_view = self._frame_average(flow_image)  # what the flow to the goal compares
-        goal_flow, t_goal = self._goal_flow_first(goal_view)
+        goal_flow, t_goal = self._goal_flow_first(flow_image)
         depth_of = self._depth_of(image, flow_image, depth)
         lost = False
         if self.phase == "coarse":
             self._flow_prediction = None
-            self._step_motion_px = None
             step = self.coarse_step(image, depth_of)
             if step is not None:
                 v, info = step
@@ -493,9 +461,8 @@ class FlowLaw:
             if flow_image is None:  # handed over: the dense flow compares this image's
                 flow_image = self._flow_image(image)
                 pipeline.request(image, flow_image, self.last_step)
-            goal_view = self._frame_average(flow_image)
         rho = depth_of()
-        L_grid, target_grid, t_flow = self.prepare(goal_view, rho, goal_flow)
+        L_grid, target_grid, t_flow = self.prepare(flow_image, rho, goal_flow)
         L, target = L_grid, target_grid
         if self.options.consistency_factor > 0 and self._flow_prediction is not None:
             rows = np.repeat(consistent_points(target_grid, self._flow_prediction,
@@ -515,29 +482,10 @@ class FlowLaw:
         start = time.perf_counter()
         v, loss = self.fine_step(L, target)
         v = self.record_step(v)
-        if self.options.frame_average_px > 0:
-            self._step_motion_px = float(np.median(np.hypot(*(L_grid @ v).reshape(-1, 2).T)))
         if self.options.consistency_factor > 0 and self.phase == "fine":
             self._flow_prediction = target_grid - L_grid @ v
         return v, {"t_flow": t_flow, "t_control": time.perf_counter() - start,
                    "loss": loss, "motion_px": motion, "lost": lost}
-
-    def _frame_average(self, flow_image):
-        """The image the flow to the goal compares: ``flow_image`` itself, or with
-        ``frame_average_px`` in the dense phase the running average of the recent flow images
-        (:func:`running_average_frames`; it starts again from this image after a coarse step)."""
-        smear = self.options.frame_average_px
-        if smear <= 0 or flow_image is None:
-            return flow_image
-        current = flow_image.astype(np.float32)
-        if self.phase != "fine" or self._step_motion_px is None or self._average is None:
-            self._average, self._averaged_frames = current, 1
-            return flow_image
-        frames = running_average_frames(self._averaged_frames, self._step_motion_px, smear)
-        alpha = 1.0 / frames
-        self._average = cv2.addWeighted(self._average, 1.0 - alpha, current, alpha, 0.0)
-        self._averaged_frames = frames
-        return np.clip(self._average + 0.5, 0, 255).astype(np.uint8)
 
     def _depth_of(self, image, flow_image, depth) -> _StepDepth:
         """This step's inverse depth on the grid, on demand (see :class:`_StepDepth`)."""

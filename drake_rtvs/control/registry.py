@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from drake_rtvs.control.laws import FRAME_AVERAGE_PX
 from drake_rtvs.perception.coarse import CONTRAST_THRESHOLD, PLANAR_FRACTION
 
 #: The controllers; ``rtvs`` is the method, the others the thesis's baselines (Table 3.2).
@@ -55,9 +54,6 @@ GREY_UNCARRIED = {"colour_features": False, "carried_support": 0.0}
 #: half and a quarter of the contrast threshold (plain, low-contrast views);
 #: ``rtvs-planar`` (an addition to the earlier default): the coarse pose from a plane's
 #: homography where one explains most of the essential matrix's inliers (a wall seen alone);
-#: ``rtvs-frame-average``: the dense phase's flow to the goal on a running average of the
-#: recent flow images, as many as keep the image's smear within 0.25 px (sensor noise near
-#: the goal, where the steps are small);
 #: ``rtvs-no-limit-stop``: an arm held at a limit never stops the run), the arm's limits in
 #: the loop, eye-in-hand (``rtvs-arm-centring``: joint centring in the null space;
 #: ``rtvs-arm-dampers``: joint-limit velocity dampers; ``rtvs-arm-steering``: every twist
@@ -84,7 +80,6 @@ VARIANTS.update({
     "rtvs-adaptive-contrast": {"controller": "rtvs", **GREY_UNCARRIED, "min_keypoints": 400},
     "rtvs-planar": {"controller": "rtvs", **GREY_UNCARRIED,
                     "planar_fraction": PLANAR_FRACTION},
-    "rtvs-frame-average": {"controller": "rtvs", "frame_average_px": FRAME_AVERAGE_PX},
     "dfvs-thesis": {"controller": "dfvs", **THESIS},
     "rtvs-10hz": {"controller": "rtvs", "dt": 0.1},
     "rtvs-no-precond": {"controller": "rtvs", "dcem_precondition": False},
