@@ -124,3 +124,43 @@ def test_installed_commands_run_outside_the_checkout(venv, tmp_path):
     scenes = _run([bin_dir / "drake-rtvs", "scenes"], cwd=tmp_path, env=env).stdout
     shipped = sorted(p.stem for p in (ROOT / DATA_FOLDER / "scenes").glob("*.yaml"))
     assert shipped and all(name in scenes for name in shipped), scenes
+
+
+def _shared_dependencies(src: Path) -> Path | None:
+    """The shared environment `scripts/bootstrap.sh` would set ``src`` up over, where this
+    environment was made over it and it is complete (never a fresh install from a test)."""
+    import hashlib
+
+    folders = [Path(p) for p in sys.path if Path(p).name == "site-packages"
+               and Path(p).parents[2].name.startswith("env-")
+               and not Path(p).is_relative_to(sys.prefix)]
+    if not folders:
+        return None
+    constraints = Path(os.environ.get("DRAKE_PLANNING_CONSTRAINTS",
+                                      src / "scripts" / "constraints-cpu.txt"))
+    digest = hashlib.sha256((src / "pyproject.toml").read_bytes() + constraints.read_bytes()
+                            + f"{sys.version}\n".encode()).hexdigest()[:16]
+    env = folders[0].parents[3] / f"env-{digest}"
+    return env if (env / ".complete").is_file() else None
+
+
+def test_a_second_checkout_sets_up_over_the_shared_dependencies(built):
+    _, src = built
+    shared = _shared_dependencies(src)
+    if shared is None:
+        pytest.skip("this environment was not set up over a complete shared one "
+                    "(DRAKE_PLANNING_ENV_CACHE=none, another installer, or changed requirements)")
+    env = dict(os.environ, DRAKE_PLANNING_ENV_CACHE=str(shared.parent),
+               PYTHON=sys._base_executable)
+    env.pop("VIRTUAL_ENV", None)
+    made = _run(["bash", src / "scripts" / "bootstrap.sh"], cwd=src, env=env)
+    assert "Installing the dependencies" not in made.stderr, made.stderr  # reused, not made
+    python = src / ".venv" / "bin" / "python"
+    where = _run([python, "-c", "import drake_rtvs, pydrake, torch; print(drake_rtvs.__file__); "
+                  "print(pydrake.__file__)"], cwd=src).stdout.split()
+    assert Path(where[0]).is_relative_to(src), f"drake_rtvs comes from {where[0]}, not the copy"
+    assert Path(where[1]).is_relative_to(shared), f"pydrake comes from {where[1]}"
+    _run([src / ".venv" / "bin" / "pytest", "--version"], cwd=src)  # the dependencies' commands
+    _run([src / ".venv" / "bin" / "drake-rtvs", "--help"], cwd=src)
+    again = _run(["bash", src / "scripts" / "bootstrap.sh"], cwd=src, env=env)
+    assert again.stderr == "", again.stderr  # set up: nothing more to do
