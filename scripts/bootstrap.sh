@@ -33,12 +33,12 @@ if [ "$cache" = "none" ]; then
   exit 0
 fi
 
-# The shared dependencies: built once under a lock, marked complete only at the end (an
-# interrupted build is removed and made again).
+# The shared dependencies: built once under a lock (where flock exists), marked complete only
+# at the end (an interrupted build is removed and made again).
 deps="$cache/env-$want"
 mkdir -p "$cache"
 exec 9> "$cache/.lock"
-flock 9
+if command -v flock > /dev/null; then flock 9; fi
 if [ ! -f "$deps/.complete" ]; then
   echo "Installing the dependencies into $deps (one-time per machine; a few minutes) ..." >&2
   rm -rf "$deps"
@@ -49,7 +49,7 @@ if [ ! -f "$deps/.complete" ]; then
   "$deps/bin/python" -m pip uninstall "${pip_quiet[@]}" -y drake-learned-planning >&2
   touch "$deps/.complete"
 fi
-flock -u 9
+exec 9>&-
 
 # The thin .venv: this checkout, editable, over the shared dependencies.
 echo "Setting up $venv over $deps ..." >&2
