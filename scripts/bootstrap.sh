@@ -7,6 +7,7 @@
 # pyproject.toml, constraints file and Python gets a thin .venv in seconds that holds only this
 # checkout (editable) and reads the dependencies from the shared one.
 # DRAKE_PLANNING_ENV_CACHE=none installs everything into .venv itself instead.
+# `bootstrap.sh --shared-path` prints the shared environment this checkout would use, and exits.
 # .venv is re-made only when pyproject.toml, the constraints file or the Python changed.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -17,11 +18,16 @@ venv="$root/.venv"
 stamp="$venv/.installed"
 want="$({ cat pyproject.toml "$constraints"; "$python" -c 'import sys; print(sys.version)'; } \
         | sha256sum | cut -c1-16)"
+cache="${DRAKE_PLANNING_ENV_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/drake-learned-planning}"
+deps="$cache/env-$want"
+if [ "${1:-}" = "--shared-path" ]; then
+  echo "$deps"
+  exit 0
+fi
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
   exit 0
 fi
 pip_quiet=(--quiet --disable-pip-version-check)
-cache="${DRAKE_PLANNING_ENV_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/drake-learned-planning}"
 
 if [ "$cache" = "none" ]; then
   echo "Setting up $venv (one-time; a few minutes) ..." >&2
@@ -35,7 +41,6 @@ fi
 
 # The shared dependencies: built once under a lock (where flock exists), marked complete only
 # at the end (an interrupted build is removed and made again).
-deps="$cache/env-$want"
 mkdir -p "$cache"
 exec 9> "$cache/.lock"
 if command -v flock > /dev/null; then flock 9; fi

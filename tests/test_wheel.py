@@ -127,21 +127,19 @@ def test_installed_commands_run_outside_the_checkout(venv, tmp_path):
 
 
 def _shared_dependencies(src: Path) -> Path | None:
-    """The shared environment `scripts/bootstrap.sh` would set ``src`` up over, where this
-    environment was made over it and it is complete (never a fresh install from a test)."""
-    import hashlib
-
+    """The shared environment `scripts/bootstrap.sh` would set ``src`` up over (it says which),
+    where this environment was made over one in the same cache and that one is complete (never
+    a fresh install from a test)."""
     folders = [Path(p) for p in sys.path if Path(p).name == "site-packages"
                and Path(p).parents[2].name.startswith("env-")
                and not Path(p).is_relative_to(sys.prefix)]
     if not folders:
         return None
-    constraints = Path(os.environ.get("DRAKE_PLANNING_CONSTRAINTS",
-                                      src / "scripts" / "constraints-cpu.txt"))
-    digest = hashlib.sha256((src / "pyproject.toml").read_bytes() + constraints.read_bytes()
-                            + f"{sys.version}\n".encode()).hexdigest()[:16]
-    env = folders[0].parents[3] / f"env-{digest}"
-    return env if (env / ".complete").is_file() else None
+    env = dict(os.environ, DRAKE_PLANNING_ENV_CACHE=str(folders[0].parents[3]),
+               PYTHON=sys._base_executable)
+    shared = Path(_run(["bash", src / "scripts" / "bootstrap.sh", "--shared-path"], cwd=src,
+                       env=env).stdout.strip())
+    return shared if (shared / ".complete").is_file() else None
 
 
 def test_a_second_checkout_sets_up_over_the_shared_dependencies(built):

@@ -109,13 +109,17 @@ def run_cell_demo(out: Path, cell_name: str = DEMO_CELL,
     plan and its replay ``replay_cell_metric_ik.html``; returns the rows. ``oracle``: the
     oracle's plan, already under way elsewhere (:func:`plan_cell`); planned here when None."""
     from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner
     from drake_pickplace.reports.cell_replay import write_cell_plan_html
 
     cell = load_cell(cell_name)
     header = ["executor", "joint_arc_rad", "vs_oracle", "execution_s", "min_clearance_mm",
               "planned_transits", "status"]
-    plans = {executor: plan_cell(cell_name, executor) if oracle is None or executor != "oracle"
-             else oracle.result() for executor in CELL_EXECUTORS}
+    plans = {}
+    for executor in CELL_EXECUTORS:
+        elsewhere = oracle if executor == "oracle" else None
+        plans[executor] = CellPlanner(cell, executor).plan() if elsewhere is None \
+            else elsewhere.result()
     reference = plans["oracle"].arc_length if plans["oracle"].status == "arrived" else np.nan
     rows = []
     for executor, plan in plans.items():
