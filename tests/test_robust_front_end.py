@@ -352,3 +352,62 @@ def test_the_default_matches_colour_at_full_resolution_and_grey_at_half(goal_ima
     assert grey._full_goal_features().channels is None
     np.testing.assert_array_equal(full.points[full.channels == 0],
                                   grey._full_goal_features().points)
+
+
+def test_histogram_matching_undoes_a_monotonic_brightness_change(goal_image):
+    from drake_rtvs.perception.flow import (
+        HistogramMatched,
+        flow_input,
+        grey_cdf,
+        matching_table,
+    )
+
+    g = grey(goal_image)
+    # a gamma curve with saturation: not affine, so the local normalisation alone keeps it
+    changed = np.clip(255 * 1.4 * (g / 255.0) ** 0.6, 0, 255).astype(np.uint8)
+    table = matching_table(grey_cdf(changed), grey_cdf(g))
+    assert np.all(np.diff(table.astype(int)) >= 0)  # monotonic
+    restored = table[changed]
+    unsaturated = changed < 250
+    assert np.abs(restored.astype(float) - g)[unsaturated].mean() < 2.0  # grey levels
+    assert np.abs(changed.astype(float) - g)[unsaturated].mean() > 20.0
+    # the reference is left as it is, and the input needs one
+    assert np.array_equal(HistogramMatched(goal_image)(goal_image), normalised_grey(goal_image))
+    with pytest.raises(ValueError, match="reference"):
+        flow_input("matched")
+
+
+@pytest.mark.parametrize("scene_name", ["corner_turn", "rotation_heavy"])
+def test_matched_flow_input_removes_the_bias_of_a_dim_noisy_image_at_the_goal(scene_name):
+    """At the goal pose, a dim, low-contrast image with sensor noise clipped at black moves
+    the fitted camera motion off zero: the normalised edges shift. Matching the grey levels
+    onto the goal's first removes most of that bias (measured: 0.51 -> 0.11 cm on
+    corner_turn, 0.79 -> 0.16 cm on rotation_heavy)."""
+    from drake_rtvs import load_scene, render_at
+    from drake_rtvs.control.laws import explained_points
+    from drake_rtvs.perception.flow import HistogramMatched
+    from drake_rtvs.perception.interaction import interaction_matrix, pixel_grid, sample_flow
+    from drake_rtvs.scenes.scene_builder import intrinsics
+
+    scene = load_scene(scene_name)
+    goal, depth = render_at(scene, scene.X_WC_goal)[:2]
+    k = intrinsics(scene)
+    rows, cols = pixel_grid(k, 7)
+    L_true = interaction_matrix(k, rows, cols, 1.0 / np.clip(depth[rows, cols], 0.05, 30.0))
+    flow = make_flow("dis")
+    goal_input = normalised_grey(goal)
+
+    def bias_cm(prepare) -> float:
+        rng = np.random.default_rng(0)
+        fits = []
+        for _ in range(4):  # fresh noise each image: what stays is the bias
+            noisy = _dimmed(goal, 0.4, 0.6) + rng.normal(0.0, 0.05 * 255, goal.shape)
+            current = np.clip(noisy, 0, 255).astype(np.uint8)
+            target = sample_flow(flow(prepare(current), goal_input), rows, cols)
+            L, target = explained_points(L_true, target, 3.0)
+            fits.append(np.linalg.lstsq(L, target, rcond=None)[0])
+        return 100 * float(np.linalg.norm(np.mean(fits, axis=0)[:3]))
+
+    normalised, matched = bias_cm(normalised_grey), bias_cm(HistogramMatched(goal))
+    assert normalised > 0.25
+    assert matched < 0.5 * normalised
