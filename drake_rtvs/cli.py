@@ -306,9 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "module:function")
     p.add_argument("--flow-input", choices=FLOW_INPUTS, default=defaults.flow_input,
                    help="the images the flow compares: normalised (smoothed, locally "
-                        "contrast-normalised: robust to gain, shading, noise and blur), matched "
-                        "(the grey levels mapped onto the goal image's, then normalised) or "
-                        "grey (as they are, the thesis)")
+                        "contrast-normalised: robust to gain, shading, noise and blur) or grey "
+                        "(as they are, the thesis)")
     p.add_argument("--outlier-factor", type=nonnegative_float, default=defaults.outlier_factor,
                    help="leave out the grid points whose flow residual, after a least-squares "
                         "fit of the camera motion, exceeds this many times the median "

@@ -22,7 +22,7 @@ import numpy as np
 
 from drake_rtvs.control.dcem import DcemController, DcemOptions, clamp_velocity
 from drake_rtvs.perception import coarse
-from drake_rtvs.perception.flow import FLOW_INPUTS, flow_input, make_flow
+from drake_rtvs.perception.flow import FLOW_INPUTS, make_flow, normalised_grey
 from drake_rtvs.perception.flow_depth import (
     DEPTH_MODES,
     AccumulatedInverseDepth,
@@ -145,9 +145,8 @@ class LawOptions:
     #: latency budget, stay grey (False: the grey image alone).
     colour_features: bool = False
     #: The images the dense flows compare (:data:`~drake_rtvs.perception.flow.FLOW_INPUTS`):
-    #: "grey" (the RGB images as they are, the thesis), "normalised" (robust to a changed
-    #: brightness, shading, noise and blur; the flow function then gets grey images) or
-    #: "matched" (the grey levels mapped onto the goal image's first, then normalised).
+    #: "grey" (the RGB images as they are, the thesis) or "normalised" (robust to a changed
+    #: brightness, shading, noise and blur; the flow function then gets grey images).
     flow_input: str = "grey"
     #: Grid points whose flow the interaction model cannot explain (a residual over this many
     #: times the median residual, after a least-squares fit of the camera motion) are left out
@@ -325,9 +324,7 @@ class FlowLaw:
             raise ValueError(f"outlier_factor {o.outlier_factor} must be >= 0")
         if o.consistency_factor < 0:
             raise ValueError(f"consistency_factor {o.consistency_factor} must be >= 0")
-        # (the flows convert RGB to grey themselves: the grey input passes the image as it is)
-        self._flow_image = _as_is if o.flow_input == "grey" \
-            else flow_input(o.flow_input, goal_image)
+        self._flow_image = normalised_grey if o.flow_input == "normalised" else _as_is
         self._goal_flow_image = self._flow_image(goal_image)
         self.rows, self.cols = pixel_grid(intrinsics, o.stride)
         self.phase = "fine"

@@ -34,9 +34,7 @@ GREY_UNCARRIED = {"colour_features": False, "carried_support": 0.0}
 #: no coarse phase; ``rtvs-best``: the best sample applied; ``rtvs-orb``: the coarse phase on ORB
 #: instead of SIFT matches; ``rtvs-sift-sync``: the coarse pose from every full-resolution
 #: image in the loop, the accuracy reference of the worker thread's; ``rtvs-grey-flow``: the
-#: flow on the grey images as they are; ``rtvs-matched-flow``: the current image's grey levels
-#: mapped onto the goal's before the normalisation; ``rtvs-all-points``: every grid point in
-#: the law;
+#: flow on the grey images as they are; ``rtvs-all-points``: every grid point in the law;
 #: ``rtvs-no-consistency``: the points whose flow jumped from its prediction kept;
 #: ``rtvs-depth-in-step``: the flow depth computed in the step, not one step late in a worker;
 #: ``rtvs-light-flow``: DIS with 2 variational refinement iterations, not 5 (``dis-light``);
@@ -69,7 +67,6 @@ VARIANTS.update({
     "rtvs-orb": {"controller": "rtvs", "front_end": "orb-async"},
     "rtvs-sift-sync": {"controller": "rtvs", "front_end": "sift-coarse"},
     "rtvs-grey-flow": {"controller": "rtvs", "flow_input": "grey"},
-    "rtvs-matched-flow": {"controller": "rtvs", "flow_input": "matched"},
     "rtvs-all-points": {"controller": "rtvs", "outlier_factor": 0.0},
     "rtvs-no-consistency": {"controller": "rtvs", "consistency_factor": 0.0},
     "rtvs-depth-in-step": {"controller": "rtvs", "depth_in_worker": False},

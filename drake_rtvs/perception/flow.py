@@ -37,13 +37,10 @@ def grey(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2GRAY)
 
 
-#: The images the flow compares (:func:`flow_input`): ``grey`` (the thesis), ``normalised``:
+#: The images the flow compares (:func:`flow_input`): ``grey`` (the thesis), or ``normalised``:
 #: smoothed and locally contrast-normalised, so a gain, a contrast, a slowly varying shading
-#: (a moved light), sensor noise and a mild blur change it little, or ``matched``: the grey
-#: levels first mapped onto the goal image's distribution (:class:`HistogramMatched`), so a
-#: nonlinear change of brightness (saturation, the sensor noise clipped in a dim image) does
-#: not shift the edges the flow aligns.
-FLOW_INPUTS = ("grey", "normalised", "matched")
+#: (a moved light), sensor noise and a mild blur change it little.
+FLOW_INPUTS = ("grey", "normalised")
 #: ``normalised``: the smoothing (px) that averages sensor noise out and a blur's mismatch
 #: away, the window (px) of the local mean and spread, and the spread (grey levels) below
 #: which a region counts as flat (its noise is not amplified).
@@ -68,49 +65,10 @@ def normalised_grey(image: np.ndarray, smoothing: float = SMOOTHING_SIGMA,
     return np.clip(128.0 + 40.0 * z, 0, 255).astype(np.uint8)
 
 
-def grey_cdf(image: np.ndarray) -> np.ndarray:
-    """The cumulative distribution (256,) of a grey uint8 image's levels."""
-    counts = cv2.calcHist([image], [0], None, [256], [0, 256]).ravel()
-    return np.cumsum(counts) / max(float(counts.sum()), 1.0)
-
-
-def matching_table(source_cdf: np.ndarray, reference_cdf: np.ndarray) -> np.ndarray:
-    """The monotonic look-up table (256,) uint8 mapping each level of a source distribution to
-    the reference level of the same quantile (histogram matching)."""
-    levels = np.searchsorted(reference_cdf, source_cdf - 1e-9)
-    return np.clip(levels, 0, 255).astype(np.uint8)
-
-
-class HistogramMatched:
-    """The ``matched`` flow input: an image's grey levels mapped onto those of ``reference``
-    (the goal image) by histogram matching, then :func:`normalised_grey`.
-
-    The local normalisation undoes a brightness change that is affine over its window. A
-    nonlinear one is not: a bright image's highlights saturate, and in a dim image the sensor
-    noise is clipped at black, which raises the dark levels on average. Such a change makes an
-    edge's profile asymmetric, and the normalised edge moves by a fraction of a pixel; near
-    the goal, that bias is the whole of the remaining image motion. One global monotonic map
-    onto the goal's distribution undoes most of it. Applied to the reference itself, the map is
-    the identity on its levels. Safe to call from several threads."""
-
-    def __init__(self, reference: np.ndarray):
-        self._reference_cdf = grey_cdf(grey(reference))
-
-    def __call__(self, image: np.ndarray) -> np.ndarray:
-        g = grey(image)
-        return normalised_grey(cv2.LUT(g, matching_table(grey_cdf(g), self._reference_cdf)))
-
-
-def flow_input(name: str, reference: np.ndarray | None = None
-               ) -> Callable[[np.ndarray], np.ndarray]:
-    """The image preparation ``name`` of :data:`FLOW_INPUTS`: RGB (or grey) to grey uint8;
-    ``matched`` maps onto the levels of ``reference`` (the goal image)."""
+def flow_input(name: str) -> Callable[[np.ndarray], np.ndarray]:
+    """The image preparation ``name`` of :data:`FLOW_INPUTS`: RGB (or grey) to grey uint8."""
     if name not in FLOW_INPUTS:
         raise ValueError(f"unknown flow input {name!r}; choose one of {', '.join(FLOW_INPUTS)}")
-    if name == "matched":
-        if reference is None:
-            raise ValueError("the matched flow input needs the reference (goal) image")
-        return HistogramMatched(reference)
     return grey if name == "grey" else normalised_grey
 
 
