@@ -316,3 +316,14 @@ def test_cell_diagram_steers_around_the_post_without_collision(tmp_path):
     assert audit.collision_free and audit.min_clearance > 0
     start_gap = np.linalg.norm(planner.robot.fk(q0) - goal)
     assert np.linalg.norm(planner.robot.fk(q_end) - goal) < 0.5 * start_gap
+
+
+def test_cell_benchmark_runs_layout_by_layout_across_cells_and_sizes():
+    from drake_pickplace.reports.cell_benchmark import layout_order
+
+    order = layout_order(["a", "b", "c"], (4, 20), 3)
+    assert len(order) == len(set(order)) == 18
+    first = order[:6]  # every cell at every size before any second layout
+    assert {(c, s) for c, s, _ in first} == {(c, s) for c in "abc" for s in (4, 20)}
+    assert {k for *_, k in first} == {0}
+    assert [k for *_, k in order] == sorted(k for *_, k in order)

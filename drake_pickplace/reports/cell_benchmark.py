@@ -122,6 +122,13 @@ def layout_job(cell_name: str, size: int, index: int, seed: int, executors) -> l
     return rows
 
 
+def layout_order(cells: list[str], sizes, layouts: int) -> list[tuple[str, int, int]]:
+    """The benchmark's (cell, size, layout) jobs in the order they run: layout by layout
+    across every cell and size, so that an interrupted run has finished a like share of each
+    (the tables read cell by cell)."""
+    return [(cell, size, k) for k in range(layouts) for size in sizes for cell in cells]
+
+
 def run_cell_benchmark(config: CellBenchmarkConfig, out_dir) -> list[dict]:
     """Runs the layouts of ``config`` not yet finished in ``out_dir`` and writes the tables and
     the figure; the rows."""
@@ -137,14 +144,20 @@ def run_cell_benchmark(config: CellBenchmarkConfig, out_dir) -> list[dict]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     parts = claim_parts(out / PARTS, config.settings())
-    jobs = {parts / f"{cell.name}_{size}_{k:04d}.json":
-            (layout_job, (str(cell.path), size, k, config.seed, tuple(config.executors)))
-            for cell in cells for size in config.sizes for k in range(config.layouts)}
+    by_name = {cell.name: cell for cell in cells}
+
+    def part(name: str, size: int, k: int) -> Path:
+        return parts / f"{name}_{size}_{k:04d}.json"
+
+    jobs = {part(name, size, k): (layout_job, (str(by_name[name].path), size, k, config.seed,
+                                               tuple(config.executors)))
+            for name, size, k in layout_order(list(by_name), config.sizes, config.layouts)}
     run_resumable(jobs, save_json, config.workers, config.engine, config.scheduler,
                   "cell benchmark layouts", fresh_processes=True)
     import json
 
-    rows = [row for path in jobs for row in json.loads(path.read_text())]
+    rows = [row for name in by_name for size in config.sizes for k in range(config.layouts)
+            for row in json.loads(part(name, size, k).read_text())]
     write_outputs(rows, config, out)
     shutil.rmtree(parts)
     return rows
