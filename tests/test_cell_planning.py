@@ -319,11 +319,37 @@ def test_cell_diagram_steers_around_the_post_without_collision(tmp_path):
 
 
 def test_cell_benchmark_runs_layout_by_layout_across_cells_and_sizes():
-    from drake_pickplace.reports.cell_benchmark import layout_order
+    from drake_pickplace.reports.cell_benchmark import job_order
 
-    order = layout_order(["a", "b", "c"], (4, 20), 3)
+    order = job_order(["a", "b", "c"], (4, 20), 3)
     assert len(order) == len(set(order)) == 18
     first = order[:6]  # every cell at every size before any second layout
     assert {(c, s) for c, s, _ in first} == {(c, s) for c in "abc" for s in (4, 20)}
     assert {k for *_, k in first} == {0}
     assert [k for *_, k in order] == sorted(k for *_, k in order)
+
+
+def test_a_planned_path_is_checked_at_the_audits_own_points(tmp_path):
+    """A planner checks its edges at its own samples; the audit samples others. A piece the
+    audit would find inside the padding is planned again under the audit's check, so every
+    planned path the planner returns passes the audit."""
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner, discretised
+
+    path = tmp_path / "post.yaml"
+    path.write_text(POST_CELL)
+    cell = load_cell(path)
+    planner = CellPlanner(cell, "rrt-connect")
+    obj = cell.objects[0]
+    q_a = planner.grasp_configurations(obj.X_W_pick, cell.start_q, 0.1)[0]
+    q_b = planner.grasp_configurations(obj.X_W_place, q_a, 0.1)[0]
+    planner.model.set_state(frozenset(), None)
+    through_the_post = np.array([q_a, q_b])
+    assert not planner.model.audit(discretised(through_the_post)).collision_free
+    around = planner.validated(through_the_post)
+    assert around is not None and len(around) > len(discretised(through_the_post))
+    np.testing.assert_array_equal(around[0], q_a)
+    np.testing.assert_array_equal(around[-1], q_b)
+    assert planner.model.audit(around).collision_free
+    free = np.array([q_a, q_a + 0.02])  # a free piece comes back as discretised, unchanged
+    np.testing.assert_array_equal(planner.validated(free), discretised(free))

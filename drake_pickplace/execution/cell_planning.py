@@ -343,7 +343,35 @@ class CellPlanner:
             return None
         if len(path) > 2:  # (a straight line is already the shortest)
             path, _ = self._shortest.shorten(path)
-        return discretised(path)
+        return self.validated(path)
+
+    def validated(self, path: np.ndarray) -> np.ndarray | None:
+        """The planned joint path ``path`` discretised as it will be audited; a straight piece
+        the audit would find inside the padding between the planner's own checks (they sample
+        other points of the piece) is planned again under the audit's own check, piece by
+        piece; None where that fails. A planner's path therefore passes the audit."""
+        from drake_pickplace.cell_collisions import AUDIT_STEP, densify
+        from drake_pickplace.execution.joint_planner import rrt_connect
+        from drake_pickplace.execution.shortest_path import REPAIR_ITERATIONS
+
+        model, robot = self.model, self.robot
+
+        def audited_free(a: np.ndarray, b: np.ndarray) -> bool:  # the audit's points, exactly
+            return all(model.collision_free(q)
+                       for q in densify(discretised(np.array([a, b])), AUDIT_STEP))
+
+        free = [audited_free(a, b) for a, b in zip(path[:-1], path[1:])]
+        if all(free):
+            return discretised(path)
+        knots = [path[0]]
+        for a, b, ok in zip(path[:-1], path[1:], free):
+            piece = np.array([a, b]) if ok else rrt_connect(
+                a, b, robot.position_lower, robot.position_upper, audited_free,
+                seed=self.settings.seed, max_iterations=REPAIR_ITERATIONS)
+            if piece is None:
+                return None
+            knots += list(piece[1:])
+        return discretised(np.array(knots))
 
     def _transit(self, q: np.ndarray, flange: np.ndarray, target: str, placed: frozenset,
                  held: int | None, segments: list[Segment],
@@ -441,7 +469,7 @@ class CellPlanner:
             return None
         path = ompl_plan(OMPL_PLANNERS[self.executor], q, goals, robot.position_lower,
                          robot.position_upper, self.model.collision_free)
-        return None if path is None else discretised(path)
+        return None if path is None else self.validated(path)
 
     def _planned_path(self, q: np.ndarray, goals) -> np.ndarray | None:
         """The joint planner's path from ``q`` to the first of ``goals`` it connects, its
@@ -452,8 +480,8 @@ class CellPlanner:
         for goal in goals:
             path = rrt_connect(q, goal, robot.position_lower, robot.position_upper,
                                self.model.edge_free, seed=self.settings.seed)
-            if path is not None:
-                return discretised(path)
+            if path is not None and (path := self.validated(path)) is not None:
+                return path
         return None
 
     def _add(self, segments: list[Segment], segment: Segment) -> None:

@@ -122,7 +122,7 @@ def layout_job(cell_name: str, size: int, index: int, seed: int, executors) -> l
     return rows
 
 
-def layout_order(cells: list[str], sizes, layouts: int) -> list[tuple[str, int, int]]:
+def job_order(cells: list[str], sizes, layouts: int) -> list[tuple[str, int, int]]:
     """The benchmark's (cell, size, layout) jobs in the order they run: layout by layout
     across every cell and size, so that an interrupted run has finished a like share of each
     (the tables read cell by cell)."""
@@ -151,7 +151,7 @@ def run_cell_benchmark(config: CellBenchmarkConfig, out_dir) -> list[dict]:
 
     jobs = {part(name, size, k): (layout_job, (str(by_name[name].path), size, k, config.seed,
                                                tuple(config.executors)))
-            for name, size, k in layout_order(list(by_name), config.sizes, config.layouts)}
+            for name, size, k in job_order(list(by_name), config.sizes, config.layouts)}
     run_resumable(jobs, save_json, config.workers, config.engine, config.scheduler,
                   "cell benchmark layouts", fresh_processes=True)
     import json
