@@ -159,6 +159,12 @@ class CellCollisionModel:
         distances = self.checker.CalcRobotClearance(self.full(q), INFLUENCE).distances()
         return float(min(distances, default=INFLUENCE)) + self.checker.GetPaddingMatrix().max()
 
+    def path_collision_free(self, path) -> bool:
+        """The collision verdict of :meth:`audit` alone: ``path`` (K, n; piecewise linear) free
+        at the same configurations, without the clearance queries."""
+        return all(self.collision_free(q)
+                   for q in densify(np.asarray(path, float), AUDIT_STEP))
+
     def audit(self, path) -> PathAudit:
         """Checks joint path ``path`` (K, n; piecewise linear) every :data:`AUDIT_STEP`
         radians at most, in the current object state."""

@@ -350,15 +350,13 @@ class CellPlanner:
         the audit would find inside the padding between the planner's own checks (they sample
         other points of the piece) is planned again under the audit's own check, piece by
         piece; None where that fails. A planner's path therefore passes the audit."""
-        from drake_pickplace.cell_collisions import AUDIT_STEP, densify
         from drake_pickplace.execution.joint_planner import rrt_connect
         from drake_pickplace.execution.shortest_path import REPAIR_ITERATIONS
 
         model, robot = self.model, self.robot
 
         def audited_free(a: np.ndarray, b: np.ndarray) -> bool:  # the audit's points, exactly
-            return all(model.collision_free(q)
-                       for q in densify(discretised(np.array([a, b])), AUDIT_STEP))
+            return model.path_collision_free(discretised(np.array([a, b])))
 
         free = [audited_free(a, b) for a, b in zip(path[:-1], path[1:])]
         if all(free):

@@ -115,11 +115,8 @@ def run_cell_demo(out: Path, cell_name: str = DEMO_CELL,
     cell = load_cell(cell_name)
     header = ["executor", "joint_arc_rad", "vs_oracle", "execution_s", "min_clearance_mm",
               "planned_transits", "status"]
-    plans = {}
-    for executor in CELL_EXECUTORS:
-        elsewhere = oracle if executor == "oracle" else None
-        plans[executor] = CellPlanner(cell, executor).plan() if elsewhere is None \
-            else elsewhere.result()
+    plans = {executor: oracle.result() if executor == "oracle" and oracle is not None
+             else CellPlanner(cell, executor).plan() for executor in CELL_EXECUTORS}
     reference = plans["oracle"].arc_length if plans["oracle"].status == "arrived" else np.nan
     rows = []
     for executor, plan in plans.items():
