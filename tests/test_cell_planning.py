@@ -353,3 +353,28 @@ def test_a_planned_path_is_checked_at_the_audits_own_points(tmp_path):
     assert planner.model.audit(around).collision_free
     free = np.array([q_a, q_a + 0.02])  # a free piece comes back as discretised, unchanged
     np.testing.assert_array_equal(planner.validated(free), discretised(free))
+
+
+def test_grasp_configurations_take_the_joint_turn_nearest_the_arm():
+    """The UR5e's joints turn through 4 pi: a top-down configuration is returned as its 2 pi
+    equivalent nearest the configuration it is sought from (a shoulder 2 pi off would sweep
+    the arm through the table to reach the same pose)."""
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner
+    from drake_pickplace.ik.grasps import tcp_pose
+    from drake_pickplace.ik.joint_space import nearest_equivalent
+
+    cell = load_cell("ur5e_open_table")
+    planner = CellPlanner(cell, "rrt-connect")
+    robot, q_near = planner.robot, cell.start_q
+    planner.model.set_state(frozenset(), None)
+    obj = cell.objects[0]
+    tops = planner.grasp_configurations(obj.X_W_pick, q_near, 0.1, None)
+    assert len(tops) >= 4
+    for q in tops:
+        near = nearest_equivalent(q, q_near, robot.position_lower, robot.position_upper)
+        np.testing.assert_allclose(q, near)
+        assert planner.model.collision_free(q)
+        np.testing.assert_allclose(tcp_pose(robot, q)[2, 3], obj.X_W_pick[2, 3] + 0.1,
+                                   atol=1e-3)
+    assert len({tuple(np.round(q, 3)) for q in tops}) == len(tops)  # distinct poses

@@ -176,14 +176,19 @@ class CellPlanner:
         the gripper's two symmetric yaws, collision-free in the model's current state: IK from
         ``q_near``, the nominal configuration and the flange position's IK solutions, nearest
         ``q_near`` first, until ``candidates`` distinct ones are found a yaw (None: from every
-        seed); nearest ``q_near`` first."""
+        seed); nearest ``q_near`` first. Each is its joints' 2 pi equivalent nearest ``q_near``
+        within the limits (:func:`nearest_equivalent`): the same pose, without a joint's
+        needless turn (a shoulder turned by 2 pi sweeps the arm through the table)."""
+        from drake_pickplace.ik.joint_space import nearest_equivalent
         from drake_pickplace.ik.solutions import ik_solutions_for
 
         robot = self.robot
+        lower, upper = robot.position_lower, robot.position_upper
         X_top = above(grasp_pose(X_WO), height)
         solutions = ik_solutions_for(robot, flange_position(robot, X_top), self.settings)
-        solutions = sorted(np.reshape(solutions, (-1, len(q_near))),
-                           key=lambda s: float(np.linalg.norm(s - q_near)))
+        solutions = nearest_equivalent(np.reshape(solutions, (-1, len(q_near))), q_near,
+                                       lower, upper)
+        solutions = sorted(solutions, key=lambda s: float(np.linalg.norm(s - q_near)))
         seeds = [q_near, robot.nominal_q, *solutions]
         found: list[np.ndarray] = []
         for X in (X_WO, X_WO @ HALF_TURN):
@@ -191,6 +196,8 @@ class CellPlanner:
             for seed in seeds:
                 q = tcp_configuration(robot, above(grasp_pose(X), height), seed[None],
                                       self.model.collision_free)
+                if q is not None:
+                    q = nearest_equivalent(q, q_near, lower, upper)
                 if q is not None and all(np.linalg.norm(q - f) > 1e-3 for f in found):
                     found.append(q)
                     count += 1
