@@ -278,12 +278,24 @@ def test_cell_benchmark_tables(tmp_path):
     path.write_text(POST_CELL)
     out = tmp_path / "bench"
     assert main(["benchmark", "--cells", str(path), "--layouts", "1", "--sizes", "1",
-                 "--executors", "jac-ik", "ompl-rrtconnect", "--workers", "1",
+                 "--executors", "jac-ik", "ompl-rrtconnect", "metric-ik", "--workers", "1",
                  "--out-dir", str(out)]) == 0
-    runs = (out / "cells_runs.csv").read_text().splitlines()
-    assert len(runs) == 3 and runs[0].startswith("cell,robot,objects,layout,executor,status")
+    import csv
+
+    with open(out / "cells_runs.csv") as f:
+        runs = {r["executor"]: r for r in csv.DictReader(f)}
+    assert list(runs) == ["jac-ik", "ompl-rrtconnect", "metric-ik"]
+    # one object: to its pick, to its place, back to the start
+    planner_row = runs["ompl-rrtconnect"]
+    assert planner_row["legs"] == "3" and planner_row["legs_own_step"] == "nan"
+    assert runs["metric-ik"]["status"] == "arrived" and runs["metric-ik"]["legs"] == "3"
+    own = int(runs["metric-ik"]["legs_own_step"])
+    assert 0 <= own <= 3
     summary = (out / "cells_summary.md").read_text()
     assert "| post | ompl-rrtconnect | 1 | 1 | 100.0 | 0 |" in summary
+    share = f"{100 * own / 3:.1f}"
+    metric_row = next(line for line in summary.splitlines() if "| metric-ik |" in line)
+    assert f"| {share} |" in metric_row  # legs by its own step
     assert (out / "cells_arrival.png").stat().st_size > 0
     assert not (out / "cell_benchmark.parts").exists()
 

@@ -160,6 +160,12 @@ class CellPlanner:
         self._run = None if executor in (*PLANNERS, ORACLE) else make_executor(
             self.robot, executor, self.settings, metric_cost=metric, clearance=self.clearance)
 
+    @property
+    def steps(self) -> bool:
+        """Whether the executor moves by its own step (its transits planned only where that
+        fails), not by a planner's path."""
+        return self._run is not None
+
     def cell_cost(self, kind: str):
         """The cell's own learned cost ``kind`` at flange positions (the hand pointing down)."""
         from drake_pickplace.learning.value_functions import (

@@ -107,9 +107,12 @@ def layout_job(cell_name: str, size: int, index: int, seed: int, executors) -> l
     rows = []
     for executor in executors:
         name, cell_value = row_executor(executor)
-        plan = CellPlanner(cell, name, cell_value=cell_value).plan()
+        planner = CellPlanner(cell, name, cell_value=cell_value)
+        plan = planner.plan()
         meta, failure = plan.meta, plan.meta.get("failure") or {}
-        transits = sum(s["kind"] == "transit" for s in meta.get("segments", []))
+        legs = [s for s in meta.get("segments", []) if s["kind"] == "transit"]
+        transits = len(legs)
+        own = sum(not s["planned"] for s in legs) if planner.steps else np.nan
         rows.append({**common, "executor": executor, "status": plan.status,
                      "reason": failure.get("reason", ""),
                      "arc_length": plan.arc_length if plan.status == "arrived" else np.nan,
@@ -117,6 +120,8 @@ def layout_job(cell_name: str, size: int, index: int, seed: int, executors) -> l
                      "execute_time_s": meta.get("execute_time_s", np.nan),
                      "plan_time_per_leg_s": meta.get("execute_time_s", np.nan) / max(transits, 1),
                      "planned_transits": meta.get("planned_transits", np.nan),
+                     "legs": transits if plan.status == "arrived" else np.nan,
+                     "legs_own_step": own if plan.status == "arrived" else np.nan,
                      "min_clearance_m": meta.get("min_clearance_m", np.nan),
                      "step_ms_p99": (meta.get("step_ms") or {}).get("p99", np.nan)})
     return rows
@@ -177,15 +182,26 @@ def _summary_row(rows: list[dict], references: list[dict]) -> list:
             finite_mean([r["arc_length"] for r in arrived]), *compared,
             finite_mean([r["duration"] for r in arrived]),
             finite_mean([r["plan_time_per_leg_s"] for r in arrived]),
+            _own_step_share(arrived),
             min((r["min_clearance_m"] for r in arrived), default=np.nan),
             max((r["step_ms_p99"] for r in arrived if np.isfinite(r["step_ms_p99"])),
                 default=np.nan)]
 
 
+def _own_step_share(arrived: list[dict]) -> str:
+    """The share (%) of the arrived plans' transit legs that the executor's own step made (the
+    rest the joint planner planned instead); n/a for a planner."""
+    legs = [(r.get("legs", np.nan), r.get("legs_own_step", np.nan)) for r in arrived]
+    legs = [(n, own) for n, own in legs if np.isfinite(n) and np.isfinite(own)]
+    total = sum(n for n, _ in legs)
+    return f"{100 * sum(own for _, own in legs) / total:.1f}" if total else "n/a"
+
+
 SUMMARY_HEADER = ["plans", "arrived", "arrived %", "collisions", "arc length (rad)",
                   *[h for name in REFERENCES for h in (f"arc / {name}", "layouts compared")],
-                  "execution (s, Toppra)",
-                  "planning per leg (s)", "min clearance (m)", "step p99 (ms, max over plans)"]
+                  "execution (s, Toppra)", "planning per leg (s)",
+                  "legs by its own step (%)", "min clearance (m)",
+                  "step p99 (ms, max over plans)"]
 
 
 def write_outputs(rows: list[dict], config: CellBenchmarkConfig, out: Path) -> None:
