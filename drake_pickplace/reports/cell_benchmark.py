@@ -14,9 +14,9 @@ generator, so every layout runs in a fresh process: its plans do not depend on t
 before it in the same worker. Tables: ``cells_runs`` (every plan), ``cells_summary`` (per cell and
 executor: arrived, collisions, joint arc length and its ratios to the collision-aware ``oracle``
 and to the planning baseline ``ompl-rrtconnect``, each on the layouts both arrived on, Toppra
-execution time, planning time per leg, minimum clearance, step time), ``cells_sizes`` (per size
-and executor); the figure
-``cells_arrival.png``.
+execution time, planning time per leg, the share of the transit legs the executor's own step
+made (the rest planned by the joint planner instead), minimum clearance, step time),
+``cells_sizes`` (per size and executor); the figure ``cells_arrival.png``.
 """
 
 from __future__ import annotations
