@@ -390,3 +390,42 @@ def test_grasp_configurations_take_the_joint_turn_nearest_the_arm():
         np.testing.assert_allclose(tcp_pose(robot, q)[2, 3], obj.X_W_pick[2, 3] + 0.1,
                                    atol=1e-3)
     assert len({tuple(np.round(q, 3)) for q in tops}) == len(tops)  # distinct poses
+
+
+def test_the_hands_roll_turns_along_the_transit_not_on_the_spot(tmp_path):
+    """The align's roll (the last joint's turn to the grasp's yaw) is spread over the transit
+    before it: the tool centre point's path stays the same and the joint arc is shorter than
+    the transit and the turn one after the other."""
+    from drake_pickplace.cells import load_cell
+    from drake_pickplace.execution.cell_planning import CellPlanner, Segment
+    from drake_pickplace.execution.legs import joint_line, path_arc_length
+    from drake_pickplace.ik.grasps import tcp_pose
+
+    path = tmp_path / "post.yaml"
+    path.write_text(POST_CELL)
+    cell = load_cell(path)
+    planner = CellPlanner(cell, "metric-ik")
+    robot = planner.robot
+    obj = cell.objects[0]
+    q_a = planner.grasp_configurations(obj.X_W_pick, cell.start_q, 0.1)[0]
+    q_b = q_a.copy()
+    q_b[1] -= 0.3  # a short free move of the shoulder
+    transit = joint_line(q_a, q_b)
+    q_top = q_b.copy()
+    q_top[-1] += 0.8  # the grasp's yaw: the Panda's last joint rolls the hand
+    segments = [Segment("transit", "object 0 pick", transit, frozenset(), None, None)]
+    end = planner._roll_along_transit(segments, q_top)
+    np.testing.assert_allclose(end, q_top, atol=1e-12)
+    turned = segments[0].q
+    np.testing.assert_array_equal(turned[0], q_a)
+    for q, q_turned in zip(transit, turned):  # the same tool centre point path
+        np.testing.assert_allclose(tcp_pose(robot, q_turned)[:3, 3], tcp_pose(robot, q)[:3, 3],
+                                   atol=1e-9)
+    separately = path_arc_length([transit]) + 0.8
+    assert path_arc_length([turned]) < 0.9 * separately
+    # A roll outside the joint's limits is left to the align
+    q_far = q_b.copy()
+    q_far[-1] = robot.position_upper[-1] + 0.5
+    segments = [Segment("transit", "object 0 pick", transit, frozenset(), None, None)]
+    np.testing.assert_array_equal(planner._roll_along_transit(segments, q_far), q_b)
+    np.testing.assert_array_equal(segments[0].q, transit)

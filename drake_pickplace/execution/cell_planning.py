@@ -71,6 +71,7 @@ from drake_pickplace.ik.grasps import (
     grasp_pose,
     tcp_configuration,
     tcp_pose,
+    tool_roll_joints,
 )
 from drake_pickplace.learning.value_functions import NETWORKS
 from drake_pickplace.sequencing.sequence import sequence_layout
@@ -157,6 +158,7 @@ class CellPlanner:
 
             self._shortest = ShortestPathProgram(self.model)
         metric = self.cell_cost("delan") if cell_value == "order-metric" else None
+        self._roll_mask = tool_roll_joints(self.robot)
         self._run = None if executor in (*PLANNERS, ORACLE) else make_executor(
             self.robot, executor, self.settings, metric_cost=metric, clearance=self.clearance)
 
@@ -289,6 +291,7 @@ class CellPlanner:
                                           X_WO, q, APPROACH_HEIGHT))
                     q_top, line = self._approach_line(X_WO, q, placed, held, k,
                                                       len(segments), target)
+                    q = self._roll_along_transit(segments, q_top)
                 self._add(segments, self._connect("align", target, q, q_top, placed, held))
                 self._add(segments, Segment("approach", target, line, placed, None, k))
                 self._add(segments, Segment("retreat", target, line[::-1].copy(), placed, None,
@@ -305,6 +308,33 @@ class CellPlanner:
         else:
             self._transit(q, layout.depot, "start", placed, None, segments,
                           lambda q: [cell.start_q])
+
+    def _roll_along_transit(self, segments: list[Segment], q_top: np.ndarray) -> np.ndarray:
+        """Turns the hand's roll that the align to ``q_top`` would make on the spot (the roll
+        joints' part of it, :func:`tool_roll_joints`) along the transit just added instead, in
+        proportion to its arc length: the tool centre point's path is unchanged, and the joint
+        arc length is at most the transit's and the roll's together (the hand turns while it
+        moves, as an arm does). Kept only where the turned transit stays inside the joint
+        limits and passes the audit; returns where the plan now is."""
+        last = segments[-1]
+        q = last.q[-1]
+        delta = np.where(self._roll_mask, q_top - q, 0.0)
+        if last.kind != "transit" or len(last.q) < 2 or not np.any(np.abs(delta) > 1e-9):
+            return q
+        steps = np.linalg.norm(np.diff(last.q, axis=0), axis=1)
+        if steps.sum() <= 0:
+            return q
+        fraction = np.r_[0.0, np.cumsum(steps)] / steps.sum()
+        turned = last.q + fraction[:, None] * delta
+        robot = self.robot
+        if np.any(turned < robot.position_lower) or np.any(turned > robot.position_upper):
+            return q
+        self.model.set_state(last.placed, last.held, last.absent)
+        audit = self.model.audit(turned)
+        if not audit.collision_free:
+            return q
+        segments[-1] = replace(last, q=turned, min_clearance=audit.min_clearance)
+        return turned[-1]
 
     def _oracle_transit(self, q: np.ndarray, X_WO: np.ndarray, placed: frozenset,
                         held: int | None, k: int, target: str, segments: list[Segment]
