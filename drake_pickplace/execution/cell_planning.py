@@ -319,15 +319,11 @@ class CellPlanner:
         last = segments[-1]
         q = last.q[-1]
         delta = np.where(self._roll_mask, q_top - q, 0.0)
-        if last.kind != "transit" or len(last.q) < 2 or not np.any(np.abs(delta) > 1e-9):
-            return q
         steps = np.linalg.norm(np.diff(last.q, axis=0), axis=1)
-        if steps.sum() <= 0:
+        if last.kind != "transit" or steps.sum() <= 0 or not np.any(np.abs(delta) > 1e-9):
             return q
-        fraction = np.r_[0.0, np.cumsum(steps)] / steps.sum()
-        turned = last.q + fraction[:, None] * delta
-        robot = self.robot
-        if np.any(turned < robot.position_lower) or np.any(turned > robot.position_upper):
+        turned = last.q + (np.r_[0.0, np.cumsum(steps)] / steps.sum())[:, None] * delta
+        if not self.robot.within_limits(turned):
             return q
         self.model.set_state(last.placed, last.held, last.absent)
         audit = self.model.audit(turned)
